@@ -1,0 +1,355 @@
+"""Rigidity-based planner (Lee & Seo, arXiv 2502.11278; method.md section 3), composable.
+
+Each UAV heads where the smallest non-trivial singular value ``sigma_k`` of the rigidity matrix
+of the framework is largest. Framework: vertices = the retained UAV measurement positions (all,
+or the ``K`` kept by the pruning queue), the candidate new positions of this epoch, and one
+target vertex at the current estimate ``x_hat``; edges complete by default.
+
+The paper's four cases are presets of :class:`RigidityPolicy` (see :data:`PRESETS`):
+
+========== =========== ============ ==========
+preset     ``solver``  ``scoring``  pruning
+========== =========== ============ ==========
+full_svd   svd         exact        none
+r          randomized  exact        none
+rs         randomized  smooth       none
+rsv        randomized  smooth       K = 20, RSS
+========== =========== ============ ==========
+
+Any option can be overridden, e.g. ``make_policy("full_svd", solver="exact")`` decides as the
+literal Full SVD does (same ``sigma_k`` up to rounding) at ``O(|V|)`` per candidate.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Any, Literal
+
+import numpy as np
+
+from baselines.base import BasePolicy
+from baselines.fim import all_candidates, joint_combinations
+from rigid_env._types import FloatArray, IntArray
+from rigid_env.fim import fisher_weights, planner_fisher_coefficient
+from rigid_env.rigidity import (
+    PruningQueue,
+    complete_edges,
+    exact_triplet,
+    incident_edges,
+    left_vector_rows,
+    num_trivial_and_k,
+    randomized_svd,
+    rigidity_matrix,
+    sigma_k_exact,
+    sigma_k_randomized,
+    sigma_k_svd,
+    smooth_update,
+    sparse_edges,
+    svd_triplet,
+    top_k,
+)
+from rigid_env.state import PlannerState
+
+__all__ = ["PRESETS", "RigidityConfig", "RigidityPolicy"]
+
+Solver = Literal["svd", "randomized", "exact"]
+Scoring = Literal["exact", "smooth"]
+Priority = Literal["rss", "recent", "fisher"]
+
+# A reference sigma_k below this fraction of the framework's size (RMS distance from the
+# centroid) is a flexible framework: its singular vectors carry no first-order information, so
+# the smooth update falls back to exact scoring for that UAV.
+_SMOOTH_MIN_REL_SIGMA = 1e-9
+# Frameworks per batch of the exact solver in joint search (memory: ~100 floats per vertex).
+_EXACT_CHUNK = 256
+
+
+def _check_choice(name: str, value: object, options: tuple[str, ...]) -> None:
+    if value not in options:
+        raise ValueError(f"{name} must be one of {options}, got {value!r}")
+
+
+@dataclass(frozen=True, kw_only=True)
+class RigidityConfig:
+    """Options of :class:`RigidityPolicy` (every one selectable on its own)."""
+
+    solver: Solver = "exact"
+    """how ``sigma_k`` is computed: "svd" (numpy.linalg.svd of R), "randomized" (Halko et al.
+    2011), "exact" (secular solver for complete raw rows, deflated eigvalsh otherwise)"""
+    scoring: Scoring = "exact"
+    """"exact": ``sigma_k`` of every candidate by ``solver``; "smooth": one decomposition at the
+    reference candidate (keep heading) by ``solver``, first-order update for the others"""
+    prune_k: int | None = None
+    """UAV measurement vertices kept (highest priority); None keeps all"""
+    priority: Priority = "rss"
+    """pruning priority: measured RSS, most recent, Fisher weight b / s_hat^2 at the estimate"""
+    edges: Literal["complete", "sparse"] = "complete"
+    """edge set of the framework (method.md section 3)"""
+    unit_rows: bool = False
+    """normalise every rigidity-matrix row to unit length"""
+    search: Literal["sequential", "joint"] = "sequential"
+    """"sequential": UAV i scores its candidates with the new vertices of UAVs < i placed;
+    "joint": all l^I combinations"""
+    sketch_size: int | None = None
+    """randomized SVD sketch ``p``; None: ``min(2k, n)`` as in the paper"""
+    power_iterations: int = 0
+    """randomized SVD power iterations ``q``"""
+
+    def __post_init__(self) -> None:
+        _check_choice("solver", self.solver, ("svd", "randomized", "exact"))
+        _check_choice("scoring", self.scoring, ("exact", "smooth"))
+        if self.prune_k is not None and (
+            isinstance(self.prune_k, bool) or not isinstance(self.prune_k, int) or self.prune_k < 1
+        ):
+            raise ValueError(f"prune_k must be None or an integer >= 1, got {self.prune_k!r}")
+        _check_choice("priority", self.priority, ("rss", "recent", "fisher"))
+        _check_choice("edges", self.edges, ("complete", "sparse"))
+        if not isinstance(self.unit_rows, bool):
+            raise ValueError(f"unit_rows must be a bool, got {self.unit_rows!r}")
+        _check_choice("search", self.search, ("sequential", "joint"))
+        if self.sketch_size is not None and (
+            isinstance(self.sketch_size, bool)
+            or not isinstance(self.sketch_size, int)
+            or self.sketch_size < 1
+        ):
+            raise ValueError(
+                f"sketch_size must be None or an integer >= 1, got {self.sketch_size!r}"
+            )
+        if (
+            isinstance(self.power_iterations, bool)
+            or not isinstance(self.power_iterations, int)
+            or self.power_iterations < 0
+        ):
+            raise ValueError(
+                f"power_iterations must be an integer >= 0, got {self.power_iterations!r}"
+            )
+
+
+PRESETS: dict[str, dict[str, Any]] = {
+    "full_svd": {"solver": "svd", "scoring": "exact", "prune_k": None},
+    "r": {"solver": "randomized", "scoring": "exact", "prune_k": None},
+    "rs": {"solver": "randomized", "scoring": "smooth", "prune_k": None},
+    "rsv": {"solver": "randomized", "scoring": "smooth", "prune_k": 20, "priority": "rss"},
+    "rigidity": {},
+}
+"""The paper's four cases (Fig. "mean code execution time"), plus "rigidity": the bare
+:class:`RigidityConfig` defaults (exact solver, exact scoring, no pruning)."""
+
+
+@lru_cache(maxsize=512)
+def _complete_incident(num_vertices: int, vertices: tuple[int, ...]) -> IntArray:
+    ids = incident_edges(complete_edges(num_vertices), list(vertices))
+    ids.setflags(write=False)
+    return ids
+
+
+class RigidityPolicy(BasePolicy):
+    """Greedy rigidity maximiser; see the module docstring and :class:`RigidityConfig`.
+
+    Parameters
+    ----------
+    config : RigidityConfig, optional
+    name : str
+        Reported name (the preset's).
+    **options
+        :class:`RigidityConfig` fields, applied on top of ``config``.
+
+    Notes
+    -----
+    * Vertex order of a framework: retained measurements (chronological), the new vertices
+      already placed this epoch, the free vertex (or vertices, joint search), the target.
+    * The reference candidate of the smooth update is the middle one (keep heading).
+    * Pruning with "rss" or "recent" priorities is incremental: the policy keeps a
+      :class:`~rigid_env.rigidity.PruningQueue` across the decisions of an episode and pushes
+      only the new measurements (``O(I log K)`` per decision). It notices a new episode (or a
+      state that does not continue the previous one) and rebuilds. The "fisher" priority moves
+      with the estimate, so it is recomputed from every measurement each decision
+      (:func:`~rigid_env.rigidity.top_k`, ``O(N)``).
+    * Ties between candidates go to the lowest index (``numpy.argmax``).
+    * ``decision_records[i].framework_measurements`` is the number of retained measurement
+      vertices (``K`` once pruning is active).
+    """
+
+    def __init__(
+        self, config: RigidityConfig | None = None, *, name: str = "rigidity", **options: Any
+    ) -> None:
+        super().__init__()
+        base = config if config is not None else RigidityConfig()
+        self.config = dataclasses.replace(base, **options) if options else base
+        self.name = name
+        self._queue: PruningQueue | None = None
+        self._seen = 0
+        self._last_key: tuple[float, float, float] | None = None
+
+    def _on_reset(self) -> None:
+        self._queue = None
+        self._seen = 0
+        self._last_key = None
+
+    # -- pruning ------------------------------------------------------------------------------
+
+    def _retained(self, state: PlannerState) -> IntArray:
+        cfg = self.config
+        n = state.num_measurements
+        if cfg.prune_k is None or (cfg.prune_k >= n and cfg.priority == "fisher"):
+            return np.arange(n, dtype=np.int64)
+        if cfg.priority == "fisher":
+            sc = state.config
+            b = planner_fisher_coefficient(sc.path_loss_exponent, sc.shadowing_std_db)
+            w = fisher_weights(
+                state.measurement_positions, state.estimate, b, s0=sc.reference_distance_m
+            )
+            return top_k(w, cfg.prune_k)
+        prio = state.measurement_rss_dbm if cfg.priority == "rss" else None
+        continues = (
+            self._queue is not None
+            and 0 < self._seen <= n
+            and self._last_key == self._key(state, self._seen - 1)
+        )
+        if not continues:
+            self._queue = PruningQueue(cfg.prune_k)
+            self._seen = 0
+        q = self._queue
+        assert q is not None
+        for i in range(self._seen, n):
+            q.push(float(prio[i]) if prio is not None else float(i), i)
+        self._seen = n
+        self._last_key = self._key(state, n - 1)
+        return q.indices()
+
+    @staticmethod
+    def _key(state: PlannerState, i: int) -> tuple[float, float, float]:
+        p = state.measurement_positions[i]
+        return (float(p[0]), float(p[1]), float(state.measurement_rss_dbm[i]))
+
+    # -- scoring ------------------------------------------------------------------------------
+
+    def _edges(
+        self, uav: IntArray, epoch: IntArray, num_vertices: int
+    ) -> tuple[IntArray, IntArray | None]:
+        """(explicit edges, edges for sigma_k_exact: None means complete)."""
+        if self.config.edges == "complete":
+            return complete_edges(num_vertices), None
+        e = sparse_edges(uav, epoch)
+        return e, e
+
+    def _exact_scores(
+        self, pts: FloatArray, edges: IntArray, exact_edges: IntArray | None, k: int
+    ) -> FloatArray:
+        cfg = self.config
+        if cfg.solver == "exact":
+            out = [
+                sigma_k_exact(pts[s : s + _EXACT_CHUNK], exact_edges, unit_rows=cfg.unit_rows)
+                for s in range(0, pts.shape[0], _EXACT_CHUNK)
+            ]
+            return np.concatenate(out)
+        scores = np.empty(pts.shape[0])
+        for c in range(pts.shape[0]):
+            R = rigidity_matrix(pts[c], edges, unit_rows=cfg.unit_rows)
+            if cfg.solver == "svd":
+                scores[c] = sigma_k_svd(R, k)
+            else:
+                scores[c] = sigma_k_randomized(
+                    R,
+                    k,
+                    rng=self.rng,
+                    sketch_size=cfg.sketch_size,
+                    power_iterations=cfg.power_iterations,
+                )
+        return scores
+
+    def _reference(
+        self,
+        ref: FloatArray,
+        edges: IntArray,
+        exact_edges: IntArray | None,
+        inc: IntArray,
+        k: int,
+    ) -> tuple[float, FloatArray, FloatArray]:
+        """(sigma_k, u_k on the incident edges, v_k) of the reference framework."""
+        cfg = self.config
+        if cfg.solver == "exact":
+            sigma, v = exact_triplet(ref, exact_edges, unit_rows=cfg.unit_rows)
+            u = left_vector_rows(ref, edges[inc], v, sigma, unit_rows=cfg.unit_rows)
+            return sigma, u, v
+        R = rigidity_matrix(ref, edges, unit_rows=cfg.unit_rows)
+        if cfg.solver == "svd":
+            sigma, uf, v = svd_triplet(R, k)
+            return sigma, uf[inc], v
+        U, s, Vt = randomized_svd(
+            R,
+            k,
+            rng=self.rng,
+            sketch_size=cfg.sketch_size,
+            power_iterations=cfg.power_iterations,
+        )
+        if s.shape[0] < k:
+            return 0.0, np.zeros(inc.shape[0]), np.zeros(R.shape[1])
+        return float(s[k - 1]), U[inc, k - 1], Vt[k - 1]
+
+    def _score(
+        self,
+        pts: FloatArray,
+        ref_index: int,
+        free: list[int],
+        uav: IntArray,
+        epoch: IntArray,
+    ) -> FloatArray:
+        """Objective of every candidate framework ``pts`` (C, V, 2)."""
+        cfg = self.config
+        V = pts.shape[1]
+        edges, exact_edges = self._edges(uav, epoch, V)
+        k = num_trivial_and_k(V, 2)[1]
+        if cfg.scoring == "exact":
+            return self._exact_scores(pts, edges, exact_edges, k)
+        if exact_edges is None:
+            inc = _complete_incident(V, tuple(free))
+        else:
+            inc = incident_edges(edges, free)
+        ref = pts[ref_index]
+        sigma, u, v = self._reference(ref, edges, exact_edges, inc, k)
+        size = float(np.sqrt(((ref - ref.mean(axis=0)) ** 2).sum(axis=1).mean()))
+        if not sigma > _SMOOTH_MIN_REL_SIGMA * size:
+            return self._exact_scores(pts, edges, exact_edges, k)
+        return smooth_update(sigma, u, v, edges[inc], ref, pts, unit_rows=cfg.unit_rows)
+
+    def _decide(self, state: PlannerState) -> IntArray:
+        keep = self._retained(state)
+        self._last_framework = int(keep.shape[0])
+        P = state.measurement_positions[keep]
+        m_uav = state.measurement_uav[keep]
+        m_epoch = state.measurement_epoch[keep]
+        cand = all_candidates(state)  # (I, l, 2)
+        I, l = cand.shape[:2]
+        mid = l // 2
+        nr = P.shape[0]
+        new_epoch = state.epoch + 1
+        if self.config.search == "joint":
+            V = nr + I + 1
+            combos = joint_combinations(I, l)
+            pts = np.empty((combos.shape[0], V, 2))
+            pts[:, :nr] = P
+            pts[:, nr : nr + I] = cand[np.arange(I), combos]
+            pts[:, -1] = state.estimate
+            uav = np.concatenate((m_uav, np.arange(I), [-1]))
+            epoch = np.concatenate((m_epoch, np.full(I, new_epoch), [new_epoch]))
+            ref_index = int(np.ravel_multi_index((mid,) * I, (l,) * I))
+            scores = self._score(pts, ref_index, list(range(nr, nr + I)), uav, epoch)
+            return combos[int(np.argmax(scores))]
+        out = np.empty(I, dtype=np.int64)
+        for i in range(I):
+            V = nr + i + 2
+            base = np.empty((V, 2))
+            base[:nr] = P
+            base[nr : nr + i] = cand[np.arange(i), out[:i]]
+            base[nr + i] = cand[i, mid]
+            base[-1] = state.estimate
+            pts = np.repeat(base[None], l, axis=0)
+            pts[:, nr + i] = cand[i]
+            uav = np.concatenate((m_uav, np.arange(i + 1), [-1]))
+            epoch = np.concatenate((m_epoch, np.full(i + 1, new_epoch), [new_epoch]))
+            scores = self._score(pts, mid, [nr + i], uav, epoch)
+            out[i] = int(np.argmax(scores))
+        return out

@@ -1,0 +1,40 @@
+"""rigid-env: UAV teams locating a radio target from RSS, as Gymnasium and PettingZoo envs.
+
+Importing the package registers ``rigid_env/RSSLocalization-v0`` with Gymnasium::
+
+    import gymnasium as gym
+    import rigid_env
+    env = gym.make("rigid_env/RSSLocalization-v0", num_uavs=3)
+    penv = rigid_env.parallel_env()      # PettingZoo ParallelEnv
+    aenv = rigid_env.env()               # PettingZoo AEC env
+"""
+
+from __future__ import annotations
+
+from gymnasium.envs.registration import register, registry
+
+from rigid_env.config import EstimatorConfig, RewardConfig, ScenarioConfig
+from rigid_env.gym_env import RSSLocalizationEnv
+from rigid_env.pettingzoo_env import RSSLocalizationParallelEnv, env, parallel_env, raw_env
+from rigid_env.state import PlannerState
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "ENV_ID",
+    "EstimatorConfig",
+    "PlannerState",
+    "RSSLocalizationEnv",
+    "RSSLocalizationParallelEnv",
+    "RewardConfig",
+    "ScenarioConfig",
+    "env",
+    "parallel_env",
+    "raw_env",
+]
+
+ENV_ID = "rigid_env/RSSLocalization-v0"
+
+if ENV_ID not in registry:
+    # The env truncates at its own horizon (horizon_epochs), so no TimeLimit wrapper is added.
+    register(id=ENV_ID, entry_point="rigid_env.gym_env:RSSLocalizationEnv")

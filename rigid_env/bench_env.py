@@ -1,0 +1,141 @@
+"""Environment throughput and estimator-accuracy benchmark (``rigid-env bench env``).
+
+Writes ``env.json``: env steps/s with random actions at paper defaults for the Gymnasium env
+(raw and through ``gym.make``) and the PettingZoo parallel env, Gymnasium ``CartPole-v1``
+steps/s from the same process as the machine's reference, and the estimate error of the
+default grid-plus-refinement estimator against a 1 m reference grid on the same episodes.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import time
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from rigid_env.config import EstimatorConfig, RewardConfig, ScenarioConfig
+
+__all__ = ["estimator_accuracy", "run_env_bench"]
+
+
+def _steps_per_s(env: Any, steps: int, seed: int, *, parallel: bool = False) -> float:
+    rng = np.random.default_rng(seed)
+    if parallel:
+        agents = list(env.possible_agents)
+        n = env.action_space(agents[0]).n
+        acts = rng.integers(0, n, size=(steps, len(agents)))
+        env.reset(seed=seed)
+        t0 = time.perf_counter()
+        for k in range(steps):
+            if not env.agents:
+                env.reset()
+            env.step(dict(zip(agents, acts[k].tolist(), strict=True)))
+        return steps / (time.perf_counter() - t0)
+    space = env.action_space
+    if isinstance(space, gym.spaces.MultiDiscrete):
+        acts = rng.integers(0, space.nvec, size=(steps, len(space.nvec)))
+    else:
+        acts = rng.integers(0, space.n, size=steps)
+    env.reset(seed=seed)
+    t0 = time.perf_counter()
+    for k in range(steps):
+        _, _, term, trunc, _ = env.step(acts[k])
+        if term or trunc:
+            env.reset()
+    return steps / (time.perf_counter() - t0)
+
+
+def estimator_accuracy(
+    episodes: int, *, seed: int = 0, reference_spacing_m: float = 1.0
+) -> dict[str, Any]:
+    """Default estimator against a fine reference grid on the same episodes (random actions).
+
+    Both estimators see the same measurements; the reference keeps the same local refinement,
+    so any difference comes from the coarse grid choosing another basin or a worse start.
+    """
+    from rigid_env.simulation import Simulation
+
+    scen = ScenarioConfig()
+    fast = Simulation(scen, EstimatorConfig(), RewardConfig(kind="sparse"))
+    ref_cfg = EstimatorConfig(grid_spacing_m=reference_spacing_m)
+    ref = Simulation(scen, ref_cfg, RewardConfig(kind="sparse"))
+    diffs, err_fast, err_ref = [], [], []
+    rng = np.random.default_rng(seed)
+    for ep in range(episodes):
+        fast.reset([0], [np.random.default_rng([seed, ep])])
+        ref.reset([0], [np.random.default_rng([seed, ep])])
+        while True:
+            a = rng.integers(0, scen.num_headings, size=(1, scen.num_uavs))
+            fast.step(fast.headings_from_actions(a))
+            ref.step(ref.headings_from_actions(a))
+            diffs.append(float(np.hypot(*(fast.estimate[0] - ref.estimate[0]))))
+            err_fast.append(float(fast.error[0]))
+            err_ref.append(float(ref.error[0]))
+            if fast.done[0]:
+                break
+    d = np.array(diffs)
+    ef, er = np.array(err_fast), np.array(err_ref)
+    return {
+        "episodes": episodes,
+        "epochs": int(d.size),
+        "reference_spacing_m": reference_spacing_m,
+        "default_spacing_m": EstimatorConfig().grid_spacing_m,
+        "estimate_difference_m": {
+            "median": float(np.median(d)),
+            "p95": float(np.quantile(d, 0.95)),
+            "max": float(d.max()),
+            "fraction_over_1m": float(np.mean(d > 1.0)),
+        },
+        "rmse_default_m": float(np.sqrt(np.mean(ef**2))),
+        "rmse_reference_m": float(np.sqrt(np.mean(er**2))),
+        "success_rate_default": float(np.mean(ef <= 50.0)),
+        "success_rate_reference": float(np.mean(er <= 50.0)),
+    }
+
+
+def run_env_bench(
+    out_dir: Path, *, steps: int = 20_000, accuracy_episodes: int = 5, seed: int = 0
+) -> dict[str, Any]:
+    """Run the benchmark and write ``out_dir / "env.json"``; returns the figures."""
+    import rigid_env  # noqa: F401 - registers the env id
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    results: dict[str, Any] = {
+        "command": f"rigid-env bench env --steps {steps} --accuracy-episodes {accuracy_episodes}",
+        "machine": {
+            "platform": platform.platform(),
+            "processor": platform.processor(),
+            "cpu_count": os.cpu_count(),
+            "python": platform.python_version(),
+            "numpy": np.__version__,
+        },
+        "steps": steps,
+    }
+    cart = gym.make("CartPole-v1")
+    results["cartpole_v1_steps_per_s"] = _steps_per_s(cart, steps, seed)
+    from rigid_env.gym_env import RSSLocalizationEnv
+    from rigid_env.pettingzoo_env import parallel_env
+
+    results["gym_raw_steps_per_s"] = _steps_per_s(RSSLocalizationEnv(), steps, seed)
+    results["gym_make_steps_per_s"] = _steps_per_s(
+        gym.make("rigid_env/RSSLocalization-v0"), steps, seed
+    )
+    results["parallel_env_steps_per_s"] = _steps_per_s(parallel_env(), steps, seed, parallel=True)
+    results["cartpole_v1_steps_per_s_after"] = _steps_per_s(cart, steps, seed)
+    results["ratio_gym_raw_to_cartpole"] = (
+        results["gym_raw_steps_per_s"] / results["cartpole_v1_steps_per_s"]
+    )
+    goal = 4000.0
+    results["goal_steps_per_s"] = goal
+    results["goal_met"] = bool(
+        min(results["gym_raw_steps_per_s"], results["parallel_env_steps_per_s"]) >= goal
+    )
+    if accuracy_episodes > 0:
+        results["estimator_accuracy"] = estimator_accuracy(accuracy_episodes, seed=seed)
+    (out_dir / "env.json").write_text(json.dumps(results, indent=2) + "\n")
+    return results

@@ -1,0 +1,311 @@
+"""Decision-time benchmark of the heuristic planners (the paper's execution-time figure).
+
+:func:`run_planner_bench` times one planning decision (all UAVs, all candidates) of each solver
+against the number of measurements, on synthetic :class:`~rigid_env.state.PlannerState`
+objects (random-walk trajectories of the UAVs from the single base, estimate near the origin),
+in one process, and writes ``planners.json`` and ``planners.png``. Every solver decides on the
+same states. The json holds the means, the fitted log-log slopes, the paper's complexity table,
+the speed ratios against Full SVD and whether each goal is met.
+
+BLAS threading is whatever the process has: set ``OPENBLAS_NUM_THREADS=1`` (or
+``OMP_NUM_THREADS=1``) before starting Python for single-core figures; the json records them.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import pathlib
+import platform
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from rigid_env.config import ScenarioConfig
+from rigid_env.kinematics import advance, turn_offsets
+from rigid_env.state import PlannerState, _frozen
+
+__all__ = ["PAPER_COMPLEXITY", "run_planner_bench", "synthetic_episode"]
+
+PAPER_COMPLEXITY: dict[str, str] = {
+    "full_svd": "O(l * max(m, n) * min(m, n)^2)",
+    "r": "O(l * m * n * k)",
+    "rs": "O(m * n * k)",
+    "rsv": "O(m * n * k) while fewer than K measurements, O(1) otherwise",
+}
+"""Lee & Seo, Table "Comparison of Computational Complexity" (l candidates, R is m x n)."""
+
+_OURS_COMPLEXITY: dict[str, str] = {
+    "fim": "O(N + l I): J accumulated once, O(1) per candidate",
+    "exact": "O(l |V|) per UAV: secular solver, O(|V|) per candidate and iteration",
+    "rs_exact": "O(|V|) per UAV: exact reference + O(|V|) smooth update per candidate",
+}
+
+
+def synthetic_episode(
+    rng: np.random.Generator,
+    num_epochs: int,
+    *,
+    config: ScenarioConfig | None = None,
+    estimate_std_m: float = 10.0,
+) -> list[PlannerState]:
+    """Planner states of one synthetic episode, epoch ``0 .. num_epochs - 1``.
+
+    The UAVs start at the scenario's base with its initial heading and turn by a uniform
+    random candidate offset each epoch (a random walk); each measures the RSS of a target at
+    the origin through the scenario's path-loss model. The estimate is the origin plus
+    Gaussian noise of ``estimate_std_m`` per epoch; the covariance is isotropic.
+
+    Returns
+    -------
+    states : list of PlannerState
+        ``states[e]`` holds ``I (e + 1)`` measurements.
+    """
+    cfg = config if config is not None else ScenarioConfig()
+    I = cfg.num_uavs
+    offsets = turn_offsets(cfg.turn_limit_deg, cfg.num_headings)
+    pos = np.array(cfg.starts(), dtype=np.float64)
+    head = np.full(I, math.radians(cfg.initial_heading_deg))
+    target = np.asarray(cfg.target_position_m)
+    P, H = [pos], [head]
+    for _ in range(num_epochs - 1):
+        head = head + offsets[rng.integers(0, offsets.size, size=I)]
+        pos = advance(pos, head, cfg.step_m)
+        P.append(pos)
+        H.append(head)
+    pos_all = np.stack(P)  # (E, I, 2)
+    s = np.maximum(np.linalg.norm(pos_all - target, axis=-1), cfg.reference_distance_m)
+    rss = cfg.tx_power_dbm - 10.0 * cfg.path_loss_exponent * np.log10(
+        s / cfg.reference_distance_m
+    )
+    rss = rss + cfg.shadowing_std_db * rng.standard_normal(rss.shape)
+    est = target + estimate_std_m * rng.standard_normal((num_epochs, 2))
+    cov = np.eye(2) * estimate_std_m**2
+    uav = np.tile(np.arange(I), num_epochs)
+    ep = np.repeat(np.arange(num_epochs), I)
+    flat_pos = pos_all.reshape(-1, 2)
+    flat_rss = rss.reshape(-1)
+    states = []
+    for e in range(num_epochs):
+        n = I * (e + 1)
+        states.append(
+            PlannerState(
+                epoch=e,
+                positions=_frozen(pos_all[e]),
+                headings=_frozen(H[e]),
+                measurement_positions=_frozen(flat_pos[:n]),
+                measurement_rss_dbm=_frozen(flat_rss[:n]),
+                measurement_uav=_frozen(uav[:n]),
+                measurement_epoch=_frozen(ep[:n]),
+                estimate=_frozen(est[e]),
+                covariance=_frozen(cov),
+                config=cfg,
+            )
+        )
+    return states
+
+
+def _fit_slope(ns: Sequence[int], ts: Sequence[float]) -> float | None:
+    x = np.log(np.asarray(ns, dtype=np.float64))
+    y = np.log(np.asarray(ts, dtype=np.float64))
+    if x.size < 2:
+        return None
+    return float(np.polyfit(x, y, 1)[0])
+
+
+def _time_solver(
+    name: str,
+    options: dict[str, Any],
+    states: list[PlannerState],
+    sizes: Sequence[int],
+    repeats: int,
+    incremental: bool,
+) -> dict[int, float]:
+    """Mean decision time [s] at each measurement count (``repeats`` consecutive states)."""
+    from baselines import make_policy  # baselines depend on rigid_env, not the reverse
+
+    policy = make_policy(name, **options)
+    policy.reset(seed=0)
+    I = states[0].num_uavs
+    out: dict[int, float] = {}
+    last = -1
+    for n in sizes:
+        e0 = n // I - 1
+        if incremental:
+            # feed the episode up to the timed states, as a running planner would see it
+            for e in range(last + 1, e0):
+                policy.act(states[e])
+        policy.pop_records()
+        for r in range(repeats):
+            policy.act(states[e0 + r])
+        last = e0 + repeats - 1
+        recs = policy.pop_records()
+        out[n] = float(np.mean([rec.wall_time_s for rec in recs]))
+    return out
+
+
+def run_planner_bench(
+    out_dir: pathlib.Path,
+    *,
+    quick: bool = False,
+    seed: int = 0,
+    prune_k: int = 20,
+    slow_sizes: Sequence[int] | None = None,
+    fast_sizes: Sequence[int] | None = None,
+    repeats: int | None = None,
+) -> dict[str, Any]:
+    """Time every planner's decision against the number of measurements; write json + png.
+
+    Parameters
+    ----------
+    out_dir : pathlib.Path
+        Receives ``planners.json`` and ``planners.png`` (created if missing).
+    quick : bool
+        Small sizes and one repeat (seconds; for tests).
+    seed : int
+        Seed of the synthetic episode and of the policies.
+    prune_k : int
+        ``K`` of ``rsv``.
+    slow_sizes, fast_sizes : sequence of int, optional
+        Measurement counts (multiples of the number of UAVs) for the slow solvers (full_svd,
+        r, rs: dense ``m x n`` rigidity matrices) and the fast ones (rsv, fim, exact,
+        rs_exact). Defaults: 10 ... 200 and 10 ... 1000.
+    repeats : int, optional
+        Decisions timed per size (consecutive epochs); default 3 (1 when quick). Full SVD and R
+        take one decision of tens of seconds at 200 measurements, so they get
+        ``max(1, repeats // 3)`` beyond 100.
+
+    Returns
+    -------
+    report : dict
+        What ``planners.json`` holds.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    if quick:
+        slow = list(slow_sizes or (10, 20, 40))
+        fast = list(fast_sizes or (10, 20, 40, 80, 120))
+        reps = repeats or 1
+    else:
+        slow = list(slow_sizes or (10, 20, 50, 100, 200))
+        fast = list(fast_sizes or (10, 20, 40, 60, 100, 200, 400, 700, 1000))
+        reps = repeats or 3
+    cfg = ScenarioConfig()
+    I = cfg.num_uavs
+    for n in (*slow, *fast):
+        if n % I or n < I:
+            raise ValueError(f"sizes must be positive multiples of num_uavs={I}, got {n}")
+    max_n = max((*slow, *fast))
+    states = synthetic_episode(np.random.default_rng(seed), max_n // I + reps + 1, config=cfg)
+    solvers: dict[str, tuple[str, dict[str, Any], list[int], bool]] = {
+        "full_svd": ("full_svd", {}, slow, False),
+        "r": ("r", {}, slow, False),
+        "rs": ("rs", {}, slow, False),
+        "rsv": ("rsv", {"prune_k": prune_k}, fast, True),
+        "fim": ("fim", {}, fast, False),
+        "exact": ("full_svd", {"solver": "exact"}, fast, False),
+        "rs_exact": ("rs", {"solver": "exact"}, fast, False),
+    }
+    t_start = time.perf_counter()
+    means: dict[str, dict[int, float]] = {}
+    for key, (name, opts, sizes, incremental) in solvers.items():
+        res: dict[int, float] = {}
+        for n in sizes:
+            r = reps if key not in ("full_svd", "r") or n <= 100 else max(1, reps // 3)
+            res.update(_time_solver(name, opts, states, [n], r, incremental))
+        means[key] = res
+    elapsed = time.perf_counter() - t_start
+
+    def at(key: str, n: int) -> float | None:
+        return means.get(key, {}).get(n)
+
+    ref_n = 200 if 200 in slow else max(slow)
+    full = at("full_svd", ref_n)
+    ratios = {
+        key: (full / t if (full is not None and t) else None)
+        for key in solvers
+        if key != "full_svd" and (t := at(key, ref_n)) is not None
+    }
+    flat_sizes = [n for n in fast if n >= 2 * prune_k]
+    flat_t = [means["rsv"][n] for n in flat_sizes]
+    flat_ratio = max(flat_t) / min(flat_t) if flat_t else None
+    rsv_worst = max(flat_t) if flat_t else max(means["rsv"].values())
+    goals = {
+        f"rs_100x_full_svd_at_{ref_n}": {
+            "ratio": ratios.get("rs"),
+            "met": bool(ratios.get("rs") is not None and ratios["rs"] >= 100.0),
+        },
+        f"rsv_1000x_full_svd_at_{ref_n}": {
+            "ratio": ratios.get("rsv"),
+            "met": bool(ratios.get("rsv") is not None and ratios["rsv"] >= 1000.0),
+        },
+        "rsv_flat_beyond_2K": {
+            "sizes": flat_sizes,
+            "max_over_min": flat_ratio,
+            "met": bool(flat_ratio is not None and flat_ratio <= 1.5),
+        },
+        "rsv_under_1ms": {"worst_mean_s": rsv_worst, "met": bool(rsv_worst < 1e-3)},
+    }
+    slopes = {}
+    for key, res in means.items():
+        ns = sorted(res)
+        tail = [n for n in ns if n >= 20] or ns
+        slopes[key] = _fit_slope(tail, [res[n] for n in tail])
+    report: dict[str, Any] = {
+        "description": (
+            "Mean wall time of one planning decision (2 UAVs x 41 candidates, estimator "
+            "excluded) against the number of measurements, synthetic random-walk episode."
+        ),
+        "quick": quick,
+        "seed": seed,
+        "prune_k": prune_k,
+        "repeats": reps,
+        "num_uavs": I,
+        "num_headings": cfg.num_headings,
+        "solvers": {k: {"policy": v[0], "options": v[1]} for k, v in solvers.items()},
+        "mean_decision_time_s": {k: {str(n): t for n, t in v.items()} for k, v in means.items()},
+        "loglog_slope": slopes,
+        "speedup_vs_full_svd": {"at_measurements": ref_n, **ratios},
+        "goals": goals,
+        "complexity_paper": PAPER_COMPLEXITY,
+        "complexity_ours": _OURS_COMPLEXITY,
+        "complexity_table": "\n".join(
+            f"{k:<10s} {v}" for k, v in {**PAPER_COMPLEXITY, **_OURS_COMPLEXITY}.items()
+        ),
+        "environment": {
+            "python": platform.python_version(),
+            "numpy": np.__version__,
+            "machine": platform.machine(),
+            "processor": platform.processor(),
+            "cpu_count": os.cpu_count(),
+            "OPENBLAS_NUM_THREADS": os.environ.get("OPENBLAS_NUM_THREADS"),
+            "OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS"),
+        },
+        "elapsed_s": elapsed,
+    }
+    out_dir = pathlib.Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "planners.json").write_text(json.dumps(report, indent=2))
+
+    fig, ax = plt.subplots(figsize=(7.5, 5.0))
+    for key, res in means.items():
+        ns = sorted(res)
+        s = slopes[key]
+        label = f"{key} (slope {s:.2f})" if s is not None else key
+        ax.loglog(ns, [res[n] for n in ns], marker="o", label=label)
+    ax.axvline(prune_k, color="grey", lw=0.8, ls=":")
+    ax.set_xlabel("number of measurements")
+    ax.set_ylabel("mean decision time [s]")
+    ax.set_title("Planner decision time (2 UAVs, 41 candidates each)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out_dir / "planners.png", dpi=120)
+    plt.close(fig)
+    return report

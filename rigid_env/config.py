@@ -1,0 +1,301 @@
+"""Frozen configuration dataclasses: the one home of every default.
+
+Every default here is the paper's (Lee & Seo, arXiv 2502.11278, Sec. "Simulation Setting") or,
+where the paper is silent, the one fixed in ``docs/method.md``. A typo in a keyword is a
+``TypeError`` (the dataclasses are keyword-only); a bad value is a ``ValueError`` that names the
+field and the value. Sweeps use :func:`dataclasses.replace`.
+
+>>> cfg = ScenarioConfig(num_uavs=3)
+>>> cfg.starts()[2]
+(-125.0, -120.0)
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+import dataclasses
+from dataclasses import dataclass, fields
+from typing import Any, Literal
+
+__all__ = [
+    "EstimatorConfig",
+    "Region",
+    "RewardConfig",
+    "ScenarioConfig",
+    "check_compatible",
+    "split_overrides",
+]
+
+Region = tuple[float, float, float, float]
+"""An axis-aligned rectangle ``(x_min, x_max, y_min, y_max)`` in metres."""
+
+
+def _fail(name: str, value: object, why: str) -> None:
+    raise ValueError(f"{name} {why}, got {value!r}")
+
+
+def _finite(name: str, value: object) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        _fail(name, value, "must be a real number")
+    if not math.isfinite(float(value)):  # type: ignore[arg-type]
+        _fail(name, value, "must be finite")
+    return float(value)  # type: ignore[arg-type]
+
+
+def _positive(name: str, value: object) -> float:
+    v = _finite(name, value)
+    if v <= 0.0:
+        _fail(name, value, "must be > 0")
+    return v
+
+
+def _non_negative(name: str, value: object) -> float:
+    v = _finite(name, value)
+    if v < 0.0:
+        _fail(name, value, "must be >= 0")
+    return v
+
+
+def _int_at_least(name: str, value: object, lo: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        _fail(name, value, "must be an integer")
+    if value < lo:  # type: ignore[operator]
+        _fail(name, value, f"must be >= {lo}")
+    return int(value)  # type: ignore[call-overload,no-any-return]
+
+
+def _choice(name: str, value: object, options: Sequence[str]) -> None:
+    if value not in options:
+        _fail(name, value, f"must be one of {tuple(options)}")
+
+
+def _point(name: str, value: object) -> tuple[float, float]:
+    try:
+        x, y = value  # type: ignore[misc]
+    except (TypeError, ValueError):
+        _fail(name, value, "must be a pair (x, y) in metres")
+    return (_finite(f"{name}[0]", x), _finite(f"{name}[1]", y))
+
+
+def _region(name: str, value: object) -> Region:
+    try:
+        x0, x1, y0, y1 = value  # type: ignore[misc]
+    except (TypeError, ValueError):
+        _fail(name, value, "must be (x_min, x_max, y_min, y_max) in metres")
+    r = tuple(_finite(f"{name}[{i}]", v) for i, v in enumerate((x0, x1, y0, y1)))
+    if not (r[0] < r[1] and r[2] < r[3]):
+        _fail(name, value, "must have x_min < x_max and y_min < y_max")
+    return r  # type: ignore[return-value]
+
+
+def _inside(region: Region, p: tuple[float, float]) -> bool:
+    return region[0] <= p[0] <= region[1] and region[2] <= p[1] <= region[3]
+
+
+@dataclass(frozen=True, kw_only=True)
+class ScenarioConfig:
+    """The search scenario: UAVs, target, radio channel, episode length (paper defaults)."""
+
+    num_uavs: int = 2
+    """number of UAVs ``I``"""
+    start_positions_m: tuple[tuple[float, float], ...] | None = None
+    """start of each UAV [m]; None: the paper's single base, UAV i at (-125, -125 + 2.5 i)"""
+    initial_heading_deg: float = 0.0
+    """heading of every UAV at reset [deg, 0 = east, counter-clockwise]; not given in the paper"""
+    target_position_m: tuple[float, float] = (0.0, 0.0)
+    """true target position [m] when ``target_sampling == "fixed"``"""
+    target_sampling: Literal["fixed", "uniform"] = "fixed"
+    """"fixed": the target sits at ``target_position_m``; "uniform": drawn in ``target_region_m``"""
+    target_region_m: Region = (-250.0, 250.0, -250.0, 250.0)
+    """region the target is drawn from when ``target_sampling == "uniform"`` [m]"""
+    speed_mps: float = 5.0
+    """UAV ground speed [m/s]"""
+    epoch_s: float = 1.0
+    """time between two RSS measurements (one decision per epoch) [s]"""
+    turn_limit_deg: float = 20.0
+    """largest heading change per epoch [deg], in (0, 180]"""
+    num_headings: int = 41
+    """candidate headings per UAV and epoch, evenly spaced over +-turn limit (odd: the middle one
+    keeps the heading); 41 gives the paper's 1 deg grid"""
+    tx_power_dbm: float = 3.0
+    """``P0``: RSS at the reference distance [dBm]"""
+    reference_distance_m: float = 1.0
+    """``s0``: reference distance of the path-loss model [m]; distances are clamped to >= s0"""
+    path_loss_exponent: float = 2.0
+    """``beta``: path-loss exponent"""
+    shadowing_std_db: float = 5.0
+    """``sigma``: standard deviation of the log-normal shadowing [dB] (0: noise-free)"""
+    success_radius_m: float = 50.0
+    """an estimate within this distance of the target is a success (FCC E911: 50 m)"""
+    horizon_epochs: int = 200
+    """epochs per episode before truncation"""
+
+    def __post_init__(self) -> None:
+        n = _int_at_least("num_uavs", self.num_uavs, 1)
+        if self.start_positions_m is not None:
+            starts = self.start_positions_m
+            if not isinstance(starts, Sequence) or len(starts) != n:
+                _fail(
+                    "start_positions_m",
+                    starts,
+                    f"must hold one (x, y) per UAV (num_uavs={n})",
+                )
+            pts = tuple(_point(f"start_positions_m[{i}]", p) for i, p in enumerate(starts))
+            object.__setattr__(self, "start_positions_m", pts)
+        _finite("initial_heading_deg", self.initial_heading_deg)
+        object.__setattr__(
+            self, "target_position_m", _point("target_position_m", self.target_position_m)
+        )
+        _choice("target_sampling", self.target_sampling, ("fixed", "uniform"))
+        object.__setattr__(self, "target_region_m", _region("target_region_m", self.target_region_m))
+        _positive("speed_mps", self.speed_mps)
+        _positive("epoch_s", self.epoch_s)
+        turn = _finite("turn_limit_deg", self.turn_limit_deg)
+        if not 0.0 < turn <= 180.0:
+            _fail("turn_limit_deg", self.turn_limit_deg, "must lie in (0, 180]")
+        h = _int_at_least("num_headings", self.num_headings, 1)
+        if h % 2 == 0:
+            _fail("num_headings", h, "must be odd, so that the middle candidate keeps the heading")
+        _finite("tx_power_dbm", self.tx_power_dbm)
+        _positive("reference_distance_m", self.reference_distance_m)
+        _positive("path_loss_exponent", self.path_loss_exponent)
+        _non_negative("shadowing_std_db", self.shadowing_std_db)
+        _positive("success_radius_m", self.success_radius_m)
+        _int_at_least("horizon_epochs", self.horizon_epochs, 1)
+
+    def starts(self) -> tuple[tuple[float, float], ...]:
+        """The start position of every UAV [m] (resolves the single-base default)."""
+        if self.start_positions_m is not None:
+            return self.start_positions_m
+        return tuple((-125.0, -125.0 + 2.5 * i) for i in range(self.num_uavs))
+
+    @property
+    def step_m(self) -> float:
+        """Distance flown per epoch [m]."""
+        return self.speed_mps * self.epoch_s
+
+
+@dataclass(frozen=True, kw_only=True)
+class EstimatorConfig:
+    """The maximum-likelihood target estimator (method.md section 2)."""
+
+    region_m: Region = (-500.0, 500.0, -500.0, 500.0)
+    """search region of the likelihood grid [m]; it must contain every UAV start"""
+    grid_spacing_m: float = 20.0
+    """spacing of the likelihood grid [m]; the local refinement removes its quantisation"""
+    refine: Literal["gauss_newton", "none"] = "gauss_newton"
+    """local step from the best grid cell: damped Gauss-Newton, or none (the cell centre)"""
+    refine_iterations: int = 8
+    """most Levenberg-Marquardt iterations per epoch; each episode stops once its step is below
+    1 cm (warm-started from the previous estimate, one or two usually suffice)"""
+    prior_std_m: float | None = None
+    """std of the weak isotropic prior added to the Fisher information so that the covariance
+    stays finite with fewer than two independent bearings [m]; None: the region's half-diagonal"""
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "region_m", _region("region_m", self.region_m))
+        s = _positive("grid_spacing_m", self.grid_spacing_m)
+        r = self.region_m
+        if s > min(r[1] - r[0], r[3] - r[2]):
+            _fail("grid_spacing_m", self.grid_spacing_m, "must not exceed the region's width")
+        _choice("refine", self.refine, ("gauss_newton", "none"))
+        _int_at_least("refine_iterations", self.refine_iterations, 0)
+        if self.prior_std_m is not None:
+            _positive("prior_std_m", self.prior_std_m)
+
+    @property
+    def prior_std(self) -> float:
+        """The prior's standard deviation [m] with the default resolved."""
+        if self.prior_std_m is not None:
+            return self.prior_std_m
+        r = self.region_m
+        return 0.5 * math.hypot(r[1] - r[0], r[3] - r[2])
+
+
+@dataclass(frozen=True, kw_only=True)
+class RewardConfig:
+    """The per-epoch reward (method.md section 6).
+
+    ``r_t = w_shaping (gamma Phi(s_{t+1}) - Phi(s_t)) + w_success [e_t <= radius] - w_time``
+    with ``Phi = sigma_k / rigidity_scale`` ("rigidity"), ``Phi = log det J / fim_scale`` ("fim")
+    or no shaping ("sparse"). ``Phi`` of a terminal state is 0, which keeps the shaping
+    potential-based (Ng et al. 1999) also when an episode ends on success.
+    """
+
+    kind: Literal["rigidity", "sparse", "fim"] = "rigidity"
+    """which shaping potential: rigidity value, none, or log det of the Fisher information"""
+    w_shaping: float = 1.0
+    """weight of the potential-based shaping term"""
+    w_success: float = 1.0
+    """reward for every epoch whose estimate is a success"""
+    w_time: float = 0.01
+    """cost per epoch"""
+    gamma: float = 0.99
+    """discount used inside the shaping term; match the learner's discount"""
+    rigidity_scale: float = 100.0
+    """``sigma_k`` is divided by this [m for raw rows]; of the order of ``sigma_k`` late in an
+    episode with the default pruning, so that ``Phi`` is of order 1"""
+    fim_scale: float = 10.0
+    """``log det J`` is divided by this"""
+    rigidity_prune_k: int | None = 20
+    """UAV vertices kept in the reward's framework (highest priority first); None keeps all"""
+    rigidity_priority: Literal["rss", "recent", "fisher"] = "rss"
+    """priority of the pruning queue: measured RSS, most recent, Fisher weight at the estimate"""
+    rigidity_edges: Literal["complete", "sparse"] = "complete"
+    """edge set of the framework"""
+    rigidity_unit_rows: bool = False
+    """normalise each rigidity-matrix row to unit length"""
+
+    def __post_init__(self) -> None:
+        _choice("kind", self.kind, ("rigidity", "sparse", "fim"))
+        for name in ("w_shaping", "w_success", "w_time"):
+            _non_negative(name, getattr(self, name))
+        g = _finite("gamma", self.gamma)
+        if not 0.0 < g <= 1.0:
+            _fail("gamma", self.gamma, "must lie in (0, 1]")
+        _positive("rigidity_scale", self.rigidity_scale)
+        _positive("fim_scale", self.fim_scale)
+        if self.rigidity_prune_k is not None:
+            _int_at_least("rigidity_prune_k", self.rigidity_prune_k, 1)
+        _choice("rigidity_priority", self.rigidity_priority, ("rss", "recent", "fisher"))
+        _choice("rigidity_edges", self.rigidity_edges, ("complete", "sparse"))
+        if not isinstance(self.rigidity_unit_rows, bool):
+            _fail("rigidity_unit_rows", self.rigidity_unit_rows, "must be a bool")
+
+
+def check_compatible(scenario: ScenarioConfig, estimator: EstimatorConfig) -> None:
+    """Raise ``ValueError`` when the estimator's grid does not contain every UAV start."""
+    for i, p in enumerate(scenario.starts()):
+        if not _inside(estimator.region_m, p):
+            raise ValueError(
+                f"EstimatorConfig.region_m must contain every UAV start, got region_m="
+                f"{estimator.region_m!r} and start_positions_m[{i}]={p!r}"
+            )
+    if scenario.target_sampling == "uniform":
+        r, g = scenario.target_region_m, estimator.region_m
+        if not (_inside(g, (r[0], r[2])) and _inside(g, (r[1], r[3]))):
+            raise ValueError(
+                f"EstimatorConfig.region_m must contain target_region_m, got region_m={g!r} "
+                f"and target_region_m={r!r}"
+            )
+
+
+_SCENARIO_FIELDS = frozenset(f.name for f in fields(ScenarioConfig))
+
+
+def split_overrides(
+    config: ScenarioConfig | None, overrides: dict[str, Any]
+) -> tuple[ScenarioConfig, dict[str, Any]]:
+    """Apply the keyword overrides that name ``ScenarioConfig`` fields; return the rest.
+
+    ``gym.make(id, num_uavs=3)`` and ``gym.make(id, config=ScenarioConfig(num_uavs=3))`` give the
+    same env; both together apply the keyword on top of the passed config.
+    """
+    base = config if config is not None else ScenarioConfig()
+    if not isinstance(base, ScenarioConfig):
+        raise TypeError(f"config must be a ScenarioConfig, got {type(base).__name__}")
+    mine = {k: v for k, v in overrides.items() if k in _SCENARIO_FIELDS}
+    rest = {k: v for k, v in overrides.items() if k not in _SCENARIO_FIELDS}
+    return (dataclasses.replace(base, **mine) if mine else base), rest
+

@@ -1,0 +1,210 @@
+"""Gymnasium view of the search scenario: one agent steers every UAV."""
+
+from __future__ import annotations
+
+from typing import Any, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from rigid_env.config import EstimatorConfig, RewardConfig, ScenarioConfig, split_overrides
+from rigid_env.simulation import Simulation, obs_bounds
+from rigid_env.state import PlannerState
+
+__all__ = ["RSSLocalizationEnv", "check_action"]
+
+
+def check_action(action: Any, *, num_uavs: int, num_headings: int, continuous: bool) -> np.ndarray:
+    """Validate one joint action; return it as an array, or raise ``ValueError``.
+
+    Discrete: ``num_uavs`` integers in ``[0, num_headings)``. Continuous: ``num_uavs`` finite
+    floats in ``[-1, 1]``.
+    """
+    a = np.asarray(action)
+    if a.shape != (num_uavs,):
+        raise ValueError(f"action must have shape ({num_uavs},), got shape {a.shape}: {action!r}")
+    if continuous:
+        if not np.issubdtype(a.dtype, np.number) or not np.all(np.isfinite(a)):
+            raise ValueError(f"action must hold finite numbers, got {action!r}")
+        if np.any(np.abs(a) > 1.0):
+            raise ValueError(f"action (turn fractions) must lie in [-1, 1], got {action!r}")
+        return a.astype(np.float64)
+    if not np.issubdtype(a.dtype, np.integer):
+        raise ValueError(f"action must hold integer candidate indices, got {action!r}")
+    if np.any(a < 0) or np.any(a >= num_headings):
+        raise ValueError(f"action indices must lie in [0, {num_headings}), got {action!r}")
+    return a.astype(np.int64)
+
+
+class RSSLocalizationEnv(gym.Env[np.ndarray, np.ndarray]):
+    """UAV team locating a radio target from received signal strength.
+
+    ## Description
+    ``I`` UAVs fly at constant speed from a single base and measure the RSS of an emergency
+    caller's phone once per epoch; a maximum-likelihood estimator fits the target position
+    from all measurements so far. The agent chooses every UAV's next heading; an episode is a
+    success from the first epoch at which the estimate lies within 50 m of the target (FCC
+    E911). The scenario, defaults and baselines follow Lee & Seo, "Reducing Computational
+    Complexity of Rigidity-Based UAV Trajectory Optimization for Real-Time Cooperative Target
+    Localization" (arXiv 2502.11278); ``docs/method.md`` fixes what the paper leaves open.
+
+    ## Action Space
+    ``MultiDiscrete([l] * I)``: for each UAV the index of one of ``l = num_headings`` (41)
+    candidate headings, evenly spaced over ``[-turn_limit, +turn_limit]`` (+-20 deg) around the
+    current heading; index ``l // 2`` (20) keeps the heading. With ``continuous_actions=True``:
+    ``Box(-1, 1, (I,))``, the turn as a fraction of the turn limit.
+
+    ## Observation Space
+    ``Box(low, high, (6 I + 7,), float32)``, normalised, each value clipped to its bound.
+    ``L`` is the half-width of the estimator's search region (500 m), ``x_hat`` the estimate.
+
+    | Num | Observation | Min | Max |
+    |---|---|---|---|
+    | 6i+0, 6i+1 | UAV i position minus the estimate, / L [m / m] | -4 | 4 |
+    | 6i+2, 6i+3 | cos, sin of UAV i heading | -1 | 1 |
+    | 6i+4 | UAV i latest RSS as log-range ``(P0 - P) / (10 beta log10(L / s0))`` | -1 | 3 |
+    | 6i+5 | UAV i distance from its start, / L | 0 | 4 |
+    | 6I+0, 6I+1 | estimate minus region centre, / region half-width | -1 | 1 |
+    | 6I+2 | ``log10(1 + sigma_major) / log10(1 + L)``, CRLB major-axis std [m] | 0 | 2 |
+    | 6I+3 | the same for the minor axis | 0 | 2 |
+    | 6I+4, 6I+5 | cos 2θ, sin 2θ of the major axis | -1 | 1 |
+    | 6I+6 | elapsed fraction of the horizon ``t / T`` | 0 | 1 |
+
+    ## Rewards
+    ``r_t = w_shaping (gamma Phi(s_{t+1}) - Phi(s_t)) + w_success [e_t <= 50 m] - w_time``
+    (:class:`~rigid_env.config.RewardConfig`). ``Phi = sigma_k / rigidity_scale`` of the
+    pruned rigidity framework (the ``rigidity_prune_k`` highest-RSS measurement positions plus
+    a target vertex at the estimate), ``log det J / fim_scale`` for ``kind="fim"``, or 0 for
+    ``kind="sparse"``; ``Phi`` of a terminal state is 0. Each weighted term is in
+    ``info["reward_terms"]``.
+
+    ## Starting State
+    UAV ``i`` at ``start_positions_m[i]`` (default (-125, -125 + 2.5 i)) with heading
+    ``initial_heading_deg`` (0, east); each UAV measures once at its start; the target at
+    ``target_position_m`` (0, 0), or drawn uniformly in ``target_region_m``.
+
+    ## Episode End
+    Termination: the estimate is within ``success_radius_m`` of the target, only with
+    ``terminate_on_success=True`` (for training). Truncation: ``horizon_epochs`` (200) epochs.
+
+    ## Arguments
+    ``config`` (:class:`~rigid_env.config.ScenarioConfig`), any of its fields by keyword
+    (applied on top of ``config``), ``estimator`` (:class:`~rigid_env.config.EstimatorConfig`),
+    ``reward`` (:class:`~rigid_env.config.RewardConfig`), ``continuous_actions``,
+    ``terminate_on_success``, ``render_mode`` ("rgb_array" or "human") and
+    ``render_likelihood`` (draw the likelihood surface).
+
+    ``info`` holds ``epoch``, ``error_m``, ``success``, ``estimate``, ``num_measurements``,
+    ``sigma_k`` (of the reward's framework), ``reward_terms`` (after a step) and, once reached,
+    ``search_time_s``. Heuristic planners read :attr:`state` (a
+    :class:`~rigid_env.state.PlannerState`), which never holds the true target.
+
+    ## Version History
+    * v0: initial release.
+    """
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
+
+    def __init__(
+        self,
+        config: ScenarioConfig | None = None,
+        *,
+        estimator: EstimatorConfig | None = None,
+        reward: RewardConfig | None = None,
+        continuous_actions: bool = False,
+        terminate_on_success: bool = False,
+        render_mode: str | None = None,
+        render_likelihood: bool = False,
+        **overrides: Any,
+    ) -> None:
+        scenario, rest = split_overrides(config, overrides)
+        if rest:
+            raise TypeError(
+                f"unknown keyword argument(s) {sorted(rest)}: not a ScenarioConfig field nor an "
+                "env option"
+            )
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode must be one of {self.metadata['render_modes']} or None, "
+                f"got {render_mode!r}"
+            )
+        self.config = scenario
+        self.sim = Simulation(
+            scenario,
+            estimator if estimator is not None else EstimatorConfig(),
+            reward if reward is not None else RewardConfig(),
+            terminate_on_success=terminate_on_success,
+        )
+        self.continuous_actions = bool(continuous_actions)
+        self.render_mode = render_mode
+        self.render_likelihood = bool(render_likelihood)
+        I = scenario.num_uavs
+        lo, hi = obs_bounds(I)
+        self.observation_space = spaces.Box(lo, hi, dtype=np.float32)
+        if self.continuous_actions:
+            self.action_space: spaces.Space[np.ndarray] = spaces.Box(
+                -1.0, 1.0, shape=(I,), dtype=np.float32
+            )
+        else:
+            self.action_space = spaces.MultiDiscrete([scenario.num_headings] * I)
+        self._renderer: Any = None
+
+    @property
+    def state(self) -> PlannerState:
+        """The planner-facing state of the running episode (read-only snapshot)."""
+        return self.sim.planner_state(0)
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        self.sim.reset([0], [self.np_random])
+        obs, _ = self.sim.observations()
+        if self.render_mode == "human":
+            self.render()
+        return obs[0], self.sim.info(0)
+
+    def step(
+        self, action: np.ndarray
+    ) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
+        if not self.sim.started[0]:
+            raise RuntimeError("step() called before reset(): call env.reset() first")
+        if self.sim.done[0]:
+            raise RuntimeError("step() called after the episode ended: call env.reset() first")
+        I, l = self.config.num_uavs, self.config.num_headings
+        a = check_action(action, num_uavs=I, num_headings=l, continuous=self.continuous_actions)
+        if self.continuous_actions:
+            headings = self.sim.headings_from_turns(a[None])
+        else:
+            headings = self.sim.headings_from_actions(a[None])
+        res = self.sim.step(headings)
+        obs, _ = self.sim.observations()
+        if self.render_mode == "human":
+            self.render()
+        return (
+            obs[0],
+            float(res.reward[0]),
+            bool(res.terminated[0]),
+            bool(res.truncated[0]),
+            self.sim.info(0, res.terms),
+        )
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None:
+            gym.logger.warn(
+                "render() called without a render_mode; pass render_mode='rgb_array' or 'human'"
+            )
+            return None
+        if not self.sim.started[0]:
+            raise RuntimeError("render() called before reset(): call env.reset() first")
+        from rigid_env.render import Renderer
+
+        if self._renderer is None:
+            self._renderer = Renderer(human=self.render_mode == "human")
+        return self._renderer.draw(self.sim, 0, likelihood=self.render_likelihood)
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None

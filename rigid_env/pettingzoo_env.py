@@ -1,0 +1,225 @@
+"""PettingZoo view of the search scenario: one agent per UAV, a shared team reward.
+
+| Import             | `from rigid_env import parallel_env` (or `env` for AEC)        |
+|--------------------|----------------------------------------------------------------|
+| Actions            | Discrete (Box with `continuous_actions=True`)                  |
+| Parallel API       | Yes                                                            |
+| Manual Control     | No                                                             |
+| Agents             | `agents = ['uav_0', 'uav_1', ...]`                             |
+| Number of agents   | `num_uavs` (2)                                                 |
+| Action shape       | `()` (`(1,)` continuous)                                       |
+| Action values      | `Discrete(41)`: candidate heading, 20 keeps it (`[-1, 1]`)     |
+| Observation shape  | `(6 I + 7,)`                                                   |
+| Observation values | normalised, see :class:`rigid_env.gym_env.RSSLocalizationEnv`   |
+| State shape        | `(6 I + 7,)`: the Gymnasium env's observation                  |
+
+Each UAV observes the same features as the Gymnasium observation, with its own block first and
+the other UAVs in cyclic order after it, so a policy shared by all UAVs sees "itself" in the
+same place. Every agent gets the team reward (the Gymnasium env's reward), the same
+``terminations`` / ``truncations``, and an info with the same keys as the Gymnasium info.
+``max_cycles`` is the horizon in epochs (``horizon_epochs``). The simulation is the Gymnasium
+env's (:class:`rigid_env.simulation.Simulation`): there is one implementation of the physics.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from pettingzoo import ParallelEnv
+from pettingzoo.utils import parallel_to_aec, wrappers
+
+from rigid_env.config import EstimatorConfig, RewardConfig, ScenarioConfig, split_overrides
+from rigid_env.gym_env import check_action
+from rigid_env.simulation import Simulation, obs_bounds
+from rigid_env.state import PlannerState
+
+__all__ = ["RSSLocalizationParallelEnv", "env", "parallel_env", "raw_env"]
+
+
+class RSSLocalizationParallelEnv(ParallelEnv[str, np.ndarray, Any]):
+    """PettingZoo ParallelEnv of the search scenario (see the module docstring)."""
+
+    metadata = {
+        "name": "rss_localization_v0",
+        "render_modes": ["human", "rgb_array"],
+        "render_fps": 10,
+        "is_parallelizable": True,
+    }
+
+    def __init__(
+        self,
+        config: ScenarioConfig | None = None,
+        *,
+        estimator: EstimatorConfig | None = None,
+        reward: RewardConfig | None = None,
+        continuous_actions: bool = False,
+        terminate_on_success: bool = False,
+        max_cycles: int | None = None,
+        render_mode: str | None = None,
+        render_likelihood: bool = False,
+        **overrides: Any,
+    ) -> None:
+        if max_cycles is not None:
+            overrides = {**overrides, "horizon_epochs": max_cycles}
+        scenario, rest = split_overrides(config, overrides)
+        if rest:
+            raise TypeError(
+                f"unknown keyword argument(s) {sorted(rest)}: not a ScenarioConfig field nor an "
+                "env option"
+            )
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode must be one of {self.metadata['render_modes']} or None, "
+                f"got {render_mode!r}"
+            )
+        self.config = scenario
+        self.sim = Simulation(
+            scenario,
+            estimator if estimator is not None else EstimatorConfig(),
+            reward if reward is not None else RewardConfig(),
+            terminate_on_success=terminate_on_success,
+        )
+        self.continuous_actions = bool(continuous_actions)
+        self.render_mode = render_mode
+        self.render_likelihood = bool(render_likelihood)
+        self.possible_agents = [f"uav_{i}" for i in range(scenario.num_uavs)]
+        self.agents: list[str] = []
+        self.max_cycles = scenario.horizon_epochs
+        lo, hi = obs_bounds(scenario.num_uavs)
+        self._obs_space = spaces.Box(lo, hi, dtype=np.float32)
+        self.state_space = spaces.Box(lo, hi, dtype=np.float32)
+        self._act_space: spaces.Space[Any] = (
+            spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+            if self.continuous_actions
+            else spaces.Discrete(scenario.num_headings)
+        )
+        self._np_random: np.random.Generator | None = None
+        self._renderer: Any = None
+
+    # PettingZoo asks that these return the same object on every call.
+    @functools.lru_cache(maxsize=None)  # noqa: B019 - one cache entry per agent name, env-lifetime
+    def observation_space(self, agent: str) -> spaces.Space[Any]:
+        self._check_agent(agent)
+        return self._obs_space
+
+    @functools.lru_cache(maxsize=None)  # noqa: B019 - as above
+    def action_space(self, agent: str) -> spaces.Space[Any]:
+        self._check_agent(agent)
+        return self._act_space
+
+    def _check_agent(self, agent: str) -> None:
+        if agent not in self.possible_agents:
+            raise ValueError(f"agent must be one of {self.possible_agents}, got {agent!r}")
+
+    @property
+    def planner_state(self) -> PlannerState:
+        """The planner-facing state of the running episode (read-only snapshot)."""
+        return self.sim.planner_state(0)
+
+    def state(self) -> np.ndarray:
+        """Global state: the Gymnasium env's (central) observation."""
+        if not self.sim.started[0]:
+            raise RuntimeError("state() called before reset(): call reset() first")
+        central, _ = self.sim.observations()
+        return central[0]
+
+    def reset(
+        self, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
+        if seed is not None or self._np_random is None:
+            self._np_random, _ = seeding.np_random(seed)
+        self.sim.reset([0], [self._np_random])
+        self.agents = list(self.possible_agents)
+        _, per = self.sim.observations()
+        info = self.sim.info(0)
+        if self.render_mode == "human":
+            self.render()
+        return (
+            {a: per[0, i] for i, a in enumerate(self.agents)},
+            {a: dict(info) for a in self.agents},
+        )
+
+    def step(self, actions: dict[str, Any]) -> tuple[
+        dict[str, np.ndarray],
+        dict[str, float],
+        dict[str, bool],
+        dict[str, bool],
+        dict[str, dict[str, Any]],
+    ]:
+        if not self.sim.started[0]:
+            raise RuntimeError("step() called before reset(): call reset() first")
+        if not self.agents:
+            raise RuntimeError("step() called after the episode ended: call reset() first")
+        missing = [a for a in self.agents if a not in actions]
+        extra = [a for a in actions if a not in self.agents]
+        if missing or extra:
+            raise ValueError(
+                f"actions must hold one action for each of {self.agents}; missing {missing}, "
+                f"unknown {extra}"
+            )
+        I, l = self.config.num_uavs, self.config.num_headings
+        if self.continuous_actions:
+            joint = [np.asarray(actions[a], dtype=np.float64).reshape(-1) for a in self.agents]
+            if any(j.shape != (1,) for j in joint):
+                raise ValueError(f"each continuous action must have shape (1,), got {actions!r}")
+            a = check_action(np.concatenate(joint), num_uavs=I, num_headings=l, continuous=True)
+            headings = self.sim.headings_from_turns(a[None])
+        else:
+            joint_d = np.array([np.asarray(actions[a]).reshape(()) for a in self.agents])
+            a = check_action(joint_d, num_uavs=I, num_headings=l, continuous=False)
+            headings = self.sim.headings_from_actions(a[None])
+        res = self.sim.step(headings)
+        _, per = self.sim.observations()
+        info = self.sim.info(0, res.terms)
+        r, term, trunc = float(res.reward[0]), bool(res.terminated[0]), bool(res.truncated[0])
+        agents = self.agents
+        out = (
+            {a: per[0, i] for i, a in enumerate(agents)},
+            {a: r for a in agents},
+            {a: term for a in agents},
+            {a: trunc for a in agents},
+            {a: dict(info) for a in agents},
+        )
+        if term or trunc:
+            self.agents = []
+        if self.render_mode == "human":
+            self.render()
+        return out
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None:
+            return None
+        if not self.sim.started[0]:
+            raise RuntimeError("render() called before reset(): call reset() first")
+        from rigid_env.render import Renderer
+
+        if self._renderer is None:
+            self._renderer = Renderer(human=self.render_mode == "human")
+        return self._renderer.draw(self.sim, 0, likelihood=self.render_likelihood)
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
+def parallel_env(**kwargs: Any) -> RSSLocalizationParallelEnv:
+    """The PettingZoo ParallelEnv; keywords as :class:`RSSLocalizationParallelEnv`."""
+    return RSSLocalizationParallelEnv(**kwargs)
+
+
+def raw_env(**kwargs: Any) -> Any:
+    """The AEC env without wrappers (``parallel_to_aec`` of :func:`parallel_env`)."""
+    return parallel_to_aec(parallel_env(**kwargs))
+
+
+def env(**kwargs: Any) -> Any:
+    """The AEC env with PettingZoo's standard wrappers."""
+    e = raw_env(**kwargs)
+    if not kwargs.get("continuous_actions", False):
+        e = wrappers.AssertOutOfBoundsWrapper(e)
+    return wrappers.OrderEnforcingWrapper(e)

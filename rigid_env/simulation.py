@@ -1,0 +1,402 @@
+"""The world: UAVs, target, measurements, estimate, reward; one epoch of physics, no RL API.
+
+:class:`Simulation` holds ``B`` episodes side by side (``B = 1`` behind the single Gymnasium and
+PettingZoo envs), each with its own random generator, so that episode ``b`` of a batch evolves
+exactly as a single episode with the same generator and actions. The Gymnasium view
+(:mod:`rigid_env.gym_env`) and the PettingZoo view (:mod:`rigid_env.pettingzoo_env`) are thin
+layers over it: there is one simulation, not two.
+
+One epoch (:meth:`Simulation.step`): every UAV turns to its chosen heading and flies
+``speed * epoch`` metres, measures the RSS, the estimator adds the measurements and refits, the
+success and search time are updated, and the reward is computed (method.md sections 1, 2, 5, 6).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from rigid_env._types import BoolArray, FloatArray, IntArray
+from rigid_env.channel import mean_rss
+from rigid_env.config import EstimatorConfig, RewardConfig, ScenarioConfig, check_compatible
+from rigid_env.estimator import GridEstimator
+from rigid_env.fim import fim_logdet, fisher_weights
+from rigid_env.kinematics import advance, turn_offsets, wrap_angle
+from rigid_env.rigidity import sigma_k_batch
+from rigid_env.state import PlannerState, _frozen
+
+__all__ = ["OBS_PER_UAV", "OBS_GLOBAL", "Simulation", "StepResult", "obs_size"]
+
+OBS_PER_UAV = 6
+"""Features per UAV in an observation (see :meth:`Simulation.observations`)."""
+OBS_GLOBAL = 7
+"""Features shared by all UAVs in an observation."""
+
+# Observation bounds (the Box of the envs); values are clipped into them.
+OBS_REL_POS_MAX = 4.0
+OBS_LOG_RANGE_MIN, OBS_LOG_RANGE_MAX = -1.0, 3.0
+OBS_LOG_STD_MAX = 2.0
+
+
+def obs_size(num_uavs: int) -> int:
+    """Length of one observation vector: ``6 I + 7``."""
+    return OBS_PER_UAV * num_uavs + OBS_GLOBAL
+
+
+def obs_bounds(num_uavs: int) -> tuple[FloatArray, FloatArray]:
+    """Lower and upper bounds of an observation vector (float32 Box)."""
+    lo_u = [-OBS_REL_POS_MAX, -OBS_REL_POS_MAX, -1.0, -1.0, OBS_LOG_RANGE_MIN, -OBS_REL_POS_MAX]
+    hi_u = [OBS_REL_POS_MAX, OBS_REL_POS_MAX, 1.0, 1.0, OBS_LOG_RANGE_MAX, OBS_REL_POS_MAX]
+    lo_g = [-1.0, -1.0, 0.0, 0.0, -1.0, -1.0, 0.0]
+    hi_g = [1.0, 1.0, OBS_LOG_STD_MAX, OBS_LOG_STD_MAX, 1.0, 1.0, 1.0]
+    lo = np.array(lo_u * num_uavs + lo_g, dtype=np.float32)
+    hi = np.array(hi_u * num_uavs + hi_g, dtype=np.float32)
+    return lo, hi
+
+
+@dataclass(frozen=True)
+class StepResult:
+    """What one epoch returns for the ``B`` episodes."""
+
+    reward: FloatArray
+    """``(B,)`` total reward"""
+    terms: dict[str, FloatArray]
+    """each weighted reward term, ``(B,)``"""
+    terminated: BoolArray
+    """``(B,)`` ended on success (only with ``terminate_on_success``)"""
+    truncated: BoolArray
+    """``(B,)`` reached the horizon"""
+
+
+class Simulation:
+    """``B`` episodes of the search scenario, stepped together.
+
+    Parameters
+    ----------
+    scenario, estimator, reward : the configs
+    batch : int
+        Number of episodes ``B``.
+    terminate_on_success : bool
+        End an episode at its first success (training); otherwise run the whole horizon.
+    """
+
+    def __init__(
+        self,
+        scenario: ScenarioConfig,
+        estimator: EstimatorConfig,
+        reward: RewardConfig,
+        *,
+        batch: int = 1,
+        terminate_on_success: bool = False,
+    ) -> None:
+        if isinstance(batch, bool) or not isinstance(batch, (int, np.integer)) or batch < 1:
+            raise ValueError(f"batch must be an integer >= 1, got {batch!r}")
+        check_compatible(scenario, estimator)
+        self.scenario, self.estimator_config, self.reward_config = scenario, estimator, reward
+        self.batch = B = int(batch)
+        self.terminate_on_success = bool(terminate_on_success)
+        I, H = scenario.num_uavs, scenario.horizon_epochs
+        self.num_uavs = I
+        self.offsets = turn_offsets(scenario.turn_limit_deg, scenario.num_headings)
+        self.estimator = GridEstimator(scenario, estimator, B)
+        self._starts = np.array(scenario.starts(), dtype=np.float64)
+        r = estimator.region_m
+        self._centre = np.array([0.5 * (r[0] + r[1]), 0.5 * (r[2] + r[3])])
+        self._half = np.array([0.5 * (r[1] - r[0]), 0.5 * (r[3] - r[2])])
+        self._scale = float(self._half.max())  # length scale of the observations [m]
+        s0 = scenario.reference_distance_m
+        self._log_range_scale = 10.0 * scenario.path_loss_exponent * np.log10(self._scale / s0)
+
+        self.rngs: list[np.random.Generator] = [np.random.default_rng(0) for _ in range(B)]
+        self.target = np.zeros((B, 2))
+        self.positions = np.zeros((B, I, 2))
+        self.headings = np.zeros((B, I))
+        self.epoch = np.zeros(B, dtype=np.int64)
+        self.hist_pos = np.zeros((B, (H + 1) * I, 2))
+        self.hist_rss = np.zeros((B, (H + 1) * I))
+        self.estimate = np.zeros((B, 2))
+        self.covariance = np.zeros((B, 2, 2))
+        self.information = np.zeros((B, 2, 2))
+        self.error = np.zeros(B)
+        self.search_epoch = np.full(B, -1, dtype=np.int64)
+        self.potential = np.zeros(B)
+        self.sigma_k = np.zeros(B)
+        self.done = np.ones(B, dtype=bool)
+        self.started = np.zeros(B, dtype=bool)
+        # The reward's pruned framework: the K highest-priority UAV vertices (a heap's content;
+        # ties go to the more recent measurement, as in rigid_env.rigidity's queue).
+        K = reward.rigidity_prune_k
+        self.prune_k = (H + 1) * I if K is None else min(int(K), (H + 1) * I)
+        self.kept_idx = np.zeros((B, self.prune_k), dtype=np.int64)
+        self.kept_n = np.zeros(B, dtype=np.int64)
+        self._seq = np.arange((H + 1) * I)
+
+    # ------------------------------------------------------------------ episodes
+    def reset(self, idx: Sequence[int] | IntArray, rngs: Sequence[np.random.Generator]) -> None:
+        """Start new episodes ``idx``, each drawing from its generator in ``rngs``."""
+        idx = np.asarray(idx, dtype=np.int64)
+        cfg = self.scenario
+        for j, b in enumerate(idx):
+            self.rngs[b] = rngs[j]
+            if cfg.target_sampling == "uniform":
+                x0, x1, y0, y1 = cfg.target_region_m
+                self.target[b] = rngs[j].uniform((x0, y0), (x1, y1))
+            else:
+                self.target[b] = cfg.target_position_m
+        self.positions[idx] = self._starts
+        self.headings[idx] = np.radians(cfg.initial_heading_deg)
+        self.epoch[idx] = 0
+        self.hist_pos[idx] = 0.0
+        self.hist_rss[idx] = 0.0
+        self.search_epoch[idx] = -1
+        self.kept_n[idx] = 0
+        self.done[idx] = False
+        self.started[idx] = True
+        self.estimator.reset(idx)
+        self._measure(idx)
+        self.potential[idx] = self._potential(idx)
+
+    def step(self, headings: FloatArray) -> StepResult:
+        """Advance every episode one epoch; ``headings`` (B, I) are the new headings [rad].
+
+        Every episode must be running (reset and not yet ended).
+        """
+        if not self.started.all():
+            raise RuntimeError("step() called before reset(): reset every episode first")
+        if self.done.any():
+            raise RuntimeError(
+                f"step() called on ended episodes {np.flatnonzero(self.done).tolist()}: reset them"
+            )
+        idx = np.arange(self.batch)
+        self.headings = wrap_angle(headings)
+        self.positions = advance(self.positions, self.headings, self.scenario.step_m)
+        self.epoch += 1
+        self._measure(idx)
+        rc = self.reward_config
+        success = self.error <= self.scenario.success_radius_m
+        terminated = success & self.terminate_on_success
+        truncated = (self.epoch >= self.scenario.horizon_epochs) & ~terminated
+        phi_new = self._potential(idx)
+        phi_next = np.where(terminated, 0.0, phi_new)  # Phi(terminal) = 0 keeps shaping exact
+        terms = {
+            "shaping": rc.w_shaping * (rc.gamma * phi_next - self.potential),
+            "success": rc.w_success * success.astype(np.float64),
+            "time": np.full(self.batch, -rc.w_time),
+        }
+        if rc.kind == "sparse":
+            terms["shaping"] = np.zeros(self.batch)
+        self.potential = phi_new
+        self.done = terminated | truncated
+        reward = terms["shaping"] + terms["success"] + terms["time"]
+        return StepResult(reward, terms, terminated, truncated)
+
+    def headings_from_actions(self, actions: IntArray) -> FloatArray:
+        """New headings (B, I) for candidate indices ``actions`` (B, I)."""
+        return np.asarray(self.headings + self.offsets[actions])
+
+    def headings_from_turns(self, turns: FloatArray) -> FloatArray:
+        """New headings (B, I) for continuous turns in [-1, 1] (fractions of the turn limit)."""
+        limit = np.radians(self.scenario.turn_limit_deg)
+        return np.asarray(self.headings + limit * np.clip(turns, -1.0, 1.0))
+
+    # ------------------------------------------------------------------ internals
+    def _measure(self, idx: IntArray) -> None:
+        """Measure at the current positions of ``idx``; refit the estimate; update metrics."""
+        I = self.num_uavs
+        if idx.size == 1:
+            b = int(idx[0])
+            noise = self.rngs[b].standard_normal((1, I))
+        else:
+            noise = np.stack([self.rngs[b].standard_normal(I) for b in idx])
+        cfg = self.scenario
+        pos = self.positions[idx]
+        rss = mean_rss(pos, self.target[idx][:, None, :], cfg) + cfg.shadowing_std_db * noise
+        ep = self.epoch[idx]
+        slots = ep[:, None] * I + np.arange(I)  # (b, I) history slots, epoch-major
+        self.hist_pos[idx[:, None], slots] = pos
+        self.hist_rss[idx[:, None], slots] = rss
+        self.estimator.add(idx, pos, rss)
+        n = int(ep.max() + 1) * I
+        hp, hr = self.hist_pos[idx, :n], self.hist_rss[idx, :n]
+        full = bool((ep == ep[0]).all())  # every episode at the same epoch: no padding
+        mask = None if full else self._seq[:n] < ((ep + 1) * I)[:, None]
+        prev = np.where((ep > 0)[:, None], self.estimate[idx], self.estimator.best_cell(idx))
+        x = self.estimator.estimate(idx, hp, hr, mask, previous=prev)
+        self.estimate[idx] = x
+        self.covariance[idx], self.information[idx] = self.estimator.covariance(x, hp, mask)
+        self.error[idx] = np.hypot(*(x - self.target[idx]).T)
+        first = (self.search_epoch[idx] < 0) & (self.error[idx] <= cfg.success_radius_m)
+        self.search_epoch[idx[first]] = ep[first]
+        self._update_pruned(idx, slots, rss)
+
+    def _update_pruned(self, idx: IntArray, slots: IntArray, rss: FloatArray) -> None:
+        """Push this epoch's measurements into each episode's size-K queue."""
+        rc = self.reward_config
+        if rc.kind != "rigidity":
+            return
+        K = self.prune_k
+        if rc.rigidity_priority == "fisher":
+            return  # recomputed from all measurements in _framework (priorities move with x_hat)
+        for j in range(slots.shape[1]):
+            new = slots[:, j]
+            n = self.kept_n[idx]
+            room = n < K
+            # Episodes with room append; full ones replace their lowest priority when the new
+            # measurement's (priority, sequence) is larger.
+            a = idx[room]
+            self.kept_idx[a, n[room]] = new[room]
+            self.kept_n[a] += 1
+            full = idx[~room]
+            if full.size:
+                kept = self.kept_idx[full]
+                pri = self._priority(full[:, None], kept)
+                new_f = new[~room]
+                new_pri = self._priority(full, new_f)
+                # the lowest (priority, seq): among equal priorities the oldest goes first
+                low = np.lexsort((kept, pri), axis=-1)[:, 0] if kept.shape[1] else None
+                assert low is not None
+                low_pri = pri[np.arange(full.size), low]
+                low_seq = kept[np.arange(full.size), low]
+                wins = (new_pri > low_pri) | ((new_pri == low_pri) & (new_f > low_seq))
+                self.kept_idx[full[wins], low[wins]] = new_f[wins]
+
+    def _priority(self, b: IntArray, slot: IntArray) -> FloatArray:
+        if self.reward_config.rigidity_priority == "rss":
+            return np.asarray(self.hist_rss[b, slot])
+        return np.asarray(slot, dtype=np.float64)  # "recent": the sequence number
+
+    def _framework(self, b: int) -> FloatArray:
+        """Vertices of episode ``b``'s reward framework: kept UAV vertices + target estimate."""
+        rc = self.reward_config
+        if rc.rigidity_priority == "fisher":
+            n = int(self.epoch[b] + 1) * self.num_uavs
+            pri = fisher_weights(self.hist_pos[b, :n], self.estimate[b], 1.0)
+            # stable sort on the reversed sequence: ties go to the more recent measurement
+            order = np.argsort(-pri[::-1], kind="stable")[: self.prune_k]
+            kept = (n - 1 - order)
+        else:
+            kept = self.kept_idx[b, : self.kept_n[b]]
+        return np.concatenate((self.hist_pos[b, kept], self.estimate[b][None]), axis=0)
+
+    def _potential(self, idx: IntArray) -> FloatArray:
+        rc = self.reward_config
+        if rc.kind == "sparse":
+            return np.zeros(idx.size)
+        if rc.kind == "fim":
+            return np.asarray(fim_logdet(self.information[idx]) / rc.fim_scale)
+        # Group episodes by framework size so that each group is one batched eigensolve.
+        sig = np.empty(idx.size)
+        if rc.rigidity_priority == "fisher":
+            sizes = np.minimum((self.epoch[idx] + 1) * self.num_uavs, self.prune_k)
+        else:
+            sizes = self.kept_n[idx]
+        for size in np.unique(sizes):
+            sel = np.flatnonzero(sizes == size)
+            pts = np.stack([self._framework(int(idx[j])) for j in sel])
+            if rc.rigidity_edges == "complete":
+                sig[sel] = sigma_k_batch(pts, unit_rows=rc.rigidity_unit_rows)
+            else:
+                from rigid_env.rigidity import sigma_k_sparse_batch
+
+                sig[sel] = sigma_k_sparse_batch(
+                    pts, self._vertex_meta(idx[sel]), unit_rows=rc.rigidity_unit_rows
+                )
+        self.sigma_k[idx] = sig
+        return sig / rc.rigidity_scale
+
+    def _vertex_meta(self, idx: IntArray) -> IntArray:
+        raise NotImplementedError
+
+    # ------------------------------------------------------------------ views
+    def observations(self) -> tuple[FloatArray, FloatArray]:
+        """Central observations (B, D) and per-UAV observations (B, I, D), float32.
+
+        Layout of the central vector (``D = 6 I + 7``), each value clipped to its bound:
+
+        per UAV ``i`` (6 values, UAV-major):
+          0, 1: ``(p_i - x_hat) / L`` (L = half-width of the search region) in [-4, 4];
+          2, 3: ``cos h_i, sin h_i``;
+          4: latest RSS as a normalised log-range ``(P0 - P_i) / (10 beta log10(L / s0))``
+             in [-1, 3] (0 at s0, 1 at L);
+          5: distance flown from the start ``|p_i - start_i| / L`` in [-4, 4];
+        global (7 values):
+          ``(x_hat - centre) / half-width`` (2, in [-1, 1]), ``log10(1 + sigma) / log10(1 + L)``
+          for the major and minor axis std of the covariance (2, in [0, 2]), ``cos 2 theta,
+          sin 2 theta`` of the major axis (2), elapsed fraction ``t / horizon`` (1, in [0, 1]).
+
+        The per-UAV view of UAV ``i`` lists its own block first, then the others in cyclic
+        order ``i + 1, ..., i - 1``, then the global block.
+        """
+        B, I = self.batch, self.num_uavs
+        L = self._scale
+        rel = (self.positions - self.estimate[:, None, :]) / L
+        last = self.hist_rss[np.arange(B)[:, None], self.epoch[:, None] * I + np.arange(I)]
+        log_range = (self.scenario.tx_power_dbm - last) / self._log_range_scale
+        flown = np.hypot(*(self.positions - self._starts).transpose(2, 0, 1)) / L
+        per = np.empty((B, I, OBS_PER_UAV))
+        per[..., 0:2] = np.clip(rel, -OBS_REL_POS_MAX, OBS_REL_POS_MAX)
+        per[..., 2] = np.cos(self.headings)
+        per[..., 3] = np.sin(self.headings)
+        per[..., 4] = np.clip(log_range, OBS_LOG_RANGE_MIN, OBS_LOG_RANGE_MAX)
+        per[..., 5] = np.clip(flown, -OBS_REL_POS_MAX, OBS_REL_POS_MAX)
+        C = self.covariance
+        a, c, d = C[:, 0, 0], C[:, 0, 1], C[:, 1, 1]
+        mean, diff = 0.5 * (a + d), np.hypot(0.5 * (a - d), c)
+        lam1, lam2 = mean + diff, np.maximum(mean - diff, 0.0)
+        # major-axis angle theta: (cos 2 theta, sin 2 theta) = ((a - d) / 2, c) / diff
+        safe = np.where(diff > 0.0, diff, 1.0)
+        c2 = np.where(diff > 0.0, 0.5 * (a - d) / safe, 1.0)
+        s2 = np.where(diff > 0.0, c / safe, 0.0)
+        glob = np.empty((B, OBS_GLOBAL))
+        glob[:, 0:2] = np.clip((self.estimate - self._centre) / self._half, -1.0, 1.0)
+        log_l = np.log10(1.0 + L)
+        glob[:, 2] = np.clip(np.log10(1.0 + np.sqrt(lam1)) / log_l, 0.0, OBS_LOG_STD_MAX)
+        glob[:, 3] = np.clip(np.log10(1.0 + np.sqrt(lam2)) / log_l, 0.0, OBS_LOG_STD_MAX)
+        glob[:, 4] = np.clip(c2, -1.0, 1.0)
+        glob[:, 5] = np.clip(s2, -1.0, 1.0)
+        glob[:, 6] = np.minimum(self.epoch / self.scenario.horizon_epochs, 1.0)
+        central = np.concatenate((per.reshape(B, I * OBS_PER_UAV), glob), axis=1)
+        order = (np.arange(I)[:, None] + np.arange(I)[None, :]) % I  # row i: i, i+1, ...
+        agents = np.concatenate(
+            (per[:, order].reshape(B, I, I * OBS_PER_UAV), np.repeat(glob[:, None], I, axis=1)),
+            axis=2,
+        )
+        return central.astype(np.float32), agents.astype(np.float32)
+
+    def info(self, b: int, terms: dict[str, FloatArray] | None = None) -> dict[str, object]:
+        """The info dict of episode ``b`` (plain Python floats, bools and small arrays)."""
+        out: dict[str, object] = {
+            "epoch": int(self.epoch[b]),
+            "error_m": float(self.error[b]),
+            "success": bool(self.error[b] <= self.scenario.success_radius_m),
+            "estimate": self.estimate[b].copy(),
+            "num_measurements": int(self.epoch[b] + 1) * self.num_uavs,
+            "sigma_k": float(self.sigma_k[b]),
+        }
+        if self.search_epoch[b] >= 0:
+            out["search_time_s"] = float(self.search_epoch[b]) * self.scenario.epoch_s
+        if terms is not None:
+            out["reward_terms"] = {k: float(v[b]) for k, v in terms.items()}
+        return out
+
+    def planner_state(self, b: int = 0) -> PlannerState:
+        """The read-only :class:`~rigid_env.state.PlannerState` of episode ``b``."""
+        if not self.started[b]:
+            raise RuntimeError("no state before reset(): call reset() first")
+        I = self.num_uavs
+        n = int(self.epoch[b] + 1) * I
+        seq = self._seq[:n]
+        return PlannerState(
+            epoch=int(self.epoch[b]),
+            positions=_frozen(self.positions[b]),
+            headings=_frozen(self.headings[b]),
+            measurement_positions=_frozen(self.hist_pos[b, :n]),
+            measurement_rss_dbm=_frozen(self.hist_rss[b, :n]),
+            measurement_uav=_frozen(seq % I),
+            measurement_epoch=_frozen(seq // I),
+            estimate=_frozen(self.estimate[b]),
+            covariance=_frozen(self.covariance[b]),
+            config=self.scenario,
+        )
