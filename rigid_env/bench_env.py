@@ -51,7 +51,11 @@ def _steps_per_s(env: Any, steps: int, seed: int, *, parallel: bool = False) -> 
 
 
 def estimator_accuracy(
-    episodes: int, *, seed: int = 0, reference_spacing_m: float = 1.0
+    episodes: int,
+    *,
+    seed: int = 0,
+    reference_spacing_m: float = 1.0,
+    scenario: ScenarioConfig | None = None,
 ) -> dict[str, Any]:
     """Default estimator against a fine reference grid on the same episodes (random actions).
 
@@ -60,7 +64,7 @@ def estimator_accuracy(
     """
     from rigid_env.simulation import Simulation
 
-    scen = ScenarioConfig()
+    scen = scenario if scenario is not None else ScenarioConfig()
     fast = Simulation(scen, EstimatorConfig(), RewardConfig(kind="sparse"))
     ref_cfg = EstimatorConfig(grid_spacing_m=reference_spacing_m)
     ref = Simulation(scen, ref_cfg, RewardConfig(kind="sparse"))
@@ -99,11 +103,20 @@ def estimator_accuracy(
 
 
 def run_env_bench(
-    out_dir: Path, *, steps: int = 20_000, accuracy_episodes: int = 5, seed: int = 0
+    out_dir: Path,
+    *,
+    steps: int = 20_000,
+    accuracy_episodes: int = 5,
+    seed: int = 0,
+    accuracy_scenario: ScenarioConfig | None = None,
 ) -> dict[str, Any]:
     """Run the benchmark and write ``out_dir / "env.json"``; returns the figures."""
     import rigid_env  # noqa: F401 - registers the env id
 
+    if steps < 1:
+        raise ValueError(f"steps must be >= 1, got {steps}")
+    if accuracy_episodes < 0:
+        raise ValueError(f"accuracy_episodes must be >= 0, got {accuracy_episodes}")
     out_dir.mkdir(parents=True, exist_ok=True)
     results: dict[str, Any] = {
         "command": f"rigid-env bench env --steps {steps} --accuracy-episodes {accuracy_episodes}",
@@ -136,6 +149,8 @@ def run_env_bench(
         min(results["gym_raw_steps_per_s"], results["parallel_env_steps_per_s"]) >= goal
     )
     if accuracy_episodes > 0:
-        results["estimator_accuracy"] = estimator_accuracy(accuracy_episodes, seed=seed)
+        results["estimator_accuracy"] = estimator_accuracy(
+            accuracy_episodes, seed=seed, scenario=accuracy_scenario
+        )
     (out_dir / "env.json").write_text(json.dumps(results, indent=2) + "\n")
     return results

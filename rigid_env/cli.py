@@ -1,4 +1,4 @@
-"""The ``rigid-env`` command line: ``demo``, ``bench env``, ``bench planners``."""
+"""The ``rigid-env`` command line: ``demo``, ``bench env``, ``bench planners``, ``evaluate``."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from rigid_env.cliargs import add_dataclass_options, dataclass_from_options
-from rigid_env.config import ScenarioConfig
+from rigid_env.config import EstimatorConfig, ScenarioConfig
 
 __all__ = ["main"]
 
@@ -88,6 +88,83 @@ def _bench(ns: argparse.Namespace) -> int:
     return 0
 
 
+_EVALUATE_EPILOG = """\
+policies (--policy, repeatable): [LABEL=]NAME[:KEY=VALUE,...]
+  NAME      a planner of baselines (fim, full_svd, r, rs, rsv, rigidity, random, straight) or
+            the dotted path of a factory (package.module.callable) returning a policy
+  KEY=VALUE a planner option (JSON value, 'none', or a string), e.g. rsv:prune_k=40
+  LABEL     the name in tables and figures (default: the spec itself)
+  examples  --policy fim --policy full_svd=full_svd:solver=exact
+            --policy K5=rsv:prune_k=5 --policy K10=rsv:prune_k=10   (a sweep of K)
+  default   the paper's five: fim, full_svd (Monte Carlo with solver=exact), r, rs, rsv
+  Timing episodes (--timing-episodes) always use the preset's literal solver (any solver=
+  option dropped); only they feed figures/decision_time.png.
+
+outputs (in --out): config.json, records.csv.gz (per episode and epoch), timing.csv.gz,
+  episodes.csv, summary.json, summary.md, figures/*.png, evaluate.log (failures)
+exit status: 0 all episodes ran, 1 some episode failed (seed in the message), 2 bad options
+"""
+
+
+def _evaluate(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
+    import dataclasses
+    import datetime
+
+    from rigid_env.evaluate import EvaluationConfig, PolicySpec, run_evaluation
+
+    scenario_given = any(hasattr(ns, f.name) for f in dataclasses.fields(ScenarioConfig))
+    estimator_given = any(
+        hasattr(ns, "estimator_" + f.name) for f in dataclasses.fields(EstimatorConfig)
+    )
+    experiment_opts = {
+        "policies": ns.policy,
+        "episodes": ns.episodes,
+        "base_seed": ns.seed,
+        "timing_episodes": ns.timing_episodes,
+        "report_times_s": ns.report_times,
+        "bootstrap_samples": ns.bootstrap_samples,
+    }
+    given = {k: v for k, v in experiment_opts.items() if v is not None}
+    config: EvaluationConfig | None = None
+    if given or scenario_given or estimator_given or not ns.resume:
+        if "policies" in given:
+            given["policies"] = tuple(PolicySpec.parse(p) for p in given["policies"])
+        if "report_times_s" in given:
+            given["report_times_s"] = tuple(given["report_times_s"])
+        config = EvaluationConfig(
+            scenario=dataclass_from_options(ScenarioConfig, ns),
+            estimator=dataclass_from_options(EstimatorConfig, ns, prefix="estimator_"),
+            **given,
+        )
+    out = ns.out
+    if out is None:
+        stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+        out = f"out/evaluate-{stamp}"
+    command = ["rigid-env", *(argv if argv is not None else sys.argv[1:])]
+    res = run_evaluation(
+        config,
+        out,
+        workers=ns.workers,
+        backend=ns.backend,
+        ray_address=ns.ray_address,
+        resume=ns.resume,
+        force=ns.force,
+        progress=not ns.no_progress,
+        command=command,
+    )
+    print(res.table)
+    print(f"wrote {res.out}")
+    if res.failures:
+        print(
+            f"rigid-env: {len(res.failures)} episode(s) failed: "
+            + ", ".join(f"{f.policy} episode {f.episode} seed {f.seed}" for f in res.failures)
+            + f" (tracebacks in {res.out / 'evaluate.log'}; rerun with --resume to retry them)",
+            file=sys.stderr,
+        )
+        return 1
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="rigid-env",
@@ -114,6 +191,59 @@ def build_parser() -> argparse.ArgumentParser:
     )
     b.add_argument("--quick", action="store_true", help="a small, fast run (planners)")
     b.set_defaults(func=_bench)
+
+    e = sub.add_parser(
+        "evaluate",
+        help="Monte Carlo evaluation of planners: records, summary table, the paper's figures",
+        description="Run every policy on the same episode seeds (common random numbers), in "
+        "parallel, writing each episode as it finishes; then merge the records, print the "
+        "summary table and draw the figures. With no options: the paper's experiment.",
+        epilog=_EVALUATE_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    e.add_argument(
+        "--policy",
+        action="append",
+        metavar="SPEC",
+        help="[LABEL=]NAME[:KEY=VALUE,...], repeatable (default: the paper's five; see below)",
+    )
+    e.add_argument("--episodes", type=int, help="Monte Carlo episodes per policy (default: 250)")
+    e.add_argument("--seed", type=int, help="base seed of the episode seeds (default: 0)")
+    e.add_argument(
+        "--timing-episodes",
+        type=int,
+        help="episodes per policy with the literal solvers, run one at a time, for the "
+        "decision-time figure (default: 3; 0: none)",
+    )
+    e.add_argument(
+        "--report-times",
+        type=float,
+        nargs="+",
+        metavar="S",
+        help="times [s] of the success rates in the summary (default: 30 60 120)",
+    )
+    e.add_argument(
+        "--bootstrap-samples", type=int, help="bootstrap resamples of the CIs (default: 2000)"
+    )
+    e.add_argument("--out", help="output folder (default: a new out/evaluate-<date>-<time>)")
+    e.add_argument(
+        "--workers", type=int, help="parallel episodes (default: os.cpu_count(); 1: in-process)"
+    )
+    e.add_argument(
+        "--backend",
+        choices=["process", "ray"],
+        default="process",
+        help="local processes, or Ray tasks (needs ray; default: process)",
+    )
+    e.add_argument(
+        "--ray-address", help="Ray cluster address (default: $RAY_ADDRESS, else a local Ray)"
+    )
+    e.add_argument("--resume", action="store_true", help="continue the interrupted run in --out")
+    e.add_argument("--force", action="store_true", help="replace an earlier evaluation in --out")
+    e.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_dataclass_options(e, ScenarioConfig, title="scenario")
+    add_dataclass_options(e, EstimatorConfig, prefix="estimator_", title="estimator")
+    e.set_defaults(func=_evaluate)
     return p
 
 
@@ -123,8 +253,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     if getattr(ns, "frame_every", 1) < 1:
         parser.error(f"--frame-every must be >= 1, got {ns.frame_every}")
     try:
+        if ns.func is _evaluate:
+            return _evaluate(ns, argv)
         return int(ns.func(ns))
-    except ValueError as exc:  # bad config values: one clear line, not a traceback
+    except (
+        ValueError,
+        FileExistsError,
+    ) as exc:  # bad config values: one clear line, not a traceback
         print(f"rigid-env: error: {exc}", file=sys.stderr)
         return 2
 

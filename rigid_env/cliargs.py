@@ -11,6 +11,7 @@ import argparse
 import ast
 import dataclasses
 import inspect
+import itertools
 import json
 import textwrap
 import types
@@ -29,7 +30,7 @@ def field_docs(cls: type) -> dict[str, str]:
     assert isinstance(body, ast.ClassDef)
     docs: dict[str, str] = {}
     stmts = body.body
-    for a, b in zip(stmts, stmts[1:], strict=False):
+    for a, b in itertools.pairwise(stmts):
         if (
             isinstance(a, ast.AnnAssign)
             and isinstance(a.target, ast.Name)

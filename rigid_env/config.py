@@ -12,11 +12,11 @@ field and the value. Sweeps use :func:`dataclasses.replace`.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
-import dataclasses
 from dataclasses import dataclass, fields
-from typing import Any, Literal
+from typing import Any, Literal, NoReturn
 
 __all__ = [
     "EstimatorConfig",
@@ -31,16 +31,16 @@ Region = tuple[float, float, float, float]
 """An axis-aligned rectangle ``(x_min, x_max, y_min, y_max)`` in metres."""
 
 
-def _fail(name: str, value: object, why: str) -> None:
+def _fail(name: str, value: object, why: str) -> NoReturn:
     raise ValueError(f"{name} {why}, got {value!r}")
 
 
-def _finite(name: str, value: object) -> float:
+def _finite(name: str, value: Any) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         _fail(name, value, "must be a real number")
-    if not math.isfinite(float(value)):  # type: ignore[arg-type]
+    if not math.isfinite(float(value)):
         _fail(name, value, "must be finite")
-    return float(value)  # type: ignore[arg-type]
+    return float(value)
 
 
 def _positive(name: str, value: object) -> float:
@@ -57,12 +57,12 @@ def _non_negative(name: str, value: object) -> float:
     return v
 
 
-def _int_at_least(name: str, value: object, lo: int) -> int:
+def _int_at_least(name: str, value: Any, lo: int) -> int:
     if isinstance(value, bool) or not isinstance(value, int):
         _fail(name, value, "must be an integer")
-    if value < lo:  # type: ignore[operator]
+    if value < lo:
         _fail(name, value, f"must be >= {lo}")
-    return int(value)  # type: ignore[call-overload,no-any-return]
+    return int(value)
 
 
 def _choice(name: str, value: object, options: Sequence[str]) -> None:
@@ -70,23 +70,28 @@ def _choice(name: str, value: object, options: Sequence[str]) -> None:
         _fail(name, value, f"must be one of {tuple(options)}")
 
 
-def _point(name: str, value: object) -> tuple[float, float]:
+def _point(name: str, value: Any) -> tuple[float, float]:
     try:
-        x, y = value  # type: ignore[misc]
+        x, y = value
     except (TypeError, ValueError):
         _fail(name, value, "must be a pair (x, y) in metres")
     return (_finite(f"{name}[0]", x), _finite(f"{name}[1]", y))
 
 
-def _region(name: str, value: object) -> Region:
+def _region(name: str, value: Any) -> Region:
     try:
-        x0, x1, y0, y1 = value  # type: ignore[misc]
+        x0, x1, y0, y1 = value
     except (TypeError, ValueError):
         _fail(name, value, "must be (x_min, x_max, y_min, y_max) in metres")
-    r = tuple(_finite(f"{name}[{i}]", v) for i, v in enumerate((x0, x1, y0, y1)))
+    r = (
+        _finite(f"{name}[0]", x0),
+        _finite(f"{name}[1]", x1),
+        _finite(f"{name}[2]", y0),
+        _finite(f"{name}[3]", y1),
+    )
     if not (r[0] < r[1] and r[2] < r[3]):
         _fail(name, value, "must have x_min < x_max and y_min < y_max")
-    return r  # type: ignore[return-value]
+    return r
 
 
 def _inside(region: Region, p: tuple[float, float]) -> bool:
@@ -148,7 +153,9 @@ class ScenarioConfig:
             self, "target_position_m", _point("target_position_m", self.target_position_m)
         )
         _choice("target_sampling", self.target_sampling, ("fixed", "uniform"))
-        object.__setattr__(self, "target_region_m", _region("target_region_m", self.target_region_m))
+        object.__setattr__(
+            self, "target_region_m", _region("target_region_m", self.target_region_m)
+        )
         _positive("speed_mps", self.speed_mps)
         _positive("epoch_s", self.epoch_s)
         turn = _finite("turn_limit_deg", self.turn_limit_deg)
@@ -298,4 +305,3 @@ def split_overrides(
     mine = {k: v for k, v in overrides.items() if k in _SCENARIO_FIELDS}
     rest = {k: v for k, v in overrides.items() if k not in _SCENARIO_FIELDS}
     return (dataclasses.replace(base, **mine) if mine else base), rest
-

@@ -84,6 +84,7 @@ def refine_gauss_newton(
     iterations: int,
     region: tuple[float, float, float, float],
     tol_m: float = 1e-2,
+    initial: tuple[FloatArray, FloatArray, FloatArray, FloatArray] | None = None,
 ) -> FloatArray:
     """Levenberg-Marquardt refinement of the least-squares target fit.
 
@@ -107,6 +108,8 @@ def refine_gauss_newton(
         The estimate is kept inside the search region.
     tol_m : float
         Convergence tolerance on the step [m].
+    initial : tuple, optional
+        :func:`_evaluate` at ``x0`` when the caller has it already.
 
     Returns
     -------
@@ -117,8 +120,8 @@ def refine_gauss_newton(
     hi = np.array([region[1], region[3]])
     s02 = s0 * s0
     a = rss - p0 - c * np.log(s02)
-    cost, r, d, s2 = _evaluate(x, positions, a, mask, c, s02)
-    mu = np.full(x.shape[0], 1e-3)
+    cost, r, d, s2 = _evaluate(x, positions, a, mask, c, s02) if initial is None else initial
+    mu = np.full(x.shape[0], 1e-6)
     active = np.ones(x.shape[0], dtype=bool)
     eye = np.eye(2)
     for _ in range(iterations):
@@ -129,10 +132,22 @@ def refine_gauss_newton(
         jac = d * g[..., None]  # (B, N, 2)
         H = np.matmul(jac.transpose(0, 2, 1), jac)  # J^T J, (B, 2, 2)
         grad = np.matmul(r[:, None, :], jac)[:, 0]  # J^T r, (B, 2)
+        # Newton: add sum_k r_k Hess(r_k), Hess(r_k) = g_k (I - 2 d_k d_k^T / s_k^2). With
+        # 5 dB residuals Gauss-Newton alone converges only linearly; where the full Hessian
+        # is not positive definite (far from a minimum) keep the Gauss-Newton matrix.
+        q = r * g / np.maximum(s2, s02)
+        Hn = H + np.matmul(r[:, None, :], g[:, :, None]) * eye
+        Hn -= 2.0 * np.matmul((d * q[..., None]).transpose(0, 2, 1), d)
+        pd = (Hn[:, 0, 0] > 0.0) & (Hn[:, 0, 0] * Hn[:, 1, 1] - Hn[:, 0, 1] * Hn[:, 1, 0] > 0.0)
+        H = np.where(pd[:, None, None], Hn, H)
         # scale-aware Levenberg-Marquardt damping; the floor keeps H + damp I invertible
         H += (mu * (np.trace(H, axis1=1, axis2=2) + 1e-12))[:, None, None] * eye
         step = np.linalg.solve(H, -grad[..., None])[..., 0]
+        small = step[:, 0] * step[:, 0] + step[:, 1] * step[:, 1] < tol_m * tol_m
         x_new = np.minimum(np.maximum(x + step, lo), hi)
+        if (small | ~active).all():
+            # converged: take the last (negligible) Newton step without another evaluation
+            return np.where((small & active)[:, None], x_new, x)
         cost_n, r_n, d_n, s2_n = _evaluate(x_new, positions, a, mask, c, s02)
         better = (cost_n < cost) & active
         if better.all():
@@ -144,10 +159,8 @@ def refine_gauss_newton(
             d = np.where(better[:, None, None], d_n, d)
             s2 = np.where(better[:, None], s2_n, s2)
         mu = np.where(better, mu * 0.3, mu * 10.0)
-        # converged: the Gauss-Newton step itself is negligible (accepted or not)
-        active &= step[:, 0] * step[:, 0] + step[:, 1] * step[:, 1] >= tol_m * tol_m
-        if not active.any():
-            break
+        # converged: the step itself is negligible (accepted or not)
+        active &= ~small
     return x
 
 
@@ -262,12 +275,19 @@ class GridEstimator:
         x = np.stack((self.grid_x[ix], self.grid_y[iy]), axis=-1)
         if self.config.refine == "none":
             return x
+        initial = None
         if previous is not None:
             # The grid holds the exact cost at its cell centres: start from the previous
             # estimate unless the best cell fits better (a jump to another basin).
             c_cell = flat[np.arange(flat.shape[0]), k]
-            c_prev = sse_at(previous, positions, rss, mask, **self._kw)
-            x = np.where((c_prev <= c_cell)[:, None], previous, x)
+            s0 = self.scenario.reference_distance_m
+            a = rss - self.scenario.tx_power_dbm - self.c * np.log(s0 * s0)
+            ev = _evaluate(previous, positions, a, mask, self.c, s0 * s0)
+            keep = ev[0] <= c_cell
+            if keep.all():
+                x, initial = previous, ev
+            else:
+                x = np.where(keep[:, None], previous, x)
         return refine_gauss_newton(
             x,
             positions,
@@ -275,6 +295,7 @@ class GridEstimator:
             mask,
             iterations=self.config.refine_iterations,
             region=self.config.region_m,
+            initial=initial,
             **self._kw,
         )
 

@@ -80,13 +80,13 @@ def fisher_information(
     J : ndarray of shape (..., 2, 2)
     """
     d = np.asarray(x)[..., None, :] - positions  # (..., N, 2): x - p_k
-    s2 = np.einsum("...i,...i->...", d, d)
-    # u_k = d_k / s_k; a measurement exactly at x has no direction, its u_k u_k^T is taken as 0.
-    u = d / np.sqrt(np.where(s2 > 0.0, s2, 1.0))[..., None]
-    w = b / np.maximum(s2, s0 * s0)
+    s2 = d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1]
+    # J = b sum_k d_k d_k^T / (s_k^2 max(s_k, s0)^2): u_k u_k^T / s_k^2 with u_k = d_k / s_k.
+    # A measurement at x (closer than 1e-50 m) has no direction; its term is taken as 0.
+    w = b / (np.maximum(s2, s0 * s0) * np.where(s2 > 1e-100, s2, np.inf))
     if mask is not None:
-        w = np.where(mask, w, 0.0)
-    return np.asarray(np.einsum("...k,...ki,...kj->...ij", w, u, u))
+        w = w * mask
+    return np.asarray(np.matmul(np.swapaxes(d * w[..., None], -1, -2), d))
 
 
 def fim_det(J: FloatArray) -> FloatArray:

@@ -43,7 +43,7 @@ __all__ = ["RSSLocalizationParallelEnv", "env", "parallel_env", "raw_env"]
 class RSSLocalizationParallelEnv(ParallelEnv[str, np.ndarray, Any]):
     """PettingZoo ParallelEnv of the search scenario (see the module docstring)."""
 
-    metadata = {
+    metadata: dict[str, Any] = {
         "name": "rss_localization_v0",
         "render_modes": ["human", "rgb_array"],
         "render_fps": 10,
@@ -101,12 +101,12 @@ class RSSLocalizationParallelEnv(ParallelEnv[str, np.ndarray, Any]):
         self._renderer: Any = None
 
     # PettingZoo asks that these return the same object on every call.
-    @functools.lru_cache(maxsize=None)  # noqa: B019 - one cache entry per agent name, env-lifetime
+    @functools.cache  # noqa: B019 - one cache entry per agent name, env-lifetime
     def observation_space(self, agent: str) -> spaces.Space[Any]:
         self._check_agent(agent)
         return self._obs_space
 
-    @functools.lru_cache(maxsize=None)  # noqa: B019 - as above
+    @functools.cache  # noqa: B019 - as above
     def action_space(self, agent: str) -> spaces.Space[Any]:
         self._check_agent(agent)
         return self._act_space
@@ -143,7 +143,9 @@ class RSSLocalizationParallelEnv(ParallelEnv[str, np.ndarray, Any]):
             {a: dict(info) for a in self.agents},
         )
 
-    def step(self, actions: dict[str, Any]) -> tuple[
+    def step(
+        self, actions: dict[str, Any]
+    ) -> tuple[
         dict[str, np.ndarray],
         dict[str, float],
         dict[str, bool],

@@ -23,7 +23,9 @@ def _ellipse_points(centre: np.ndarray, cov: np.ndarray, nsig: float = 2.0) -> n
     lam, vec = np.linalg.eigh(cov)
     t = np.linspace(0.0, 2.0 * np.pi, 100)
     circle = np.stack((np.cos(t), np.sin(t)))
-    return np.asarray(centre[:, None] + vec @ (nsig * np.sqrt(np.maximum(lam, 0.0))[:, None] * circle))
+    return np.asarray(
+        centre[:, None] + vec @ (nsig * np.sqrt(np.maximum(lam, 0.0))[:, None] * circle)
+    )
 
 
 def draw_episode(ax: Any, sim: Simulation, b: int = 0, *, likelihood: bool = False) -> None:

@@ -601,6 +601,7 @@ def _secular_lambda(f: ComplexGramFactors, j: int) -> FloatArray:
     prop = np.full(bsz, np.nan)
     result = np.full(bsz, np.nan)
     active = ~f.flat & (hi > lo)
+    x = np.zeros(0)
     for _ in range(_BISECT_MAXITER):
         width_ok = (hi - lo) <= _BISECT_RTOL * hi
         done_now = active & width_ok
@@ -625,7 +626,12 @@ def _secular_lambda(f: ComplexGramFactors, j: int) -> FloatArray:
             x = np.where(near, lo_a + 0.381966 * (hi_a - lo_a), x)
         UA = UtT if full else UtT[ia]
         M, w = _secular_matrix(x, dA, UA, Cinv)
-        mu, Y = np.linalg.eigh(M)
+        # Inertia is invariant under congruence: equilibrate M by its diagonal so that a huge
+        # pole term does not swamp the small eigenvalues whose signs make the count.
+        dm = np.sqrt(np.abs(np.einsum("bii->bi", M)))
+        dm = np.where(dm > 0.0, 1.0 / np.where(dm > 0.0, dm, 1.0), 1.0)
+        mu, Y = np.linalg.eigh(M * dm[:, :, None] * dm[:, None, :])
+        Y = Y * dm[:, :, None]  # eigenvectors of the congruent pencil, for the Newton slope
         nd = (dA < x[:, None]).sum(axis=1)
         nm = (mu < 0.0).sum(axis=1)
         cnt = nd + nm - neg_c
@@ -644,17 +650,15 @@ def _secular_lambda(f: ComplexGramFactors, j: int) -> FloatArray:
         mu_c = mu[rows, cc]
         y = Y[rows, :, cc]  # (b, r)
         z = np.einsum("brn,br->bn", UA, y) * w
+        # mu_c of the equilibrated matrix and its slope: y^T M' y with y scaled back
         dmu = -np.einsum("bn,bn->b", z, z)
         with np.errstate(divide="ignore", invalid="ignore"):
             step = np.where(okc & (dmu < 0.0), -mu_c / dmu, np.nan)
-        newx = x + step
-        prop[ia] = newx
-        conv = np.isfinite(step) & (np.abs(step) <= _BISECT_RTOL * x) & (newx >= lo[ia])
-        conv &= newx <= hi[ia]
-        if conv.any():
-            ic = ia[conv]
-            result[ic] = newx[conv]
-            active[ic] = False
+        # A Newton iterate converges from one side; once its step is small against the bracket,
+        # overshoot by one more step so that the next probe lands across the root and closes
+        # the bracket (termination is by bracket width only, so the count certifies the root).
+        small = np.abs(step) < 1e-3 * (hi[ia] - lo[ia])
+        prop[ia] = x + np.where(small, 2.0, 1.0) * step
     left = np.isnan(result)
     result[left] = 0.5 * (lo[left] + hi[left])
     return np.asarray(np.where(f.flat, 0.0, result))
@@ -685,7 +689,17 @@ def _dense_sigma_k(
         # eigenvalues moved to the top lower it to n - k - rz (0 for a generic framework).
         idx = np.clip(n - k - rz, 0, n - 1)
         out[s : s + chunk] = np.sqrt(np.maximum(np.take_along_axis(lam, idx[:, None], 1)[:, 0], 0))
+    # Points in a hyperplane (collinear in 2-D) with more than d vertices are flexible for every
+    # edge set; return the exact 0 rather than sqrt of rounding (~ sqrt(eps) sigma_1).
+    if v > d:
+        out[_is_flat(p)] = 0.0
     return out
+
+
+def _is_flat(p: FloatArray) -> BoolArray:
+    """Centred point sets ``(B, V, d)`` whose scatter has rank < d (to relative rounding)."""
+    ev = np.linalg.eigvalsh(np.einsum("bva,bvc->bac", p, p))
+    return np.asarray(ev[:, 0] <= _FLAT_RTOL * np.maximum(ev[:, -1], 1e-300))
 
 
 def sigma_k_exact(
@@ -776,6 +790,8 @@ def exact_triplet(
                     return float(f.scale[0] * np.sqrt(max(lam, 0.0))), x.reshape(v * d)
     # dense route
     c = p - p.mean(axis=0)
+    if v > d and bool(_is_flat(c[None])[0]):
+        return 0.0, np.zeros(v * d)
     k = num_trivial_and_k(v, d)[1]
     n = v * d
     G = gram(c, edges, unit_rows=unit_rows)

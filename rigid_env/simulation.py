@@ -24,10 +24,10 @@ from rigid_env.config import EstimatorConfig, RewardConfig, ScenarioConfig, chec
 from rigid_env.estimator import GridEstimator
 from rigid_env.fim import fim_logdet, fisher_weights
 from rigid_env.kinematics import advance, turn_offsets, wrap_angle
-from rigid_env.rigidity import sigma_k_batch
+from rigid_env.rigidity import sigma_k_batch, sigma_k_sparse_batch
 from rigid_env.state import PlannerState, _frozen
 
-__all__ = ["OBS_PER_UAV", "OBS_GLOBAL", "Simulation", "StepResult", "obs_size"]
+__all__ = ["OBS_GLOBAL", "OBS_PER_UAV", "Simulation", "StepResult", "obs_size"]
 
 OBS_PER_UAV = 6
 """Features per UAV in an observation (see :meth:`Simulation.observations`)."""
@@ -45,7 +45,7 @@ def obs_size(num_uavs: int) -> int:
     return OBS_PER_UAV * num_uavs + OBS_GLOBAL
 
 
-def obs_bounds(num_uavs: int) -> tuple[FloatArray, FloatArray]:
+def obs_bounds(num_uavs: int) -> tuple[np.ndarray, np.ndarray]:
     """Lower and upper bounds of an observation vector (float32 Box)."""
     lo_u = [-OBS_REL_POS_MAX, -OBS_REL_POS_MAX, -1.0, -1.0, OBS_LOG_RANGE_MIN, -OBS_REL_POS_MAX]
     hi_u = [OBS_REL_POS_MAX, OBS_REL_POS_MAX, 1.0, 1.0, OBS_LOG_RANGE_MAX, OBS_REL_POS_MAX]
@@ -132,6 +132,10 @@ class Simulation:
         self.kept_idx = np.zeros((B, self.prune_k), dtype=np.int64)
         self.kept_n = np.zeros(B, dtype=np.int64)
         self._seq = np.arange((H + 1) * I)
+        self.last_rss = np.zeros((B, I))
+        self._pm = np.array([1.0, -1.0])
+        self._obs_lo, self._obs_hi = (b.astype(np.float64) for b in obs_bounds(I))
+        self._cyclic = (np.arange(I)[:, None] + np.arange(I)[None, :]) % I  # row i: i, i+1, ...
 
     # ------------------------------------------------------------------ episodes
     def reset(self, idx: Sequence[int] | IntArray, rngs: Sequence[np.random.Generator]) -> None:
@@ -217,6 +221,7 @@ class Simulation:
         slots = ep[:, None] * I + np.arange(I)  # (b, I) history slots, epoch-major
         self.hist_pos[idx[:, None], slots] = pos
         self.hist_rss[idx[:, None], slots] = rss
+        self.last_rss[idx] = rss
         self.estimator.add(idx, pos, rss)
         n = int(ep.max() + 1) * I
         hp, hr = self.hist_pos[idx, :n], self.hist_rss[idx, :n]
@@ -267,18 +272,15 @@ class Simulation:
             return np.asarray(self.hist_rss[b, slot])
         return np.asarray(slot, dtype=np.float64)  # "recent": the sequence number
 
-    def _framework(self, b: int) -> FloatArray:
-        """Vertices of episode ``b``'s reward framework: kept UAV vertices + target estimate."""
-        rc = self.reward_config
-        if rc.rigidity_priority == "fisher":
+    def _kept_slots(self, b: int) -> IntArray:
+        """History slots of the UAV vertices in episode ``b``'s reward framework."""
+        if self.reward_config.rigidity_priority == "fisher":
             n = int(self.epoch[b] + 1) * self.num_uavs
             pri = fisher_weights(self.hist_pos[b, :n], self.estimate[b], 1.0)
             # stable sort on the reversed sequence: ties go to the more recent measurement
             order = np.argsort(-pri[::-1], kind="stable")[: self.prune_k]
-            kept = (n - 1 - order)
-        else:
-            kept = self.kept_idx[b, : self.kept_n[b]]
-        return np.concatenate((self.hist_pos[b, kept], self.estimate[b][None]), axis=0)
+            return np.asarray(n - 1 - order)
+        return np.asarray(self.kept_idx[b, : self.kept_n[b]])
 
     def _potential(self, idx: IntArray) -> FloatArray:
         rc = self.reward_config
@@ -286,84 +288,93 @@ class Simulation:
             return np.zeros(idx.size)
         if rc.kind == "fim":
             return np.asarray(fim_logdet(self.information[idx]) / rc.fim_scale)
-        # Group episodes by framework size so that each group is one batched eigensolve.
+        # Framework: the kept UAV vertices plus a target vertex at the estimate. Episodes are
+        # grouped by framework size so that each group is one batched eigensolve.
+        slots = [self._kept_slots(int(b)) for b in idx]
+        sizes = np.array([len(k) for k in slots])
         sig = np.empty(idx.size)
-        if rc.rigidity_priority == "fisher":
-            sizes = np.minimum((self.epoch[idx] + 1) * self.num_uavs, self.prune_k)
-        else:
-            sizes = self.kept_n[idx]
+        I = self.num_uavs
         for size in np.unique(sizes):
             sel = np.flatnonzero(sizes == size)
-            pts = np.stack([self._framework(int(idx[j])) for j in sel])
+            pts = np.empty((sel.size, size + 1, 2))
+            for j, e in enumerate(sel):
+                pts[j, :size] = self.hist_pos[idx[e], slots[e]]
+                pts[j, size] = self.estimate[idx[e]]
             if rc.rigidity_edges == "complete":
                 sig[sel] = sigma_k_batch(pts, unit_rows=rc.rigidity_unit_rows)
             else:
-                from rigid_env.rigidity import sigma_k_sparse_batch
-
-                sig[sel] = sigma_k_sparse_batch(
-                    pts, self._vertex_meta(idx[sel]), unit_rows=rc.rigidity_unit_rows
-                )
+                meta = np.full((sel.size, size + 1, 2), -1, dtype=np.int64)
+                for j, e in enumerate(sel):
+                    meta[j, :size, 0] = slots[e] % I
+                    meta[j, :size, 1] = slots[e] // I
+                sig[sel] = sigma_k_sparse_batch(pts, meta, unit_rows=rc.rigidity_unit_rows)
         self.sigma_k[idx] = sig
         return sig / rc.rigidity_scale
-
-    def _vertex_meta(self, idx: IntArray) -> IntArray:
-        raise NotImplementedError
 
     # ------------------------------------------------------------------ views
     def observations(self) -> tuple[FloatArray, FloatArray]:
         """Central observations (B, D) and per-UAV observations (B, I, D), float32.
 
-        Layout of the central vector (``D = 6 I + 7``), each value clipped to its bound:
+        See :meth:`central_observations` for the layout. The per-UAV view of UAV ``i`` lists
+        its own block first, then the others in cyclic order ``i + 1, ..., i - 1``, then the
+        global block.
+        """
+        central = self.central_observations()
+        return central, self.agent_observations(central)
+
+    def central_observations(self) -> FloatArray:
+        """Central observations, ``ndarray of shape (B, 6 I + 7)``, float32.
+
+        Layout, each value clipped to its bound (:func:`obs_bounds`):
 
         per UAV ``i`` (6 values, UAV-major):
           0, 1: ``(p_i - x_hat) / L`` (L = half-width of the search region) in [-4, 4];
           2, 3: ``cos h_i, sin h_i``;
           4: latest RSS as a normalised log-range ``(P0 - P_i) / (10 beta log10(L / s0))``
              in [-1, 3] (0 at s0, 1 at L);
-          5: distance flown from the start ``|p_i - start_i| / L`` in [-4, 4];
+          5: distance flown from the start ``|p_i - start_i| / L`` in [0, 4];
         global (7 values):
           ``(x_hat - centre) / half-width`` (2, in [-1, 1]), ``log10(1 + sigma) / log10(1 + L)``
           for the major and minor axis std of the covariance (2, in [0, 2]), ``cos 2 theta,
           sin 2 theta`` of the major axis (2), elapsed fraction ``t / horizon`` (1, in [0, 1]).
-
-        The per-UAV view of UAV ``i`` lists its own block first, then the others in cyclic
-        order ``i + 1, ..., i - 1``, then the global block.
         """
         B, I = self.batch, self.num_uavs
-        L = self._scale
-        rel = (self.positions - self.estimate[:, None, :]) / L
-        last = self.hist_rss[np.arange(B)[:, None], self.epoch[:, None] * I + np.arange(I)]
-        log_range = (self.scenario.tx_power_dbm - last) / self._log_range_scale
-        flown = np.hypot(*(self.positions - self._starts).transpose(2, 0, 1)) / L
-        per = np.empty((B, I, OBS_PER_UAV))
-        per[..., 0:2] = np.clip(rel, -OBS_REL_POS_MAX, OBS_REL_POS_MAX)
-        per[..., 2] = np.cos(self.headings)
-        per[..., 3] = np.sin(self.headings)
-        per[..., 4] = np.clip(log_range, OBS_LOG_RANGE_MIN, OBS_LOG_RANGE_MAX)
-        per[..., 5] = np.clip(flown, -OBS_REL_POS_MAX, OBS_REL_POS_MAX)
+        out = np.empty((B, I * OBS_PER_UAV + OBS_GLOBAL))
+        per = out[:, : I * OBS_PER_UAV].reshape(B, I, OBS_PER_UAV)
+        np.subtract(self.positions, self.estimate[:, None, :], out=per[..., 0:2])
+        per[..., 0:2] /= self._scale
+        np.cos(self.headings, out=per[..., 2])
+        np.sin(self.headings, out=per[..., 3])
+        np.multiply(self.last_rss, -1.0 / self._log_range_scale, out=per[..., 4])
+        per[..., 4] += self.scenario.tx_power_dbm / self._log_range_scale
+        off = self.positions - self._starts
+        np.hypot(off[..., 0], off[..., 1], out=per[..., 5])
+        per[..., 5] /= self._scale
+        glob = out[:, I * OBS_PER_UAV :]
+        np.subtract(self.estimate, self._centre, out=glob[:, 0:2])
+        glob[:, 0:2] /= self._half
+        # axes of the 2 x 2 covariance [[a, c], [c, d]] in closed form
         C = self.covariance
         a, c, d = C[:, 0, 0], C[:, 0, 1], C[:, 1, 1]
-        mean, diff = 0.5 * (a + d), np.hypot(0.5 * (a - d), c)
-        lam1, lam2 = mean + diff, np.maximum(mean - diff, 0.0)
-        # major-axis angle theta: (cos 2 theta, sin 2 theta) = ((a - d) / 2, c) / diff
-        safe = np.where(diff > 0.0, diff, 1.0)
-        c2 = np.where(diff > 0.0, 0.5 * (a - d) / safe, 1.0)
-        s2 = np.where(diff > 0.0, c / safe, 0.0)
-        glob = np.empty((B, OBS_GLOBAL))
-        glob[:, 0:2] = np.clip((self.estimate - self._centre) / self._half, -1.0, 1.0)
-        log_l = np.log10(1.0 + L)
-        glob[:, 2] = np.clip(np.log10(1.0 + np.sqrt(lam1)) / log_l, 0.0, OBS_LOG_STD_MAX)
-        glob[:, 3] = np.clip(np.log10(1.0 + np.sqrt(lam2)) / log_l, 0.0, OBS_LOG_STD_MAX)
-        glob[:, 4] = np.clip(c2, -1.0, 1.0)
-        glob[:, 5] = np.clip(s2, -1.0, 1.0)
-        glob[:, 6] = np.minimum(self.epoch / self.scenario.horizon_epochs, 1.0)
-        central = np.concatenate((per.reshape(B, I * OBS_PER_UAV), glob), axis=1)
-        order = (np.arange(I)[:, None] + np.arange(I)[None, :]) % I  # row i: i, i+1, ...
-        agents = np.concatenate(
-            (per[:, order].reshape(B, I, I * OBS_PER_UAV), np.repeat(glob[:, None], I, axis=1)),
-            axis=2,
-        )
-        return central.astype(np.float32), agents.astype(np.float32)
+        half = 0.5 * (a - d)
+        rad = np.hypot(half, c)
+        lam = (0.5 * (a + d))[:, None] + rad[:, None] * self._pm  # major, minor
+        glob[:, 2:4] = np.log10(1.0 + np.sqrt(np.maximum(lam, 0.0))) / np.log10(1.0 + self._scale)
+        two_theta = np.arctan2(c, half)  # (0, 0) -> 0: an isotropic ellipse reads as angle 0
+        np.cos(two_theta, out=glob[:, 4])
+        np.sin(two_theta, out=glob[:, 5])
+        np.divide(self.epoch, self.scenario.horizon_epochs, out=glob[:, 6])
+        np.clip(out, self._obs_lo, self._obs_hi, out=out)
+        return out.astype(np.float32)
+
+    def agent_observations(self, central: FloatArray | None = None) -> FloatArray:
+        """Per-UAV observations, ``ndarray of shape (B, I, 6 I + 7)``, float32."""
+        if central is None:
+            central = self.central_observations()
+        B, I = self.batch, self.num_uavs
+        blocks = central[:, : I * OBS_PER_UAV].reshape(B, I, OBS_PER_UAV)[:, self._cyclic]
+        glob = np.broadcast_to(central[:, None, I * OBS_PER_UAV :], (B, I, OBS_GLOBAL))
+        return np.concatenate((blocks.reshape(B, I, I * OBS_PER_UAV), glob), axis=2)
 
     def info(self, b: int, terms: dict[str, FloatArray] | None = None) -> dict[str, object]:
         """The info dict of episode ``b`` (plain Python floats, bools and small arrays)."""

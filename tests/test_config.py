@@ -53,7 +53,9 @@ BAD_SCENARIO = [
 ]
 
 
-@pytest.mark.parametrize(("name", "value"), BAD_SCENARIO, ids=[f"{n}={v!r}" for n, v in BAD_SCENARIO])
+@pytest.mark.parametrize(
+    ("name", "value"), BAD_SCENARIO, ids=[f"{n}={v!r}" for n, v in BAD_SCENARIO]
+)
 def test_bad_scenario_value_names_field_and_value(name: str, value: object) -> None:
     with pytest.raises(ValueError, match=name) as exc:
         ScenarioConfig(**{name: value})  # type: ignore[arg-type]
@@ -74,7 +76,9 @@ BAD_ESTIMATOR = [
 ]
 
 
-@pytest.mark.parametrize(("name", "value"), BAD_ESTIMATOR, ids=[f"{n}={v!r}" for n, v in BAD_ESTIMATOR])
+@pytest.mark.parametrize(
+    ("name", "value"), BAD_ESTIMATOR, ids=[f"{n}={v!r}" for n, v in BAD_ESTIMATOR]
+)
 def test_bad_estimator_value(name: str, value: object) -> None:
     with pytest.raises(ValueError, match=name):
         EstimatorConfig(**{name: value})  # type: ignore[arg-type]

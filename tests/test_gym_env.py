@@ -95,7 +95,7 @@ def test_terminate_on_success_and_search_time() -> None:
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     for _ in range(200):
-        _, r, te, tr, info = env.step(rng.integers(0, 41, 2))
+        _, _, te, tr, info = env.step(rng.integers(0, 41, 2))
         if te or tr:
             break
     assert te and not tr

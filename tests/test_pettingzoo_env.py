@@ -76,8 +76,8 @@ def test_same_simulation_as_the_gym_env() -> None:
     pobs, _ = penv.reset(seed=11)
     np.testing.assert_array_equal(penv.state(), gobs)
     for a in actions:
-        gobs, gr, gte, gtr, ginfo = genv.step(a)
-        pobs, pr, pte, ptr, pinfo = penv.step({"uav_0": int(a[0]), "uav_1": int(a[1])})
+        gobs, gr, _, _, ginfo = genv.step(a)
+        pobs, pr, _, _, pinfo = penv.step({"uav_0": int(a[0]), "uav_1": int(a[1])})
         np.testing.assert_array_equal(penv.state(), gobs)
         assert pr["uav_0"] == pr["uav_1"] == gr
         assert pinfo["uav_1"]["error_m"] == ginfo["error_m"]

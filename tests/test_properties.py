@@ -55,22 +55,32 @@ scenarios = st.builds(
     kind=st.sampled_from(["rigidity", "fim", "sparse"]),
     unit_rows=st.booleans(),
     priority=st.sampled_from(["rss", "recent", "fisher"]),
+    edges=st.sampled_from(["complete", "sparse"]),
     seed=st.integers(0, 2**31 - 1),
     data=st.data(),
 )
 def test_no_nan_for_any_config_and_actions(
-    cfg: ScenarioConfig, kind: str, unit_rows: bool, priority: str, seed: int, data: st.DataObject
+    cfg: ScenarioConfig,
+    kind: str,
+    unit_rows: bool,
+    priority: str,
+    edges: str,
+    seed: int,
+    data: st.DataObject,
 ) -> None:
     reward = RewardConfig(
         kind=kind,  # type: ignore[arg-type]
         rigidity_unit_rows=unit_rows,
         rigidity_priority=priority,  # type: ignore[arg-type]
         rigidity_prune_k=5,
+        rigidity_edges=edges,  # type: ignore[arg-type]
     )
     env = rigid_env.RSSLocalizationEnv(cfg, reward=reward)
     acts = data.draw(
         st.lists(
-            st.lists(st.integers(0, cfg.num_headings - 1), min_size=cfg.num_uavs, max_size=cfg.num_uavs),
+            st.lists(
+                st.integers(0, cfg.num_headings - 1), min_size=cfg.num_uavs, max_size=cfg.num_uavs
+            ),
             min_size=12,
             max_size=12,
         )
