@@ -37,4 +37,8 @@ ENV_ID = "rigid_env/RSSLocalization-v0"
 
 if ENV_ID not in registry:
     # The env truncates at its own horizon (horizon_epochs), so no TimeLimit wrapper is added.
-    register(id=ENV_ID, entry_point="rigid_env.gym_env:RSSLocalizationEnv")
+    register(
+        id=ENV_ID,
+        entry_point="rigid_env.gym_env:RSSLocalizationEnv",
+        vector_entry_point="rigid_env.vector_env:RSSLocalizationVectorEnv",
+    )

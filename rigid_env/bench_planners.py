@@ -7,19 +7,23 @@ in one process, and writes ``planners.json`` and ``planners.png``. Every solver 
 same states. The json holds the means, the fitted log-log slopes, the paper's complexity table,
 the speed ratios against Full SVD and whether each goal is met.
 
-BLAS threading is whatever the process has: set ``OPENBLAS_NUM_THREADS=1`` (or
-``OMP_NUM_THREADS=1``) before starting Python for single-core figures; the json records them.
+Timings are single-core by default: :func:`blas_threads` limits numpy's bundled OpenBLAS to
+one thread for the run (on small machines its threading makes matrices of a few hundred rows
+10-30x *slower*). The json records what was in effect.
 """
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
+import glob
 import json
 import math
 import os
 import pathlib
 import platform
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from typing import Any
 
 import numpy as np
@@ -28,7 +32,7 @@ from rigid_env.config import ScenarioConfig
 from rigid_env.kinematics import advance, turn_offsets
 from rigid_env.state import PlannerState, _frozen
 
-__all__ = ["PAPER_COMPLEXITY", "run_planner_bench", "synthetic_episode"]
+__all__ = ["PAPER_COMPLEXITY", "blas_threads", "run_planner_bench", "synthetic_episode"]
 
 PAPER_COMPLEXITY: dict[str, str] = {
     "full_svd": "O(l * max(m, n) * min(m, n)^2)",
@@ -43,6 +47,42 @@ _OURS_COMPLEXITY: dict[str, str] = {
     "exact": "O(l |V|) per UAV: secular solver, O(|V|) per candidate and iteration",
     "rs_exact": "O(|V|) per UAV: exact reference + O(|V|) smooth update per candidate",
 }
+
+
+def _openblas() -> Any | None:
+    """numpy's bundled OpenBLAS (wheels ship it as ``numpy.libs/libscipy_openblas*``), or None."""
+    base = os.path.join(os.path.dirname(np.__file__), os.pardir, "numpy.libs")
+    for path in sorted(glob.glob(os.path.join(base, "*openblas*"))):
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        for suffix in ("scipy_openblas_{}64_", "scipy_openblas_{}", "openblas_{}"):
+            get = getattr(lib, suffix.format("get_num_threads"), None)
+            put = getattr(lib, suffix.format("set_num_threads"), None)
+            if get is not None and put is not None:
+                return (get, put)
+    return None
+
+
+@contextlib.contextmanager
+def blas_threads(n: int | None) -> Iterator[int | None]:
+    """Limit numpy's OpenBLAS to ``n`` threads inside the block (best effort; None: as is).
+
+    Yields the thread count in effect, or None when the library could not be reached (then
+    set ``OPENBLAS_NUM_THREADS`` before starting Python).
+    """
+    fns = _openblas() if n is not None else None
+    if fns is None or n is None:
+        yield None
+        return
+    get, put = fns
+    old = int(get())
+    put(int(n))
+    try:
+        yield int(get())
+    finally:
+        put(old)
 
 
 def synthetic_episode(
@@ -78,9 +118,7 @@ def synthetic_episode(
         H.append(head)
     pos_all = np.stack(P)  # (E, I, 2)
     s = np.maximum(np.linalg.norm(pos_all - target, axis=-1), cfg.reference_distance_m)
-    rss = cfg.tx_power_dbm - 10.0 * cfg.path_loss_exponent * np.log10(
-        s / cfg.reference_distance_m
-    )
+    rss = cfg.tx_power_dbm - 10.0 * cfg.path_loss_exponent * np.log10(s / cfg.reference_distance_m)
     rss = rss + cfg.shadowing_std_db * rng.standard_normal(rss.shape)
     est = target + estimate_std_m * rng.standard_normal((num_epochs, 2))
     cov = np.eye(2) * estimate_std_m**2
@@ -156,6 +194,7 @@ def run_planner_bench(
     slow_sizes: Sequence[int] | None = None,
     fast_sizes: Sequence[int] | None = None,
     repeats: int | None = None,
+    threads: int | None = 1,
 ) -> dict[str, Any]:
     """Time every planner's decision against the number of measurements; write json + png.
 
@@ -177,6 +216,9 @@ def run_planner_bench(
         Decisions timed per size (consecutive epochs); default 3 (1 when quick). Full SVD and R
         take one decision of tens of seconds at 200 measurements, so they get
         ``max(1, repeats // 3)`` beyond 100.
+    threads : int, optional
+        BLAS threads during the timing (:func:`blas_threads`); default 1 (one core). None
+        leaves the process setting.
 
     Returns
     -------
@@ -214,12 +256,13 @@ def run_planner_bench(
     }
     t_start = time.perf_counter()
     means: dict[str, dict[int, float]] = {}
-    for key, (name, opts, sizes, incremental) in solvers.items():
-        res: dict[int, float] = {}
-        for n in sizes:
-            r = reps if key not in ("full_svd", "r") or n <= 100 else max(1, reps // 3)
-            res.update(_time_solver(name, opts, states, [n], r, incremental))
-        means[key] = res
+    with blas_threads(threads) as threads_in_effect:
+        for key, (name, opts, sizes, incremental) in solvers.items():
+            res: dict[int, float] = {}
+            for n in sizes:
+                r = reps if key not in ("full_svd", "r") or n <= 100 else max(1, reps // 3)
+                res.update(_time_solver(name, opts, states, [n], r, incremental))
+            means[key] = res
     elapsed = time.perf_counter() - t_start
 
     def at(key: str, n: int) -> float | None:
@@ -236,14 +279,15 @@ def run_planner_bench(
     flat_t = [means["rsv"][n] for n in flat_sizes]
     flat_ratio = max(flat_t) / min(flat_t) if flat_t else None
     rsv_worst = max(flat_t) if flat_t else max(means["rsv"].values())
+    rs_ratio, rsv_ratio = ratios.get("rs"), ratios.get("rsv")
     goals = {
         f"rs_100x_full_svd_at_{ref_n}": {
-            "ratio": ratios.get("rs"),
-            "met": bool(ratios.get("rs") is not None and ratios["rs"] >= 100.0),
+            "ratio": rs_ratio,
+            "met": bool(rs_ratio is not None and rs_ratio >= 100.0),
         },
         f"rsv_1000x_full_svd_at_{ref_n}": {
-            "ratio": ratios.get("rsv"),
-            "met": bool(ratios.get("rsv") is not None and ratios["rsv"] >= 1000.0),
+            "ratio": rsv_ratio,
+            "met": bool(rsv_ratio is not None and rsv_ratio >= 1000.0),
         },
         "rsv_flat_beyond_2K": {
             "sizes": flat_sizes,
@@ -284,6 +328,7 @@ def run_planner_bench(
             "machine": platform.machine(),
             "processor": platform.processor(),
             "cpu_count": os.cpu_count(),
+            "blas_threads": threads_in_effect,
             "OPENBLAS_NUM_THREADS": os.environ.get("OPENBLAS_NUM_THREADS"),
             "OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS"),
         },

@@ -145,9 +145,14 @@ def refine_gauss_newton(
         step = np.linalg.solve(H, -grad[..., None])[..., 0]
         small = step[:, 0] * step[:, 0] + step[:, 1] * step[:, 1] < tol_m * tol_m
         x_new = np.minimum(np.maximum(x + step, lo), hi)
-        if (small | ~active).all():
-            # converged: take the last (negligible) Newton step without another evaluation
-            return np.where((small & active)[:, None], x_new, x)
+        # converged: take the last (negligible) step without another evaluation, then freeze,
+        # so that each episode's iterates are the same alone or in a batch
+        conv = small & active
+        if conv.any():
+            x = np.where(conv[:, None], x_new, x)
+            active = active & ~small
+        if not active.any():
+            return x
         cost_n, r_n, d_n, s2_n = _evaluate(x_new, positions, a, mask, c, s02)
         better = (cost_n < cost) & active
         if better.all():
@@ -159,8 +164,6 @@ def refine_gauss_newton(
             d = np.where(better[:, None, None], d_n, d)
             s2 = np.where(better[:, None], s2_n, s2)
         mu = np.where(better, mu * 0.3, mu * 10.0)
-        # converged: the step itself is negligible (accepted or not)
-        active &= ~small
     return x
 
 

@@ -451,9 +451,11 @@ def _run_task(task: _Task) -> dict[str, Any]:
         )
         return {"ok": True, **res}
     except Exception as exc:
-        return {"ok": False, "error": f"{type(exc).__name__}: {exc}", "traceback": (
-            traceback.format_exc()
-        )}
+        return {
+            "ok": False,
+            "error": f"{type(exc).__name__}: {exc}",
+            "traceback": (traceback.format_exc()),
+        }
 
 
 # --------------------------------------------------------------------------- files
@@ -462,8 +464,12 @@ def _slug(index: int, label: str) -> str:
 
 
 def _episode_path(out: Path, task: _Task) -> Path:
-    return out / "episodes" / task.phase / _slug(task.index, task.spec.label) / (
-        f"e{task.episode:06d}.json"
+    return (
+        out
+        / "episodes"
+        / task.phase
+        / _slug(task.index, task.spec.label)
+        / (f"e{task.episode:06d}.json")
     )
 
 
@@ -634,9 +640,11 @@ def _ray_results(
                 try:
                     res = ray.get(ref)
                 except Exception as exc:  # the worker died
-                    res = {"ok": False, "error": f"{type(exc).__name__}: {exc}", "traceback": (
-                        traceback.format_exc()
-                    )}
+                    res = {
+                        "ok": False,
+                        "error": f"{type(exc).__name__}: {exc}",
+                        "traceback": (traceback.format_exc()),
+                    }
                 yield task, res
     finally:
         for ref in pending:
@@ -841,12 +849,18 @@ def _finish(
 
     mc = _load(out, config, "mc")
     timing = _load(out, config, "timing")
-    _write_csv(out / "records.csv.gz", COLUMNS, (r for eps in mc.values() for e in eps for r in e["rows"]))
     _write_csv(
-        out / "timing.csv.gz", COLUMNS, (r for eps in timing.values() for e in eps for r in e["rows"])
+        out / "records.csv.gz", COLUMNS, (r for eps in mc.values() for e in eps for r in e["rows"])
     )
     _write_csv(
-        out / "episodes.csv", EPISODE_COLUMNS, (e["episode_row"] for eps in mc.values() for e in eps)
+        out / "timing.csv.gz",
+        COLUMNS,
+        (r for eps in timing.values() for e in eps for r in e["rows"]),
+    )
+    _write_csv(
+        out / "episodes.csv",
+        EPISODE_COLUMNS,
+        (e["episode_row"] for eps in mc.values() for e in eps),
     )
     sc = config.scenario
     rng = np.random.default_rng(config.bootstrap_seed)
@@ -861,8 +875,10 @@ def _finish(
         entry: dict[str, Any] = {"name": spec.name, "options": dict(spec.options)}
         if eps:
             errors = np.array([[r[err_col] for r in e["rows"]] for e in eps], dtype=np.float64)
-            dec = np.array([e["episode_row"][EPISODE_COLUMNS.index("mean_decision_time_s")]
-                            for e in eps], dtype=np.float64)
+            dec = np.array(
+                [e["episode_row"][EPISODE_COLUMNS.index("mean_decision_time_s")] for e in eps],
+                dtype=np.float64,
+            )
             s = metrics.summarize(
                 errors,
                 radius=sc.success_radius_m,
@@ -930,6 +946,7 @@ def _finish(
         radius_m=sc.success_radius_m,
         horizon_s=sc.horizon_epochs * sc.epoch_s,
         episodes=config.episodes,
+        timing_episodes=min(config.timing_episodes, config.episodes),
     )
     return summary, table
 
@@ -941,7 +958,7 @@ def _fmt(v: Any, scale: float = 1.0, digits: int = 0) -> str:
 
 
 def _fmt_ci(v: Any, ci: Any, scale: float = 1.0, digits: int = 0) -> str:
-    if not ci or ci[0] is None and ci[1] is None and v is None:
+    if not ci or (ci[0] is None and ci[1] is None and v is None):
         return _fmt(v, scale, digits)
     return f"{_fmt(v, scale, digits)} [{_fmt(ci[0], scale, digits)}, {_fmt(ci[1], scale, digits)}]"
 
@@ -975,8 +992,8 @@ def format_table(
         rows.append(
             [
                 label,
-                str(s["episodes"]) + (f" ({s['failed_episodes']} failed)" if s["failed_episodes"]
-                                      else ""),
+                str(s["episodes"])
+                + (f" ({s['failed_episodes']} failed)" if s["failed_episodes"] else ""),
                 _fmt_ci(s["t80_s"], s["t80_ci_s"]),
                 _fmt_ci(s["search_time_median_s"], s["search_time_median_ci_s"]),
                 _fmt_ci(s["search_time_p90_s"], s["search_time_p90_ci_s"]),
@@ -992,6 +1009,6 @@ def format_table(
         return "\n".join(lines)
     widths = [max(len(x) for x in col) for col in zip(head, *rows, strict=True)]
     fmt = "  ".join(f"{{:<{w}}}" for w in widths)
-    return "\n".join([fmt.format(*head), fmt.format(*["-" * w for w in widths])] + [
-        fmt.format(*r) for r in rows
-    ])
+    return "\n".join(
+        [fmt.format(*head), fmt.format(*["-" * w for w in widths])] + [fmt.format(*r) for r in rows]
+    )

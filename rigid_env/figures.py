@@ -141,8 +141,12 @@ def plot_search_times(
         y = np.concatenate(([0.0], np.arange(1, fin.size + 1) / max(n, 1), [fin.size / max(n, 1)]))
         never = n - fin.size
         med = np.median(fin) if fin.size else np.nan
-        ax.step(x, 100 * y, where="post", label=f"{label} (never: {never}/{n}, median of "
-                f"successful {med:.0f} s)")
+        ax.step(
+            x,
+            100 * y,
+            where="post",
+            label=f"{label} (never: {never}/{n}, median of successful {med:.0f} s)",
+        )
     ax.set_xlim(0, horizon_s)
     ax.set_ylim(-2, 102)
     ax.set_xlabel("search time [s]")
@@ -159,6 +163,7 @@ def draw_all(
     radius_m: float = 50.0,
     horizon_s: float,
     episodes: int | None = None,
+    timing_episodes: int | None = None,
 ) -> list[Path]:
     """Draw every figure the curves allow into ``folder``; return the files written.
 
@@ -206,6 +211,7 @@ def draw_all(
                 folder / "decision_time.png",
                 {k: c["timing_measurements"] for k, c in tm.items()},
                 {k: c["timing_mean_s"] for k, c in tm.items()},
+                episodes=timing_episodes,
             )
         )
     return written

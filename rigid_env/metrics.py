@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -157,7 +158,7 @@ def summarize(
     rng: np.random.Generator,
     bootstrap_samples: int = 2000,
     level: float = 0.8,
-) -> dict[str, object]:
+) -> dict[str, Any]:
     """The summary of one policy's episodes (a JSON-ready dict; ``None`` is +inf / undefined).
 
     Parameters
@@ -207,11 +208,11 @@ def summarize(
 
     at: dict[str, object] = {}
     for t in report_times_s:
-        j = int(math.floor(t / epoch_s + 1e-9))
+        j = math.floor(t / epoch_s + 1e-9)
         at[f"{t:g}"] = rate_at(j) if j < T else None
     ever = int(ok.any(axis=1).sum())
     fin = e[:, -1]
-    out: dict[str, object] = {
+    out: dict[str, Any] = {
         "episodes": E,
         "t80_s": _finite_or_none(t_level(ok)),
         "t80_ci_s": ci(bootstrap_ci(ok, t_level, rng, samples=bootstrap_samples)),

@@ -14,7 +14,7 @@ __all__ = ["ProgressBar"]
 
 
 def _clock(seconds: float) -> str:
-    s = int(round(seconds))
+    s = round(seconds)
     return f"{s // 3600}:{s // 60 % 60:02d}:{s % 60:02d}"
 
 
@@ -66,7 +66,7 @@ class ProgressBar:
 
     def _line(self) -> str:
         frac = self.done / self.total if self.total else 1.0
-        fill = int(round(frac * self.width))
+        fill = round(frac * self.width)
         elapsed = time.monotonic() - self._t0
         eta = elapsed / self.done * (self.total - self.done) if self.done else float("nan")
         eta_s = _clock(eta) if self.done else "?"

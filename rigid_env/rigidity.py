@@ -84,10 +84,11 @@ __all__ = [
     "trivial_motions",
 ]
 
-# Frameworks with at most this many vertices go to the dense eigvalsh route of sigma_k_exact:
-# there the O(n^3) cost is negligible, and the interlacing bracket of the secular solver needs
-# n >= t + 1 + n_-(C) eigenvalues of D (9 in 2-D).
-_DENSE_MAX_VERTICES = 12
+# Frameworks with at most this many vertices go to the dense eigvalsh route of sigma_k_exact
+# (the interlacing bracket of the secular solver also needs n >= t + 1 + n_-(C) eigenvalues of
+# D, 9 in 2-D). Measured crossover on the 2-core dev machine: about 35 vertices for a batch of
+# 41 candidates, about 80 for a single framework; the pruned frameworks (K = 20) stay dense.
+_DENSE_MAX_VERTICES = 32
 # Relative width of the final bisection bracket: a few ulps of lambda, below which the
 # eigenvalue count itself is no longer reliable.
 _BISECT_RTOL = 4e-15
@@ -497,7 +498,7 @@ class ComplexGramFactors:
     Attributes
     ----------
     points : ndarray of shape (B, V, d)
-        Centred, scaled points.
+        Centred, scaled points in principal axes.
     scale : ndarray of shape (B,)
         The length unit (RMS distance from the centroid).
     dvals : ndarray of shape (B, V, d)
@@ -509,6 +510,9 @@ class ComplexGramFactors:
         ``dvals[:, i, a]`` in the secular matrix.
     flat : ndarray of shape (B,)
         The points span fewer than ``d`` dimensions (sigma_k = 0).
+    axes : ndarray of shape (B, d, d)
+        Principal axes (columns): original coordinates are ``points @ axes.T * scale`` plus
+        the centroid.
     """
 
     points: FloatArray
@@ -517,6 +521,7 @@ class ComplexGramFactors:
     dvecs: FloatArray
     Ut: FloatArray
     flat: BoolArray
+    axes: FloatArray
 
 
 def complete_gram_factors(points: FloatArray) -> ComplexGramFactors:
@@ -539,8 +544,14 @@ def complete_gram_factors(points: FloatArray) -> ComplexGramFactors:
     scale = np.sqrt(np.einsum("bvk,bvk->b", p, p) / v)
     p = p / np.where(scale > 0.0, scale, 1.0)[:, None, None]
     T = np.einsum("bva,bvc->bac", p, p)
-    tev = np.linalg.eigvalsh(T)
+    tev, tvec = np.linalg.eigh(T)
     flat = tev[:, 0] <= _FLAT_RTOL * np.maximum(tev[:, -1], 1e-300)
+    # Rotate to principal axes (sigma_k is rotation invariant): T becomes diagonal, and for an
+    # elongated framework the small scale sits in one coordinate, so the grading of the secular
+    # matrix is diagonal and the equilibration in _secular_lambda can remove it.
+    p = np.einsum("bvc,bca->bva", p, tvec)
+    T = np.zeros_like(T)
+    T[:, np.arange(d), np.arange(d)] = tev
     D = v * p[..., :, None] * p[..., None, :] + T[:, None]
     if d == 2:
         # closed-form eigen-decomposition of the symmetric 2 x 2 blocks
@@ -562,7 +573,7 @@ def complete_gram_factors(points: FloatArray) -> ComplexGramFactors:
         for bb in range(d):
             Ublk[..., bb, 2 * d + a * d + bb] = p[..., a]  # W_ab: p_i[a] e_b
     Ut = np.einsum("bvca,bvcr->bvar", dvecs, Ublk)
-    return ComplexGramFactors(p, scale, dvals, dvecs, Ut, flat)
+    return ComplexGramFactors(p, scale, dvals, dvecs, Ut, flat, tvec)
 
 
 def _secular_matrix(
@@ -707,7 +718,7 @@ def sigma_k_exact(
 ) -> FloatArray:
     """Exact ``sigma_k``, batched over the leading axes; the fast route where it applies.
 
-    Complete edges (``edges=None``) with raw rows and more than 12 vertices use the
+    Complete edges (``edges=None``) with raw rows and more than 32 vertices use the
     ``O(|V|)``-per-iteration secular bisection of :func:`complete_gram_factors`; everything else
     a dense ``eigvalsh`` of ``R^T R`` with the trivial motions deflated (``O(|V|^3)``).
 
@@ -787,6 +798,7 @@ def exact_triplet(
                 res = _structured_gram_apply(f, x[None])[0] - lam * x
                 # residual relative to ||G|| <= trace(D) / ... ; sum of D eigenvalues bounds it
                 if np.linalg.norm(res) <= 1e-8 * float(dflat.max()):
+                    x = x @ f.axes[0].T  # back from principal axes
                     return float(f.scale[0] * np.sqrt(max(lam, 0.0))), x.reshape(v * d)
     # dense route
     c = p - p.mean(axis=0)
@@ -829,8 +841,8 @@ def sigma_k_batch(points: FloatArray, *, unit_rows: bool = False) -> FloatArray:
     ``k = d N - d (d + 1) / 2`` (``2N - 3`` in 2-D), the smallest non-trivial singular value
     of the rigidity matrix ``R``; ``sigma_k^2`` is the ``(d (d + 1) / 2 + 1)``-th smallest
     eigenvalue of ``R^T R``. Zero when the framework is not infinitesimally rigid (collinear
-    points in 2-D) and for fewer than two vertices. Uses :func:`sigma_k_exact` (the ``O(N)``
-    secular solver for raw rows and N > 12; dense ``eigvalsh`` otherwise).
+    points in 2-D) and for fewer than two vertices. Up to 32 vertices a plain ``eigvalsh`` of
+    ``R^T R``; beyond, :func:`sigma_k_exact` (the ``O(N)`` secular solver for raw rows).
 
     Parameters
     ----------
@@ -847,9 +859,22 @@ def sigma_k_batch(points: FloatArray, *, unit_rows: bool = False) -> FloatArray:
     (True, 0.0)
     """
     p = np.asarray(points, dtype=np.float64)
-    if p.shape[-2] < 2:
-        return np.zeros(p.shape[:-2])
-    return sigma_k_exact(p, None, unit_rows=unit_rows)
+    *batch, v, d = p.shape
+    if v < 2:
+        return np.zeros(batch)
+    if v > _DENSE_MAX_VERTICES:
+        return sigma_k_exact(p, None, unit_rows=unit_rows)
+    # Small complete frameworks (the env's pruned reward framework): a plain eigvalsh of R^T R.
+    # Without deflation the d(d+1)/2 trivial zeros are the smallest eigenvalues, so sigma_k^2
+    # sits at ascending index t; this is exact for every complete framework (coincident points
+    # only add zeros) and is the cheapest dense route, per framework independent of the batch.
+    flatp = p.reshape(-1, v, d)
+    flatp = flatp - flatp.mean(axis=1, keepdims=True)
+    lam = np.linalg.eigvalsh(gram_complete(flatp, unit_rows=unit_rows))
+    out = np.sqrt(np.maximum(lam[:, min(trivial_dof(d), v * d - 1)], 0.0))
+    if v > d:
+        out[_is_flat(flatp)] = 0.0  # collinear: exactly 0 rather than sqrt of rounding
+    return np.asarray(out.reshape(batch))
 
 
 def sigma_k_sparse_batch(

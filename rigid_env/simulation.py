@@ -162,48 +162,58 @@ class Simulation:
         self._measure(idx)
         self.potential[idx] = self._potential(idx)
 
-    def step(self, headings: FloatArray) -> StepResult:
-        """Advance every episode one epoch; ``headings`` (B, I) are the new headings [rad].
+    def step(self, headings: FloatArray, idx: IntArray | None = None) -> StepResult:
+        """Advance episodes one epoch.
 
-        Every episode must be running (reset and not yet ended).
+        Parameters
+        ----------
+        headings : ndarray of shape (b, I)
+            The new headings [rad] of the stepped episodes.
+        idx : ndarray of shape (b,), optional
+            Which episodes to step (default: all, ``b = B``). Each must be running (reset and
+            not yet ended). The result's arrays follow the order of ``idx``.
         """
-        if not self.started.all():
+        idx = np.arange(self.batch) if idx is None else np.asarray(idx, dtype=np.int64)
+        if not self.started[idx].all():
             raise RuntimeError("step() called before reset(): reset every episode first")
-        if self.done.any():
-            raise RuntimeError(
-                f"step() called on ended episodes {np.flatnonzero(self.done).tolist()}: reset them"
-            )
-        idx = np.arange(self.batch)
-        self.headings = wrap_angle(headings)
-        self.positions = advance(self.positions, self.headings, self.scenario.step_m)
-        self.epoch += 1
+        if self.done[idx].any():
+            ended = idx[self.done[idx]].tolist()
+            raise RuntimeError(f"step() called on ended episodes {ended}: reset them")
+        cfg, rc = self.scenario, self.reward_config
+        h = wrap_angle(headings)
+        self.headings[idx] = h
+        self.positions[idx] = advance(self.positions[idx], h, cfg.step_m)
+        self.epoch[idx] += 1
         self._measure(idx)
-        rc = self.reward_config
-        success = self.error <= self.scenario.success_radius_m
+        success = self.error[idx] <= cfg.success_radius_m
         terminated = success & self.terminate_on_success
-        truncated = (self.epoch >= self.scenario.horizon_epochs) & ~terminated
+        truncated = (self.epoch[idx] >= cfg.horizon_epochs) & ~terminated
         phi_new = self._potential(idx)
         phi_next = np.where(terminated, 0.0, phi_new)  # Phi(terminal) = 0 keeps shaping exact
-        terms = {
-            "shaping": rc.w_shaping * (rc.gamma * phi_next - self.potential),
-            "success": rc.w_success * success.astype(np.float64),
-            "time": np.full(self.batch, -rc.w_time),
-        }
         if rc.kind == "sparse":
-            terms["shaping"] = np.zeros(self.batch)
-        self.potential = phi_new
-        self.done = terminated | truncated
+            shaping = np.zeros(idx.size)
+        else:
+            shaping = rc.w_shaping * (rc.gamma * phi_next - self.potential[idx])
+        terms = {
+            "shaping": shaping,
+            "success": rc.w_success * success.astype(np.float64),
+            "time": np.full(idx.size, -rc.w_time),
+        }
+        self.potential[idx] = phi_new
+        self.done[idx] = terminated | truncated
         reward = terms["shaping"] + terms["success"] + terms["time"]
         return StepResult(reward, terms, terminated, truncated)
 
-    def headings_from_actions(self, actions: IntArray) -> FloatArray:
-        """New headings (B, I) for candidate indices ``actions`` (B, I)."""
-        return np.asarray(self.headings + self.offsets[actions])
+    def headings_from_actions(self, actions: IntArray, idx: IntArray | None = None) -> FloatArray:
+        """New headings (b, I) for candidate indices ``actions`` (b, I) of episodes ``idx``."""
+        h = self.headings if idx is None else self.headings[idx]
+        return np.asarray(h + self.offsets[actions])
 
-    def headings_from_turns(self, turns: FloatArray) -> FloatArray:
-        """New headings (B, I) for continuous turns in [-1, 1] (fractions of the turn limit)."""
+    def headings_from_turns(self, turns: FloatArray, idx: IntArray | None = None) -> FloatArray:
+        """New headings (b, I) for continuous turns in [-1, 1] (fractions of the turn limit)."""
+        h = self.headings if idx is None else self.headings[idx]
         limit = np.radians(self.scenario.turn_limit_deg)
-        return np.asarray(self.headings + limit * np.clip(turns, -1.0, 1.0))
+        return np.asarray(h + limit * np.clip(turns, -1.0, 1.0))
 
     # ------------------------------------------------------------------ internals
     def _measure(self, idx: IntArray) -> None:

@@ -97,12 +97,11 @@ def test_summarize_by_hand() -> None:
     assert s["search_time_p90_s"] is None  # infinite: JSON null
     assert s["success_ever"] == pytest.approx(0.8)
     at = s["success_rate_at"]
-    assert isinstance(at, dict)
     assert at["2"]["rate"] == pytest.approx(0.2)
     assert at["6"]["rate"] == pytest.approx(0.6)
     assert at["100"] is None  # beyond the horizon
-    assert s["success_rate_horizon"]["rate"] == pytest.approx(0.8)  # type: ignore[index]
+    assert s["success_rate_horizon"]["rate"] == pytest.approx(0.8)
     assert s["final_rmse_m"] == pytest.approx(math.sqrt(2160.0))
     assert s["mean_decision_time_s"] == pytest.approx(0.3)
-    lo, hi = s["final_rmse_ci_m"]  # type: ignore[misc]
-    assert lo <= s["final_rmse_m"] <= hi  # type: ignore[operator]
+    lo, hi = s["final_rmse_ci_m"]
+    assert lo <= s["final_rmse_m"] <= hi

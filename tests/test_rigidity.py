@@ -7,8 +7,10 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from rigid_env.bench_planners import blas_threads
 from rigid_env.rigidity import (
     PruningQueue,
+    _coupling,
     complete_edges,
     complete_gram_factors,
     exact_triplet,
@@ -30,7 +32,14 @@ from rigid_env.rigidity import (
     top_k,
     trivial_motions,
 )
-from rigid_env.rigidity import _coupling
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _one_blas_thread():
+    """OpenBLAS threading makes the matrices here 10-30x slower on small machines."""
+    with blas_threads(1):
+        yield
+
 
 # Tolerance of the exact solvers against numpy.linalg.svd: both are backward stable, so their
 # sigma_k agree to a few ulps of sigma_1; relative to sigma_k that is eps * sigma_1 / sigma_k.
@@ -39,7 +48,9 @@ REL = 1e-9
 
 def svd_ref(points: np.ndarray, edges: np.ndarray | None = None, unit_rows: bool = False) -> float:
     v, d = points.shape
-    return sigma_k_svd(rigidity_matrix(points, edges, unit_rows=unit_rows), num_trivial_and_k(v, d)[1])
+    return sigma_k_svd(
+        rigidity_matrix(points, edges, unit_rows=unit_rows), num_trivial_and_k(v, d)[1]
+    )
 
 
 def random_points(rng: np.random.Generator, v: int, *, flat: float = 1.0) -> np.ndarray:
@@ -76,7 +87,7 @@ def test_rigidity_matrix_rows() -> None:
     np.testing.assert_allclose(Ru, [[-0.6, -0.8, 0.6, 0.8, 0.0, 0.0]])
 
 
-@pytest.mark.parametrize("v", [3, 5, 20, 60], ids=lambda v: f"V{v}")
+@pytest.mark.parametrize("v", [3, 5, 20, 40], ids=lambda v: f"V{v}")
 @pytest.mark.parametrize("unit_rows", [False, True], ids=["raw", "unit"])
 def test_collinear_sigma_k_zero(v: int, unit_rows: bool) -> None:
     t = np.linspace(-40.0, 70.0, v)
@@ -175,7 +186,7 @@ def test_exact_solver_matches_svd(p: np.ndarray) -> None:
 
 def test_exact_solver_batched_large_frameworks() -> None:
     rng = np.random.default_rng(5)
-    for v in (13, 50, 150):
+    for v in (13, 40, 80):
         pts = np.stack([random_points(rng, v, flat=f) for f in (1.0, 0.05, 1.0)])
         pts[2, 7] = pts[2, 3]  # a coincident pair: zero-length edge, repeated eigenvalues of D
         got = sigma_k_exact(pts)

@@ -1,0 +1,215 @@
+"""A numpy-batched Gymnasium vector env: many episodes of the search scenario per call.
+
+``gym.make_vec("rigid_env/RSSLocalization-v0", num_envs=1024,
+vectorization_mode="vector_entry_point")`` returns :class:`RSSLocalizationVectorEnv`, which
+steps every episode in one call of the shared :class:`~rigid_env.simulation.Simulation` (the
+same code behind the single envs, so sub-env ``i`` equals a single env with the same seed and
+actions).
+
+Autoreset: ``AutoresetMode.NEXT_STEP`` (Gymnasium's default). When a sub-env ends
+(terminated or truncated), the step that reports it returns its final observation and info;
+the *next* call of :meth:`step` ignores that sub-env's action, resets it (continuing its own
+random generator, as ``env.reset()`` without a seed does) and returns the reset observation
+with reward 0 and both flags False.
+
+Infos follow the Gymnasium vector convention: a dict of arrays with one entry per sub-env, and
+for keys that not every sub-env has a boolean mask under ``"_" + key`` (``search_time_s``;
+``reward_terms``, absent for sub-envs that were just reset).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from rigid_env.config import EstimatorConfig, RewardConfig, ScenarioConfig, split_overrides
+from rigid_env.simulation import Simulation, obs_bounds
+from rigid_env.state import PlannerState
+
+__all__ = ["RSSLocalizationVectorEnv"]
+
+
+class RSSLocalizationVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
+    """``num_envs`` episodes of :class:`~rigid_env.gym_env.RSSLocalizationEnv`, batched.
+
+    Parameters
+    ----------
+    num_envs : int
+        Number of sub-envs (episodes stepped together), >= 1.
+    config, estimator, reward, continuous_actions, terminate_on_success, **overrides
+        As :class:`~rigid_env.gym_env.RSSLocalizationEnv`.
+    render_mode : "rgb_array" or None
+        ``render()`` returns one picture per sub-env.
+    """
+
+    metadata: dict[str, Any] = {
+        "autoreset_mode": AutoresetMode.NEXT_STEP,
+        "render_modes": ["rgb_array"],
+    }
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        config: ScenarioConfig | None = None,
+        *,
+        estimator: EstimatorConfig | None = None,
+        reward: RewardConfig | None = None,
+        continuous_actions: bool = False,
+        terminate_on_success: bool = False,
+        render_mode: str | None = None,
+        **overrides: Any,
+    ) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)):
+            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        if num_envs < 1:
+            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        scenario, rest = split_overrides(config, overrides)
+        if rest:
+            raise TypeError(
+                f"unknown keyword argument(s) {sorted(rest)}: not a ScenarioConfig field nor an "
+                "env option"
+            )
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode must be one of {self.metadata['render_modes']} or None, "
+                f"got {render_mode!r}"
+            )
+        self.config = scenario
+        self.num_envs = int(num_envs)
+        self.render_mode = render_mode
+        self.continuous_actions = bool(continuous_actions)
+        self.sim = Simulation(
+            scenario,
+            estimator if estimator is not None else EstimatorConfig(),
+            reward if reward is not None else RewardConfig(),
+            batch=self.num_envs,
+            terminate_on_success=terminate_on_success,
+        )
+        I = scenario.num_uavs
+        lo, hi = obs_bounds(I)
+        self.single_observation_space = spaces.Box(lo, hi, dtype=np.float32)
+        if self.continuous_actions:
+            self.single_action_space: spaces.Space[Any] = spaces.Box(
+                -1.0, 1.0, shape=(I,), dtype=np.float32
+            )
+        else:
+            self.single_action_space = spaces.MultiDiscrete([scenario.num_headings] * I)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self._autoreset = np.zeros(self.num_envs, dtype=bool)
+        self._renderer: Any = None
+
+    # ------------------------------------------------------------------ API
+    def reset(
+        self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset every sub-env; ``seed`` int ``s`` seeds sub-env ``i`` with ``s + i``."""
+        n = self.num_envs
+        if seed is None:
+            seeds: list[int | None] = [None] * n
+        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            seeds = [int(seed) + i for i in range(n)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != n:
+                raise ValueError(f"seed must hold one seed per sub-env ({n}), got {len(seeds)}")
+        rngs = [seeding.np_random(s)[0] for s in seeds]
+        self.sim.reset(np.arange(n), rngs)
+        self._autoreset[:] = False
+        return self.sim.central_observations(), self._infos(np.zeros(n, dtype=bool), None)
+
+    def step(
+        self, actions: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        n, I, l = self.num_envs, self.config.num_uavs, self.config.num_headings
+        if not self.sim.started.all():
+            raise RuntimeError("step() called before reset(): call reset() first")
+        a = np.asarray(actions)
+        if a.shape != (n, I):
+            raise ValueError(f"actions must have shape ({n}, {I}), got {a.shape}")
+        reset_now = self._autoreset.copy()
+        run = np.flatnonzero(~reset_now)
+        rewards = np.zeros(n)
+        terminated = np.zeros(n, dtype=bool)
+        truncated = np.zeros(n, dtype=bool)
+        terms = {k: np.zeros(n) for k in ("shaping", "success", "time")}
+        if reset_now.any():
+            ridx = np.flatnonzero(reset_now)
+            self.sim.reset(ridx, [self.sim.rngs[b] for b in ridx])
+        if run.size:
+            ar = a[run]
+            if self.continuous_actions:
+                if not np.issubdtype(ar.dtype, np.number) or not np.all(np.isfinite(ar)):
+                    raise ValueError("actions must hold finite numbers")
+                if np.any(np.abs(ar) > 1.0):
+                    raise ValueError("actions (turn fractions) must lie in [-1, 1]")
+                headings = self.sim.headings_from_turns(ar, run)
+            else:
+                if not np.issubdtype(ar.dtype, np.integer):
+                    raise ValueError(f"actions must hold integer indices, got dtype {ar.dtype}")
+                if np.any(ar < 0) or np.any(ar >= l):
+                    raise ValueError(f"action indices must lie in [0, {l})")
+                headings = self.sim.headings_from_actions(ar, run)
+            res = self.sim.step(headings, run)
+            rewards[run] = res.reward
+            terminated[run] = res.terminated
+            truncated[run] = res.truncated
+            for k, v in res.terms.items():
+                terms[k][run] = v
+        self._autoreset = terminated | truncated
+        obs = self.sim.central_observations()
+        return obs, rewards, terminated, truncated, self._infos(reset_now, terms)
+
+    def _infos(self, was_reset: np.ndarray, terms: dict[str, np.ndarray] | None) -> dict[str, Any]:
+        sim = self.sim
+        reached = sim.search_epoch >= 0
+        info: dict[str, Any] = {
+            "epoch": sim.epoch.copy(),
+            "_epoch": np.ones(self.num_envs, dtype=bool),
+            "error_m": sim.error.copy(),
+            "_error_m": np.ones(self.num_envs, dtype=bool),
+            "success": sim.error <= self.config.success_radius_m,
+            "_success": np.ones(self.num_envs, dtype=bool),
+            "estimate": sim.estimate.copy(),
+            "_estimate": np.ones(self.num_envs, dtype=bool),
+            "num_measurements": (sim.epoch + 1) * self.config.num_uavs,
+            "_num_measurements": np.ones(self.num_envs, dtype=bool),
+            "sigma_k": sim.sigma_k.copy(),
+            "_sigma_k": np.ones(self.num_envs, dtype=bool),
+            "search_time_s": np.where(reached, sim.search_epoch * self.config.epoch_s, 0.0),
+            "_search_time_s": reached,
+        }
+        if terms is not None:
+            info["reward_terms"] = terms
+            info["_reward_terms"] = ~was_reset
+        return info
+
+    def planner_state(self, i: int) -> PlannerState:
+        """The planner-facing state of sub-env ``i``."""
+        if not 0 <= i < self.num_envs:
+            raise ValueError(f"i must lie in [0, {self.num_envs}), got {i}")
+        return self.sim.planner_state(i)
+
+    def render(self) -> tuple[np.ndarray, ...] | None:
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array'")
+            return None
+        from rigid_env.render import Renderer
+
+        if self._renderer is None:
+            self._renderer = Renderer()
+        frames = []
+        for b in range(self.num_envs):
+            img = self._renderer.draw(self.sim, b)
+            assert img is not None
+            frames.append(img)
+        return tuple(frames)
+
+    def close_extras(self, **kwargs: Any) -> None:
+        self._renderer = None

@@ -1,0 +1,44 @@
+"""The planner benchmark's quick mode writes its json and png (timing goals are not asserted)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from rigid_env.bench_planners import blas_threads, run_planner_bench, synthetic_episode
+
+
+def test_quick_bench_writes_outputs(tmp_path) -> None:
+    report = run_planner_bench(tmp_path, quick=True)
+    data = json.loads((tmp_path / "planners.json").read_text())
+    assert (tmp_path / "planners.png").stat().st_size > 0
+    assert set(data["mean_decision_time_s"]) == {
+        "full_svd",
+        "r",
+        "rs",
+        "rsv",
+        "fim",
+        "exact",
+        "rs_exact",
+    }
+    assert set(data["goals"]) == set(report["goals"])
+    assert all(isinstance(g["met"], bool) for g in data["goals"].values())
+    assert "O(l * max(m, n) * min(m, n)^2)" in data["complexity_table"]
+    assert all(t > 0 for v in data["mean_decision_time_s"].values() for t in v.values())
+
+
+def test_synthetic_episode_shapes() -> None:
+    states = synthetic_episode(np.random.default_rng(0), 5)
+    assert [s.num_measurements for s in states] == [2, 4, 6, 8, 10]
+    s = states[-1]
+    assert s.measurement_positions.shape == (10, 2) and not s.measurement_rss_dbm.flags.writeable
+    np.testing.assert_array_equal(s.measurement_uav, [0, 1] * 5)
+    np.testing.assert_allclose(s.measurement_positions[-2:], s.positions)
+
+
+def test_blas_threads_restores() -> None:
+    with blas_threads(1) as n:
+        assert n in (1, None)
+    with blas_threads(None) as n:
+        assert n is None

@@ -1,0 +1,274 @@
+"""The evaluation harness: files, determinism, resume after a kill, failures, Ray."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from rigid_env.cli import main
+from rigid_env.evaluate import (
+    COLUMNS,
+    WALL_TIME_COLUMNS,
+    EvaluationConfig,
+    PolicySpec,
+    episode_seed,
+    read_csv,
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+SMALL = ["--episodes", "3", "--horizon-epochs", "15", "--timing-episodes", "1"]
+SMALL += ["--bootstrap-samples", "100", "--no-progress"]
+POLICIES = ["--policy", "straight", "--policy", "random", "--policy", "fim"]
+FILES = [
+    "config.json",
+    "records.csv.gz",
+    "timing.csv.gz",
+    "episodes.csv",
+    "summary.json",
+    "summary.md",
+    "figures/success_rate.png",
+    "figures/rmse.png",
+    "figures/decision_time.png",
+    "figures/search_time.png",
+]
+
+HELPERS = '''
+from __future__ import annotations
+
+import time
+
+from baselines.simple import StraightPolicy
+
+BAD_SEED = {bad_seed}
+
+
+class Exploding(StraightPolicy):
+    """Straight, but raises in the episode whose seed is BAD_SEED."""
+
+    name = "exploding"
+
+    def reset(self, seed=None):
+        super().reset(seed)
+        self.seed = seed
+
+    def _decide(self, state):
+        if self.seed == BAD_SEED and state.epoch == 3:
+            raise RuntimeError("injected failure")
+        return super()._decide(state)
+
+
+class Slow(StraightPolicy):
+    """Straight, but each episode takes a while to start (to be killed mid-run)."""
+
+    name = "slow"
+
+    def reset(self, seed=None):
+        time.sleep(0.25)
+        super().reset(seed)
+'''
+
+
+def _records(out: Path, name: str = "records.csv.gz") -> list[list[str]]:
+    """The records without the wall-time columns (which differ between runs)."""
+    header, rows = read_csv(out / name)
+    assert tuple(header) == COLUMNS
+    keep = [i for i, c in enumerate(header) if c not in WALL_TIME_COLUMNS]
+    return [[r[i] for i in keep] for r in rows]
+
+
+@pytest.fixture
+def helpers(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> str:
+    """A module of test policies on sys.path (and PYTHONPATH, for subprocesses)."""
+    d = tmp_path / "helpers"
+    d.mkdir()
+    (d / "evalhelpers.py").write_text(HELPERS.format(bad_seed=episode_seed(0, 1)))
+    monkeypatch.syspath_prepend(str(d))
+    old = os.environ.get("PYTHONPATH")
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join(filter(None, [str(d), str(ROOT), old])))
+    sys.modules.pop("evalhelpers", None)
+    return "evalhelpers"
+
+
+@pytest.fixture(scope="module")
+def serial_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("eval") / "serial"
+    assert main(["evaluate", *POLICIES, *SMALL, "--workers", "1", "--out", str(out)]) == 0
+    return out
+
+
+def test_writes_every_file_and_figure(serial_run: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    for name in FILES:
+        p = serial_run / name
+        assert p.is_file() and p.stat().st_size > 0, name
+    assert (serial_run / "figures/success_rate.png").read_bytes()[:4] == b"\x89PNG"
+    cfg = json.loads((serial_run / "config.json").read_text())
+    assert cfg["runs"][0]["command"][:2] == ["rigid-env", "evaluate"]
+    assert cfg["runs"][0]["package_version"]
+    assert cfg["experiment"]["scenario"]["horizon_epochs"] == 15
+    assert [p["label"] for p in cfg["experiment"]["policies"]] == ["straight", "random", "fim"]
+    assert len(cfg["seeds"]) == 3
+    # records: 3 policies x 3 episodes x 16 epochs (0..15), same seeds for every policy
+    _, rows = read_csv(serial_run / "records.csv.gz")
+    assert len(rows) == 3 * 3 * 16
+    seeds = {(r[0], r[1]): r[2] for r in rows}
+    for e in range(3):
+        assert {seeds[(p, str(e))] for p in ("straight", "random", "fim")} == {
+            str(episode_seed(0, e))
+        }
+    summary = json.loads((serial_run / "summary.json").read_text())
+    assert set(summary["policies"]) == {"straight", "random", "fim"}
+    fim = summary["policies"]["fim"]
+    assert fim["episodes"] == 3
+    assert fim["literal_mean_decision_time_s"] > 0
+    assert "| policy |" in (serial_run / "summary.md").read_text()
+
+
+def test_same_seeds_same_records_serial_and_parallel(serial_run: Path, tmp_path: Path) -> None:
+    again, par = tmp_path / "again", tmp_path / "parallel"
+    assert main(["evaluate", *POLICIES, *SMALL, "--workers", "1", "--out", str(again)]) == 0
+    assert main(["evaluate", *POLICIES, *SMALL, "--workers", "2", "--out", str(par)]) == 0
+    ref = _records(serial_run)
+    assert _records(again) == ref
+    assert _records(par) == ref
+    assert _records(par, "timing.csv.gz") == _records(serial_run, "timing.csv.gz")
+
+
+def test_resume_after_kill_gives_the_same_records(tmp_path: Path, helpers: str) -> None:
+    args = ["evaluate", "--policy", f"{helpers}.Slow", "--policy", "fim", "--episodes", "6"]
+    args += ["--horizon-epochs", "15", "--timing-episodes", "0", "--bootstrap-samples", "50"]
+    args += ["--no-progress", "--workers", "1"]
+    ref, out = tmp_path / "ref", tmp_path / "killed"
+    assert main([*args, "--out", str(ref)]) == 0
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "rigid_env.cli", *args, "--out", str(out)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    deadline = time.monotonic() + 60
+    done: list[Path] = []
+    while time.monotonic() < deadline and proc.poll() is None:
+        done = list((out / "episodes").glob("mc/*/e*.json"))
+        if len(done) >= 3:
+            break
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert 3 <= len(done) < 12, "the run was not killed mid-way"
+    assert not (out / "records.csv.gz").exists()
+    # resuming without repeating the options uses the stored ones
+    assert main(["evaluate", "--resume", "--no-progress", "--workers", "1", "--out", str(out)]) == 0
+    assert _records(out) == _records(ref)
+    assert len(json.loads((out / "config.json").read_text())["runs"]) == 2
+
+
+def test_resume_with_other_options_is_refused(
+    serial_run: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    rc = main(
+        ["evaluate", *POLICIES, *SMALL[2:], "--episodes", "4", "--resume", "--out", str(serial_run)]
+    )
+    assert rc == 2
+    assert "episodes" in capsys.readouterr().err
+
+
+def test_existing_folder_needs_force(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "taken"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine")
+    args = ["evaluate", "--policy", "straight", *SMALL, "--timing-episodes", "0", "--out", str(out)]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert str(out) in err and "--force" in err
+    assert main([*args, "--force"]) == 0
+    assert (out / "records.csv.gz").is_file()
+    assert (out / "notes.txt").read_text() == "mine"  # --force removes only evaluation files
+
+
+def test_failing_episode_is_reported_with_its_seed(
+    tmp_path: Path, helpers: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "fails"
+    rc = main(
+        [
+            "evaluate",
+            "--policy",
+            "straight",
+            "--policy",
+            f"bad={helpers}.Exploding",
+            *SMALL,
+            "--timing-episodes",
+            "0",
+            "--workers",
+            "2",
+            "--out",
+            str(out),
+        ]
+    )
+    assert rc == 1
+    bad_seed = episode_seed(0, 1)
+    err = capsys.readouterr().err
+    assert f"seed={bad_seed}" in err and "injected failure" in err
+    log = (out / "evaluate.log").read_text()
+    assert "Traceback" in log and "RuntimeError: injected failure" in log and str(bad_seed) in log
+    _, rows = read_csv(out / "records.csv.gz")
+    episodes = {(r[0], r[1]) for r in rows}
+    assert episodes == {
+        ("straight", "0"),
+        ("straight", "1"),
+        ("straight", "2"),
+        ("bad", "0"),
+        ("bad", "2"),
+    }
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["policies"]["bad"]["failed_episodes"] == 1
+    assert summary["failed_episodes"][0]["seed"] == bad_seed
+
+
+def test_policy_specs() -> None:
+    s = PolicySpec.parse("K5=rsv:prune_k=5,priority=fisher")
+    assert (s.label, s.name, dict(s.options)) == ("K5", "rsv", {"prune_k": 5, "priority": "fisher"})
+    assert PolicySpec.parse("full_svd:solver=exact").literal_options() == {}
+    assert PolicySpec.parse("rsv:prune_k=none").options == (("prune_k", None),)
+    assert PolicySpec.parse("rsv:prune_k=40").label == "rsv:prune_k=40"
+    with pytest.raises(ValueError, match="KEY=VALUE"):
+        PolicySpec.parse("rsv:prune_k")
+    with pytest.raises(ValueError, match="unique"):
+        EvaluationConfig(policies=(PolicySpec.parse("rsv"), PolicySpec.parse("rsv")))
+    # K sweep: distinct labels by default
+    sweep = [PolicySpec.parse(f"rsv:prune_k={k}") for k in (5, 10)]
+    assert len({p.label for p in sweep}) == 2
+
+
+def test_unknown_policy_option_is_a_clear_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    rc = main(["evaluate", "--policy", "rsv:prun_k=5", *SMALL, "--out", str(tmp_path / "x")])
+    assert rc == 2
+    assert "prun_k" in capsys.readouterr().err
+
+
+def test_ray_backend_gives_the_same_records(serial_run: Path, tmp_path: Path) -> None:
+    ray = pytest.importorskip("ray", reason="Ray is not installed (pip install ray)")
+    out = tmp_path / "ray"
+    try:
+        rc = main(
+            ["evaluate", *POLICIES, *SMALL, "--backend", "ray", "--workers", "2", "--out", str(out)]
+        )
+    finally:
+        ray.shutdown()
+    assert rc == 0
+    assert _records(out) == _records(serial_run)
+
+
+def test_help_documents_the_policy_form(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit):
+        main(["evaluate", "--help"])
+    text = capsys.readouterr().out
+    assert "[LABEL=]NAME[:KEY=VALUE,...]" in text and "--horizon-epochs" in text

@@ -1,0 +1,91 @@
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import rigid_env
+from rigid_env import ENV_ID
+from rigid_env.vector_env import RSSLocalizationVectorEnv
+
+
+def test_make_vec_vector_entry_point() -> None:
+    envs = gym.make_vec(ENV_ID, num_envs=3, vectorization_mode="vector_entry_point", num_uavs=3)
+    assert isinstance(envs.unwrapped, RSSLocalizationVectorEnv)
+    assert envs.single_action_space == gym.spaces.MultiDiscrete([41] * 3)
+    assert envs.observation_space.shape == (3, 25)
+    obs, info = envs.reset(seed=0)
+    assert obs.shape == (3, 25) and obs.dtype == np.float32
+    assert envs.observation_space.contains(obs)
+    assert info["error_m"].shape == (3,)
+    assert envs.metadata["autoreset_mode"] == gym.vector.AutoresetMode.NEXT_STEP
+
+
+@pytest.mark.parametrize("bad", [0, -3, 2.5, True])
+def test_bad_num_envs(bad: object) -> None:
+    with pytest.raises(ValueError, match="num_envs"):
+        RSSLocalizationVectorEnv(num_envs=bad)  # type: ignore[arg-type]
+
+
+def test_bad_actions() -> None:
+    envs = RSSLocalizationVectorEnv(num_envs=2)
+    with pytest.raises(RuntimeError, match="reset"):
+        envs.step(np.zeros((2, 2), dtype=np.int64))
+    envs.reset(seed=0)
+    with pytest.raises(ValueError, match="shape"):
+        envs.step(np.zeros((3, 2), dtype=np.int64))
+    with pytest.raises(ValueError, match=r"\[0, 41\)"):
+        envs.step(np.full((2, 2), 41))
+
+
+@pytest.mark.parametrize("terminate", [False, True], ids=["truncation", "termination"])
+def test_each_sub_env_equals_a_single_env(terminate: bool) -> None:
+    n, steps = 5, 200
+    kw = {"horizon_epochs": 37, "terminate_on_success": terminate}
+    envs = RSSLocalizationVectorEnv(num_envs=n, **kw)
+    singles = [rigid_env.RSSLocalizationEnv(**kw) for _ in range(n)]
+    rng = np.random.default_rng(7)
+    actions = rng.integers(0, 41, size=(steps, n, 2))
+    vobs, vinfo = envs.reset(seed=100)
+    sobs = [e.reset(seed=100 + i)[0] for i, e in enumerate(singles)]
+    np.testing.assert_allclose(vobs, np.stack(sobs), rtol=0, atol=1e-9)
+    pending = np.zeros(n, dtype=bool)
+    n_resets = 0
+    for t in range(steps):
+        vobs, vrew, vterm, vtrunc, vinfo = envs.step(actions[t])
+        for i, e in enumerate(singles):
+            if pending[i]:  # NEXT_STEP autoreset: this step resets sub-env i
+                o, info = e.reset()
+                r, te, tr = 0.0, False, False
+                n_resets += 1
+                assert not vinfo["_reward_terms"][i]
+            else:
+                o, r, te, tr, info = e.step(actions[t, i])
+                assert vinfo["_reward_terms"][i]
+                for k, v in info["reward_terms"].items():
+                    assert vinfo["reward_terms"][k][i] == pytest.approx(v, abs=1e-9)
+            np.testing.assert_allclose(vobs[i], o, rtol=0, atol=1e-6)  # float32 observations
+            assert vrew[i] == pytest.approx(r, abs=1e-9)
+            assert (bool(vterm[i]), bool(vtrunc[i])) == (te, tr)
+            assert vinfo["error_m"][i] == pytest.approx(info["error_m"], abs=1e-9)
+            np.testing.assert_allclose(vinfo["estimate"][i], info["estimate"], atol=1e-9)
+            assert vinfo["epoch"][i] == info["epoch"]
+            assert bool(vinfo["_search_time_s"][i]) == ("search_time_s" in info)
+            if "search_time_s" in info:
+                assert vinfo["search_time_s"][i] == info["search_time_s"]
+            pending[i] = te or tr
+    assert n_resets >= n  # every sub-env went through at least one autoreset
+
+
+def test_gymnasium_vector_checks() -> None:
+    from gymnasium.utils.env_checker import data_equivalence
+
+    a = RSSLocalizationVectorEnv(num_envs=4)
+    b = RSSLocalizationVectorEnv(num_envs=4)
+    oa, ia = a.reset(seed=[1, 2, 3, 4])
+    ob, ib = b.reset(seed=1)
+    assert data_equivalence(oa, ob) and data_equivalence(ia, ib)
+    acts = a.action_space.sample()
+    assert a.action_space.contains(acts)
+    oa, *_ = a.step(acts)
+    assert a.observation_space.contains(oa)
