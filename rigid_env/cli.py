@@ -121,6 +121,7 @@ def _evaluate(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
         "episodes": ns.episodes,
         "base_seed": ns.seed,
         "timing_episodes": ns.timing_episodes,
+        "timing_horizon_epochs": ns.timing_horizon_epochs,
         "report_times_s": ns.report_times,
         "bootstrap_samples": ns.bootstrap_samples,
     }
@@ -214,6 +215,12 @@ def build_parser() -> argparse.ArgumentParser:
         type=int,
         help="episodes per policy with the literal solvers, run one at a time, for the "
         "decision-time figure (default: 3; 0: none)",
+    )
+    e.add_argument(
+        "--timing-horizon-epochs",
+        type=int,
+        help="horizon of the timing episodes (default: the scenario's); the literal Full SVD "
+        "and R take seconds per decision beyond about 100 measurements",
     )
     e.add_argument(
         "--report-times",

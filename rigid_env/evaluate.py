@@ -255,6 +255,9 @@ class EvaluationConfig:
     """episode e uses episode_seed(base_seed, e), for every policy"""
     timing_episodes: int = 3
     """episodes per policy with the literal solvers, for the decision-time figure (0: none)"""
+    timing_horizon_epochs: int | None = None
+    """horizon of the timing episodes (None: the scenario's); the literal Full SVD and R take
+    seconds per decision beyond about 100 measurements"""
     scenario: ScenarioConfig = field(default_factory=ScenarioConfig)
     """the scenario (paper defaults)"""
     estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
@@ -287,7 +290,16 @@ class EvaluationConfig:
         if any(not math.isfinite(t) or t < 0 for t in times):
             raise ValueError(f"report_times_s must be finite and >= 0, got {times!r}")
         object.__setattr__(self, "report_times_s", times)
+        th = self.timing_horizon_epochs
+        if th is not None and (isinstance(th, bool) or not isinstance(th, int) or th < 1):
+            raise ValueError(f"timing_horizon_epochs must be an integer >= 1 or None, got {th!r}")
         check_compatible(self.scenario, self.estimator)
+
+    def phase_scenario(self, phase: str) -> ScenarioConfig:
+        """The scenario of a phase: the timing phase may use a shorter horizon."""
+        if phase == "timing" and self.timing_horizon_epochs is not None:
+            return dataclasses.replace(self.scenario, horizon_epochs=self.timing_horizon_epochs)
+        return self.scenario
 
     def seeds(self) -> list[int]:
         """The seed of every episode."""
@@ -299,6 +311,7 @@ class EvaluationConfig:
             "episodes": self.episodes,
             "base_seed": self.base_seed,
             "timing_episodes": self.timing_episodes,
+            "timing_horizon_epochs": self.timing_horizon_epochs,
             "scenario": dataclasses.asdict(self.scenario),
             "estimator": dataclasses.asdict(self.estimator),
             "report_times_s": list(self.report_times_s),
@@ -316,6 +329,7 @@ class EvaluationConfig:
             episodes=d["episodes"],
             base_seed=d["base_seed"],
             timing_episodes=d["timing_episodes"],
+            timing_horizon_epochs=d.get("timing_horizon_epochs"),
             scenario=ScenarioConfig(**{k: tup(v) for k, v in d["scenario"].items()}),
             estimator=EstimatorConfig(**{k: tup(v) for k, v in d["estimator"].items()}),
             report_times_s=tuple(d["report_times_s"]),
@@ -656,7 +670,7 @@ def _tasks(config: EvaluationConfig, phase: Phase) -> list[_Task]:
     seeds = config.seeds()
     # episode-major: a partial run holds the same episodes of every policy
     return [
-        _Task(phase, i, spec, e, seeds[e], config.scenario, config.estimator)
+        _Task(phase, i, spec, e, seeds[e], config.phase_scenario(phase), config.estimator)
         for e in range(n)
         for i, spec in enumerate(config.policies)
     ]

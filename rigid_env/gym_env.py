@@ -8,22 +8,30 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from rigid_env.config import EstimatorConfig, RewardConfig, ScenarioConfig, split_overrides
-from rigid_env.simulation import Simulation, obs_bounds
+from rigid_env.config import EstimatorConfig, RewardConfig, ScenarioConfig
+from rigid_env.simulation import build_simulation, obs_bounds
 from rigid_env.state import PlannerState
 
 __all__ = ["RSSLocalizationEnv", "check_action"]
 
 
-def check_action(action: Any, *, num_uavs: int, num_headings: int, continuous: bool) -> np.ndarray:
-    """Validate one joint action; return it as an array, or raise ``ValueError``.
+def check_action(
+    action: Any,
+    *,
+    num_uavs: int,
+    num_headings: int,
+    continuous: bool,
+    batch: int | None = None,
+) -> np.ndarray:
+    """Validate a joint action (or ``batch`` of them); return it as an array, or raise.
 
     Discrete: ``num_uavs`` integers in ``[0, num_headings)``. Continuous: ``num_uavs`` finite
-    floats in ``[-1, 1]``.
+    floats in ``[-1, 1]``. With ``batch``, the expected shape is ``(batch, num_uavs)``.
     """
     a = np.asarray(action)
-    if a.shape != (num_uavs,):
-        raise ValueError(f"action must have shape ({num_uavs},), got shape {a.shape}: {action!r}")
+    shape = (num_uavs,) if batch is None else (batch, num_uavs)
+    if a.shape != shape:
+        raise ValueError(f"action must have shape {shape}, got shape {a.shape}: {action!r}")
     if continuous:
         if not np.issubdtype(a.dtype, np.number) or not np.all(np.isfinite(a)):
             raise ValueError(f"action must hold finite numbers, got {action!r}")
@@ -118,24 +126,16 @@ class RSSLocalizationEnv(gym.Env[np.ndarray, np.ndarray]):
         render_likelihood: bool = False,
         **overrides: Any,
     ) -> None:
-        scenario, rest = split_overrides(config, overrides)
-        if rest:
-            raise TypeError(
-                f"unknown keyword argument(s) {sorted(rest)}: not a ScenarioConfig field nor an "
-                "env option"
-            )
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(
-                f"render_mode must be one of {self.metadata['render_modes']} or None, "
-                f"got {render_mode!r}"
-            )
-        self.config = scenario
-        self.sim = Simulation(
-            scenario,
-            estimator if estimator is not None else EstimatorConfig(),
-            reward if reward is not None else RewardConfig(),
+        self.sim = build_simulation(
+            config,
+            overrides,
+            estimator=estimator,
+            reward=reward,
             terminate_on_success=terminate_on_success,
+            render_mode=render_mode,
+            render_modes=self.metadata["render_modes"],
         )
+        self.config = scenario = self.sim.scenario
         self.continuous_actions = bool(continuous_actions)
         self.render_mode = render_mode
         self.render_likelihood = bool(render_likelihood)
@@ -160,7 +160,7 @@ class RSSLocalizationEnv(gym.Env[np.ndarray, np.ndarray]):
     ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
         self.sim.reset([0], [self.np_random])
-        obs, _ = self.sim.observations()
+        obs = self.sim.central_observations()
         if self.render_mode == "human":
             self.render()
         return obs[0], self.sim.info(0)
@@ -179,7 +179,7 @@ class RSSLocalizationEnv(gym.Env[np.ndarray, np.ndarray]):
         else:
             headings = self.sim.headings_from_actions(a[None])
         res = self.sim.step(headings)
-        obs, _ = self.sim.observations()
+        obs = self.sim.central_observations()
         if self.render_mode == "human":
             self.render()
         return (

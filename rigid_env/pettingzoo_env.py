@@ -32,9 +32,9 @@ from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 from pettingzoo.utils import parallel_to_aec, wrappers
 
-from rigid_env.config import EstimatorConfig, RewardConfig, ScenarioConfig, split_overrides
+from rigid_env.config import EstimatorConfig, RewardConfig, ScenarioConfig
 from rigid_env.gym_env import check_action
-from rigid_env.simulation import Simulation, obs_bounds
+from rigid_env.simulation import build_simulation, obs_bounds
 from rigid_env.state import PlannerState
 
 __all__ = ["RSSLocalizationParallelEnv", "env", "parallel_env", "raw_env"]
@@ -65,24 +65,16 @@ class RSSLocalizationParallelEnv(ParallelEnv[str, np.ndarray, Any]):
     ) -> None:
         if max_cycles is not None:
             overrides = {**overrides, "horizon_epochs": max_cycles}
-        scenario, rest = split_overrides(config, overrides)
-        if rest:
-            raise TypeError(
-                f"unknown keyword argument(s) {sorted(rest)}: not a ScenarioConfig field nor an "
-                "env option"
-            )
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(
-                f"render_mode must be one of {self.metadata['render_modes']} or None, "
-                f"got {render_mode!r}"
-            )
-        self.config = scenario
-        self.sim = Simulation(
-            scenario,
-            estimator if estimator is not None else EstimatorConfig(),
-            reward if reward is not None else RewardConfig(),
+        self.sim = build_simulation(
+            config,
+            overrides,
+            estimator=estimator,
+            reward=reward,
             terminate_on_success=terminate_on_success,
+            render_mode=render_mode,
+            render_modes=self.metadata["render_modes"],
         )
+        self.config = scenario = self.sim.scenario
         self.continuous_actions = bool(continuous_actions)
         self.render_mode = render_mode
         self.render_likelihood = bool(render_likelihood)
@@ -124,8 +116,7 @@ class RSSLocalizationParallelEnv(ParallelEnv[str, np.ndarray, Any]):
         """Global state: the Gymnasium env's (central) observation."""
         if not self.sim.started[0]:
             raise RuntimeError("state() called before reset(): call reset() first")
-        central, _ = self.sim.observations()
-        return central[0]
+        return self.sim.central_observations()[0]
 
     def reset(
         self, seed: int | None = None, options: dict[str, Any] | None = None
@@ -134,7 +125,7 @@ class RSSLocalizationParallelEnv(ParallelEnv[str, np.ndarray, Any]):
             self._np_random, _ = seeding.np_random(seed)
         self.sim.reset([0], [self._np_random])
         self.agents = list(self.possible_agents)
-        _, per = self.sim.observations()
+        per = self.sim.agent_observations()
         info = self.sim.info(0)
         if self.render_mode == "human":
             self.render()
@@ -175,7 +166,7 @@ class RSSLocalizationParallelEnv(ParallelEnv[str, np.ndarray, Any]):
             a = check_action(joint_d, num_uavs=I, num_headings=l, continuous=False)
             headings = self.sim.headings_from_actions(a[None])
         res = self.sim.step(headings)
-        _, per = self.sim.observations()
+        per = self.sim.agent_observations()
         info = self.sim.info(0, res.terms)
         r, term, trunc = float(res.reward[0]), bool(res.terminated[0]), bool(res.truncated[0])
         agents = self.agents

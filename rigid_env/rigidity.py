@@ -872,8 +872,11 @@ def sigma_k_batch(points: FloatArray, *, unit_rows: bool = False) -> FloatArray:
     flatp = flatp - flatp.mean(axis=1, keepdims=True)
     lam = np.linalg.eigvalsh(gram_complete(flatp, unit_rows=unit_rows))
     out = np.sqrt(np.maximum(lam[:, min(trivial_dof(d), v * d - 1)], 0.0))
-    if v > d:
-        out[_is_flat(flatp)] = 0.0  # collinear: exactly 0 rather than sqrt of rounding
+    # Collinear points give sqrt of rounding (~ sqrt(eps) sigma_1) instead of 0; test flatness
+    # only where sigma_k is that small (the test costs as much as the rest).
+    suspect = out <= 1e-6 * np.sqrt(np.maximum(lam[:, -1], 0.0))
+    if v > d and suspect.any():
+        out[suspect & _is_flat(flatp)] = 0.0
     return np.asarray(out.reshape(batch))
 
 

@@ -15,12 +15,19 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from rigid_env._types import BoolArray, FloatArray, IntArray
 from rigid_env.channel import mean_rss
-from rigid_env.config import EstimatorConfig, RewardConfig, ScenarioConfig, check_compatible
+from rigid_env.config import (
+    EstimatorConfig,
+    RewardConfig,
+    ScenarioConfig,
+    check_compatible,
+    split_overrides,
+)
 from rigid_env.estimator import GridEstimator
 from rigid_env.fim import fim_logdet, fisher_weights
 from rigid_env.kinematics import advance, turn_offsets, wrap_angle
@@ -68,6 +75,42 @@ class StepResult:
     """``(B,)`` ended on success (only with ``terminate_on_success``)"""
     truncated: BoolArray
     """``(B,)`` reached the horizon"""
+
+
+def build_simulation(
+    config: ScenarioConfig | None,
+    overrides: dict[str, Any],
+    *,
+    estimator: EstimatorConfig | None,
+    reward: RewardConfig | None,
+    terminate_on_success: bool,
+    render_mode: str | None,
+    render_modes: Sequence[str],
+    batch: int = 1,
+) -> Simulation:
+    """The simulation behind an env view, from the view's constructor arguments.
+
+    ``overrides`` are keyword arguments naming :class:`ScenarioConfig` fields (applied on top of
+    ``config``); anything else is a ``TypeError``. A ``render_mode`` outside ``render_modes``
+    is a ``ValueError``.
+    """
+    scenario, rest = split_overrides(config, overrides)
+    if rest:
+        raise TypeError(
+            f"unknown keyword argument(s) {sorted(rest)}: not a ScenarioConfig field nor an "
+            "env option"
+        )
+    if render_mode is not None and render_mode not in render_modes:
+        raise ValueError(
+            f"render_mode must be one of {list(render_modes)} or None, got {render_mode!r}"
+        )
+    return Simulation(
+        scenario,
+        estimator if estimator is not None else EstimatorConfig(),
+        reward if reward is not None else RewardConfig(),
+        batch=batch,
+        terminate_on_success=terminate_on_success,
+    )
 
 
 class Simulation:
@@ -131,6 +174,7 @@ class Simulation:
         self.prune_k = (H + 1) * I if K is None else min(int(K), (H + 1) * I)
         self.kept_idx = np.zeros((B, self.prune_k), dtype=np.int64)
         self.kept_n = np.zeros(B, dtype=np.int64)
+        self.kept_pri = np.zeros((B, self.prune_k))
         self._seq = np.arange((H + 1) * I)
         self.last_rss = np.zeros((B, I))
         self._pm = np.array([1.0, -1.0])
@@ -237,7 +281,8 @@ class Simulation:
         hp, hr = self.hist_pos[idx, :n], self.hist_rss[idx, :n]
         full = bool((ep == ep[0]).all())  # every episode at the same epoch: no padding
         mask = None if full else self._seq[:n] < ((ep + 1) * I)[:, None]
-        prev = np.where((ep > 0)[:, None], self.estimate[idx], self.estimator.best_cell(idx))
+        # warm start from the previous estimate (none yet right after reset, at epoch 0)
+        prev = self.estimate[idx] if bool((ep > 0).all()) else None
         x = self.estimator.estimate(idx, hp, hr, mask, previous=prev)
         self.estimate[idx] = x
         self.covariance[idx], self.information[idx] = self.estimator.covariance(x, hp, mask)
@@ -247,40 +292,43 @@ class Simulation:
         self._update_pruned(idx, slots, rss)
 
     def _update_pruned(self, idx: IntArray, slots: IntArray, rss: FloatArray) -> None:
-        """Push this epoch's measurements into each episode's size-K queue."""
+        """Push this epoch's measurements into each episode's size-K queue.
+
+        The queue keeps the K largest ``(priority, sequence)`` pairs, as a heap of size K would:
+        a new measurement replaces the lowest kept one when its pair is larger (so among equal
+        priorities the more recent measurement stays).
+        """
         rc = self.reward_config
-        if rc.kind != "rigidity":
-            return
+        if rc.kind != "rigidity" or rc.rigidity_priority == "fisher":
+            return  # "fisher" priorities move with x_hat: recomputed in _kept_slots
         K = self.prune_k
-        if rc.rigidity_priority == "fisher":
-            return  # recomputed from all measurements in _framework (priorities move with x_hat)
+        pri_all = rss if rc.rigidity_priority == "rss" else slots.astype(np.float64)
         for j in range(slots.shape[1]):
-            new = slots[:, j]
+            new, new_pri = slots[:, j], pri_all[:, j]
             n = self.kept_n[idx]
             room = n < K
-            # Episodes with room append; full ones replace their lowest priority when the new
-            # measurement's (priority, sequence) is larger.
+            if room.all():
+                self.kept_idx[idx, n] = new
+                self.kept_pri[idx, n] = new_pri
+                self.kept_n[idx] += 1
+                continue
             a = idx[room]
             self.kept_idx[a, n[room]] = new[room]
+            self.kept_pri[a, n[room]] = new_pri[room]
             self.kept_n[a] += 1
             full = idx[~room]
-            if full.size:
-                kept = self.kept_idx[full]
-                pri = self._priority(full[:, None], kept)
-                new_f = new[~room]
-                new_pri = self._priority(full, new_f)
-                # the lowest (priority, seq): among equal priorities the oldest goes first
-                low = np.lexsort((kept, pri), axis=-1)[:, 0] if kept.shape[1] else None
-                assert low is not None
-                low_pri = pri[np.arange(full.size), low]
-                low_seq = kept[np.arange(full.size), low]
-                wins = (new_pri > low_pri) | ((new_pri == low_pri) & (new_f > low_seq))
-                self.kept_idx[full[wins], low[wins]] = new_f[wins]
-
-    def _priority(self, b: IntArray, slot: IntArray) -> FloatArray:
-        if self.reward_config.rigidity_priority == "rss":
-            return np.asarray(self.hist_rss[b, slot])
-        return np.asarray(slot, dtype=np.float64)  # "recent": the sequence number
+            pri, kept = self.kept_pri[full], self.kept_idx[full]
+            rows = np.arange(full.size)
+            low = pri.argmin(axis=1)
+            low_pri = pri[rows, low]
+            ties = (pri == low_pri[:, None]).sum(axis=1) > 1
+            if ties.any():  # lowest (priority, sequence): among equal priorities the oldest
+                low[ties] = np.lexsort((kept[ties], pri[ties]), axis=-1)[:, 0]
+            low_seq = kept[rows, low]
+            nf, npri = new[~room], new_pri[~room]
+            wins = (npri > low_pri) | ((npri == low_pri) & (nf > low_seq))
+            self.kept_idx[full[wins], low[wins]] = nf[wins]
+            self.kept_pri[full[wins], low[wins]] = npri[wins]
 
     def _kept_slots(self, b: int) -> IntArray:
         """History slots of the UAV vertices in episode ``b``'s reward framework."""
@@ -304,8 +352,12 @@ class Simulation:
         sizes = np.array([len(k) for k in slots])
         sig = np.empty(idx.size)
         I = self.num_uavs
-        for size in np.unique(sizes):
-            sel = np.flatnonzero(sizes == size)
+        groups = (
+            [(sizes[0], np.arange(1))]
+            if idx.size == 1
+            else [(size, np.flatnonzero(sizes == size)) for size in np.unique(sizes)]
+        )
+        for size, sel in groups:
             pts = np.empty((sel.size, size + 1, 2))
             for j, e in enumerate(sel):
                 pts[j, :size] = self.hist_pos[idx[e], slots[e]]

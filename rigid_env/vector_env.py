@@ -28,8 +28,9 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from rigid_env.config import EstimatorConfig, RewardConfig, ScenarioConfig, split_overrides
-from rigid_env.simulation import Simulation, obs_bounds
+from rigid_env.config import EstimatorConfig, RewardConfig, ScenarioConfig
+from rigid_env.gym_env import check_action
+from rigid_env.simulation import build_simulation, obs_bounds
 from rigid_env.state import PlannerState
 
 __all__ = ["RSSLocalizationVectorEnv"]
@@ -69,28 +70,20 @@ class RSSLocalizationVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
         if num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
-        scenario, rest = split_overrides(config, overrides)
-        if rest:
-            raise TypeError(
-                f"unknown keyword argument(s) {sorted(rest)}: not a ScenarioConfig field nor an "
-                "env option"
-            )
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(
-                f"render_mode must be one of {self.metadata['render_modes']} or None, "
-                f"got {render_mode!r}"
-            )
-        self.config = scenario
+        self.sim = build_simulation(
+            config,
+            overrides,
+            estimator=estimator,
+            reward=reward,
+            terminate_on_success=terminate_on_success,
+            render_mode=render_mode,
+            render_modes=self.metadata["render_modes"],
+            batch=int(num_envs),
+        )
+        self.config = scenario = self.sim.scenario
         self.num_envs = int(num_envs)
         self.render_mode = render_mode
         self.continuous_actions = bool(continuous_actions)
-        self.sim = Simulation(
-            scenario,
-            estimator if estimator is not None else EstimatorConfig(),
-            reward if reward is not None else RewardConfig(),
-            batch=self.num_envs,
-            terminate_on_success=terminate_on_success,
-        )
         I = scenario.num_uavs
         lo, hi = obs_bounds(I)
         self.single_observation_space = spaces.Box(lo, hi, dtype=np.float32)
@@ -113,7 +106,9 @@ class RSSLocalizationVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         n = self.num_envs
         if seed is None:
             seeds: list[int | None] = [None] * n
-        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+        elif isinstance(seed, (int, np.integer)):
+            if isinstance(seed, bool):
+                raise ValueError(f"seed must be an int, a list of seeds or None, got {seed!r}")
             seeds = [int(seed) + i for i in range(n)]
         else:
             seeds = list(seed)
@@ -130,9 +125,9 @@ class RSSLocalizationVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         n, I, l = self.num_envs, self.config.num_uavs, self.config.num_headings
         if not self.sim.started.all():
             raise RuntimeError("step() called before reset(): call reset() first")
-        a = np.asarray(actions)
-        if a.shape != (n, I):
-            raise ValueError(f"actions must have shape ({n}, {I}), got {a.shape}")
+        a = check_action(
+            actions, num_uavs=I, num_headings=l, continuous=self.continuous_actions, batch=n
+        )
         reset_now = self._autoreset.copy()
         run = np.flatnonzero(~reset_now)
         rewards = np.zeros(n)
@@ -145,16 +140,8 @@ class RSSLocalizationVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         if run.size:
             ar = a[run]
             if self.continuous_actions:
-                if not np.issubdtype(ar.dtype, np.number) or not np.all(np.isfinite(ar)):
-                    raise ValueError("actions must hold finite numbers")
-                if np.any(np.abs(ar) > 1.0):
-                    raise ValueError("actions (turn fractions) must lie in [-1, 1]")
                 headings = self.sim.headings_from_turns(ar, run)
             else:
-                if not np.issubdtype(ar.dtype, np.integer):
-                    raise ValueError(f"actions must hold integer indices, got dtype {ar.dtype}")
-                if np.any(ar < 0) or np.any(ar >= l):
-                    raise ValueError(f"action indices must lie in [0, {l})")
                 headings = self.sim.headings_from_actions(ar, run)
             res = self.sim.step(headings, run)
             rewards[run] = res.reward
