@@ -1,4 +1,5 @@
-"""The ``rigid-env`` command line: ``demo``, ``bench env``, ``bench planners``, ``evaluate``."""
+"""The ``rigid-env`` command line: ``demo``, ``bench env``, ``bench planners``, ``evaluate``,
+``train``."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from rigid_env.cliargs import add_dataclass_options, dataclass_from_options
-from rigid_env.config import EstimatorConfig, ScenarioConfig
+from rigid_env.config import EstimatorConfig, RewardConfig, ScenarioConfig
 
 __all__ = ["main"]
 
@@ -166,6 +167,78 @@ def _evaluate(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
     return 0
 
 
+_TRAIN_EPILOG = """\
+modes: central  one policy steers every UAV (Gymnasium env, MultiDiscrete([41] * I))
+       shared   one policy shared by every UAV, each on its own observation (PettingZoo env);
+                timesteps count UAV steps (I per epoch)
+rewards (--reward, or --reward-kind): rigidity (sigma_k shaping), sparse, fim (log det J
+  shaping); weights --reward-w-shaping, --reward-w-success, --reward-w-time; --reward-gamma is
+  also PPO's discount
+outputs (in --out): config.json, tb/ (TensorBoard: tensorboard --logdir <out>/tb),
+  checkpoints/model_<timesteps>_steps.zip, model.zip
+resume: rigid-env train --out <folder> --resume [--timesteps <new total>] continues from the
+  last checkpoint with the saved configs (no other option may be given)
+evaluate a model: rigid-env evaluate --policy PPO=agents.ppo_policy.PPOPolicy:path=<model.zip>
+"""
+
+_TRAIN_RUN_OPTIONS = ("resume", "no_progress", "verbose")
+
+
+def _train(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
+    import dataclasses
+
+    from agents.ppo import TrainConfig, load_run_config, train
+
+    command = ["rigid-env", *(argv if argv is not None else sys.argv[1:])]
+    if ns.resume:
+        if not hasattr(ns, "out"):
+            raise ValueError("--resume needs --out, the folder of the run to continue")
+        allowed = {"out", "timesteps", "func", "command", *_TRAIN_RUN_OPTIONS}
+        extra = sorted(k for k in vars(ns) if k not in allowed)
+        if extra:
+            flags = ", ".join("--" + k.replace("_", "-") for k in extra)
+            raise ValueError(
+                f"with --resume the saved config.json is used; only --timesteps may change, "
+                f"got {flags}"
+            )
+        try:
+            saved = load_run_config(ns.out)[0]
+        except FileNotFoundError as exc:
+            print(f"rigid-env: error: {exc}", file=sys.stderr)
+            return 2
+        cfg = dataclasses.replace(
+            saved, out=ns.out, timesteps=getattr(ns, "timesteps", saved.timesteps)
+        )
+        scenario = estimator = reward = None
+    else:
+        cfg = dataclass_from_options(TrainConfig, ns)
+        scenario = dataclass_from_options(ScenarioConfig, ns)
+        estimator = dataclass_from_options(EstimatorConfig, ns, prefix="estimator_")
+        reward = dataclass_from_options(RewardConfig, ns, prefix="reward_")
+    try:
+        res = train(
+            cfg,
+            scenario,
+            estimator,
+            reward,
+            resume=ns.resume,
+            progress=not ns.no_progress,
+            verbose=ns.verbose,
+            command=command,
+        )
+    except FileNotFoundError as exc:
+        print(f"rigid-env: error: {exc}", file=sys.stderr)
+        return 2
+    print(f"mode              {cfg.mode}")
+    print(f"timesteps         {res.num_timesteps}")
+    print(f"env steps/s       {res.env_steps_per_s:.1f}")
+    if res.model_path is None:
+        print(f"interrupted; continue with: rigid-env train --out {res.out} --resume")
+        return 130
+    print(f"wrote             {res.model_path}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="rigid-env",
@@ -251,6 +324,32 @@ def build_parser() -> argparse.ArgumentParser:
     add_dataclass_options(e, ScenarioConfig, title="scenario")
     add_dataclass_options(e, EstimatorConfig, prefix="estimator_", title="estimator")
     e.set_defaults(func=_evaluate)
+
+    from agents.ppo import TrainConfig  # imports no stable-baselines3 (that waits for _train)
+
+    t = sub.add_parser(
+        "train",
+        help="train PPO agents (stable-baselines3; needs the rl extra)",
+        description="Train PPO on the search scenario in the central or the shared mode, with "
+        "a progress bar, TensorBoard logs, checkpoints and --resume.",
+        epilog=_TRAIN_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    t.add_argument(
+        "--reward",
+        dest="reward_kind",
+        choices=["rigidity", "sparse", "fim"],
+        default=argparse.SUPPRESS,
+        help="the reward's kind (short for --reward-kind; default: 'rigidity')",
+    )
+    t.add_argument("--resume", action="store_true", help="continue the run in --out")
+    t.add_argument("--no-progress", action="store_true", help="no progress bar")
+    t.add_argument("--verbose", type=int, default=0, help="SB3 verbosity (1: its log table)")
+    add_dataclass_options(t, TrainConfig, title="training (TrainConfig)")
+    add_dataclass_options(t, ScenarioConfig, title="scenario")
+    add_dataclass_options(t, EstimatorConfig, prefix="estimator_", title="estimator")
+    add_dataclass_options(t, RewardConfig, prefix="reward_", title="reward")
+    t.set_defaults(func=_train)
     return p
 
 
@@ -262,6 +361,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if ns.func is _evaluate:
             return _evaluate(ns, argv)
+        if ns.func is _train:
+            return _train(ns, argv)
         return int(ns.func(ns))
     except (
         ValueError,

@@ -198,6 +198,8 @@ class PolicySpec:
         label, eq, name = head.partition("=")
         if not eq:
             label, name = "", head
+        if name.strip() == "ppo" and opts and "=" not in opts:
+            opts = "path=" + opts  # ppo:<model.zip> is short for ppo:path=<model.zip>
         options: list[tuple[str, Any]] = []
         for item in filter(None, (s.strip() for s in opts.split(","))):
             key, eq, value = item.partition("=")
@@ -223,6 +225,8 @@ class PolicySpec:
     def make(self, *, literal: bool = False) -> Any:
         """Build the policy (``literal``: with the preset's literal solver)."""
         opts = self.literal_options() if literal else dict(self.options)
+        if self.name == "ppo":  # a trained PPO model (extra "rl"); see agents.ppo_policy
+            return importlib.import_module("agents.ppo_policy").PPOPolicy(**opts)
         if "." in self.name:
             module, _, attr = self.name.rpartition(".")
             return getattr(importlib.import_module(module), attr)(**opts)

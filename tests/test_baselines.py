@@ -247,23 +247,32 @@ def test_config_is_frozen_and_replaceable() -> None:
     assert dataclasses.replace(cfg, prune_k=3).prune_k == 3
 
 
-def test_gym_env_rollout() -> None:
-    gym = pytest.importorskip("gymnasium")
-    try:
-        import rigid_env  # noqa: F401  (registers the env)
+@pytest.mark.parametrize("name", ALL)
+def test_policies_drive_both_env_apis(name: str) -> None:
+    import gymnasium as gym
 
-        env = gym.make("rigid_env/RSSLocalization-v0")
-    except Exception as exc:  # the env is being written in parallel
-        pytest.skip(f"env not available: {exc}")
-    for name in ALL:
-        opts = {"solver": "exact"} if name in ("full_svd", "r") else {}
-        policy = make_policy(name, **opts)
-        policy.reset(seed=0)
-        env.reset(seed=0)
-        for _ in range(3):
-            action = policy.act(env.unwrapped.state)
-            assert env.action_space.contains(action)
-            _, _, terminated, truncated, _ = env.step(action)
-            if terminated or truncated:
-                break
-    env.close()
+    import rigid_env
+
+    opts = {"solver": "exact"} if name in ("full_svd", "r") else {}
+    env = gym.make("rigid_env/RSSLocalization-v0", horizon_epochs=6)
+    penv = rigid_env.parallel_env(max_cycles=6)
+    policy = make_policy(name, **opts)
+    twin = make_policy(name, **opts)
+    policy.reset(seed=0)
+    twin.reset(seed=0)
+    env.reset(seed=0)
+    penv.reset(seed=0)
+    steps = 0
+    while penv.agents:
+        action = policy.act(env.unwrapped.state)
+        assert env.action_space.contains(action)
+        joint = twin.act_parallel(penv.planner_state)
+        assert set(joint) == set(penv.agents)
+        assert all(penv.action_space(a).contains(v) for a, v in joint.items())
+        # same seed, same state: the same decision through both APIs
+        assert [joint[a] for a in penv.possible_agents] == action.tolist()
+        _, _, term, trunc, _ = env.step(action)
+        penv.step(joint)
+        steps += 1
+        assert (term or trunc) == (not penv.agents)
+    assert steps == 6

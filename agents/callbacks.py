@@ -1,0 +1,200 @@
+"""stable-baselines3 callbacks of ``rigid-env train``: episode statistics, checkpoints, progress.
+
+:class:`EpisodeStatsCallback`
+    at every rollout's end, logs to TensorBoard (SB3's logger) the mean over the last
+    ``window`` finished episodes of each reward term of ``info["reward_terms"]`` (summed over
+    the episode, so the terms add up to the episode return), the success rate and the mean
+    search time of the successful episodes (``info["search_time_s"]``).
+:class:`CheckpointCallback`
+    saves ``checkpoints/model_<timesteps>_steps.zip`` whenever the timestep count crosses a
+    multiple of the interval (counted from 0, so a resumed run keeps the same grid).
+:class:`ProgressCallback`
+    a text progress bar over the run's timesteps (:class:`rigid_env.progress.ProgressBar`).
+"""
+
+from __future__ import annotations
+
+import re
+from collections import deque
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
+
+from rigid_env.progress import ProgressBar
+
+__all__ = [
+    "CheckpointCallback",
+    "EpisodeStatsCallback",
+    "ProgressCallback",
+    "checkpoint_path",
+    "latest_checkpoint",
+]
+
+_CKPT_RE = re.compile(r"^model_(\d+)_steps\.zip$")
+
+
+def checkpoint_path(folder: Path, timesteps: int) -> Path:
+    """``folder / model_<timesteps>_steps.zip``."""
+    return Path(folder) / f"model_{int(timesteps)}_steps.zip"
+
+
+def latest_checkpoint(folder: Path) -> tuple[Path, int] | None:
+    """The checkpoint with the most timesteps in ``folder`` and its count, or None."""
+    best: tuple[Path, int] | None = None
+    folder = Path(folder)
+    if not folder.is_dir():
+        return None
+    for p in folder.iterdir():
+        m = _CKPT_RE.match(p.name)
+        if m and (best is None or int(m.group(1)) > best[1]):
+            best = (p, int(m.group(1)))
+    return best
+
+
+class EpisodeStatsCallback(BaseCallback):
+    """Log reward terms, success rate and search time as means over recent episodes.
+
+    Parameters
+    ----------
+    window : int
+        Finished episodes in each mean (SB3's ``ep_rew_mean`` uses 100).
+    group_size : int
+        Consecutive VecEnv slots that share one episode (the ``I`` agents of a copy in the
+        shared mode, 1 otherwise): each episode is counted once, from its first slot.
+
+    Notes
+    -----
+    Logged keys: ``episode/reward_<term>`` (episode sum of each reward term),
+    ``episode/success_rate`` (fraction of episodes that reached the success radius),
+    ``episode/search_time_s`` (mean over the successful ones; absent while none succeeded),
+    ``episode/length`` (epochs) and ``episode/count`` (episodes finished so far).
+    """
+
+    def __init__(self, *, window: int = 100, group_size: int = 1, verbose: int = 0) -> None:
+        super().__init__(verbose)
+        if window < 1 or group_size < 1:
+            raise ValueError(f"window and group_size must be >= 1, got {window}, {group_size}")
+        self.window = window
+        self.group_size = group_size
+        self.terms: dict[str, deque[float]] = {}
+        self.success: deque[float] = deque(maxlen=window)
+        self.search_time: deque[float] = deque(maxlen=window)
+        self.length: deque[float] = deque(maxlen=window)
+        self.episodes = 0
+        self._sums: list[dict[str, float]] = []
+        self._len: np.ndarray = np.zeros(0, dtype=np.int64)
+
+    def _on_training_start(self) -> None:
+        n = self.training_env.num_envs
+        self._sums = [{} for _ in range(n)]
+        self._len = np.zeros(n, dtype=np.int64)
+
+    def _on_step(self) -> bool:
+        infos: list[dict[str, Any]] = self.locals["infos"]
+        dones = np.asarray(self.locals["dones"])
+        for k in range(0, len(infos), self.group_size):
+            info = infos[k]
+            sums = self._sums[k]
+            for name, v in info.get("reward_terms", {}).items():
+                sums[name] = sums.get(name, 0.0) + float(v)
+            self._len[k] += 1
+            if dones[k]:
+                self._end_episode(k, info)
+        return True
+
+    def _end_episode(self, k: int, info: dict[str, Any]) -> None:
+        for name, total in self._sums[k].items():
+            self.terms.setdefault(name, deque(maxlen=self.window)).append(total)
+        st = info.get("search_time_s")
+        self.success.append(float(st is not None))
+        if st is not None:
+            self.search_time.append(float(st))
+        self.length.append(float(self._len[k]))
+        self.episodes += 1
+        self._sums[k] = {}
+        self._len[k] = 0
+
+    def _on_rollout_end(self) -> None:
+        if not self.success:
+            return
+        for name, values in self.terms.items():
+            self.logger.record(f"episode/reward_{name}", float(np.mean(values)))
+        self.logger.record("episode/success_rate", float(np.mean(self.success)))
+        if self.search_time:
+            self.logger.record("episode/search_time_s", float(np.mean(self.search_time)))
+        self.logger.record("episode/length", float(np.mean(self.length)))
+        self.logger.record("episode/count", self.episodes)
+
+
+class CheckpointCallback(BaseCallback):
+    """Save the model whenever ``num_timesteps`` crosses a multiple of ``every``.
+
+    Parameters
+    ----------
+    folder : path
+        Where the checkpoints go (``model_<timesteps>_steps.zip``).
+    every : int
+        Interval in timesteps (0: never; :meth:`save_now` still works).
+    """
+
+    def __init__(self, folder: Path, every: int, verbose: int = 0) -> None:
+        super().__init__(verbose)
+        if every < 0:
+            raise ValueError(f"every must be >= 0, got {every}")
+        self.folder = Path(folder)
+        self.every = every
+        self._last = 0
+
+    def _on_training_start(self) -> None:
+        self._last = self.num_timesteps
+
+    def _on_step(self) -> bool:
+        if self.every and self.num_timesteps // self.every > self._last // self.every:
+            self.save_now()
+        return True
+
+    def save_now(self) -> Path:
+        """Save a checkpoint at the current timestep count; return its path."""
+        self.folder.mkdir(parents=True, exist_ok=True)
+        path = checkpoint_path(self.folder, self.model.num_timesteps)
+        self.model.save(path)
+        self._last = self.model.num_timesteps
+        if self.verbose:
+            print(f"saved {path}")
+        return path
+
+
+class ProgressCallback(BaseCallback):
+    """A progress bar from the run's first timestep to ``total`` (all runs together)."""
+
+    def __init__(self, total: int, *, desc: str = "train", enabled: bool = True) -> None:
+        super().__init__(0)
+        self.total = total
+        self.desc = desc
+        self.enabled = enabled
+        self.bar: ProgressBar | None = None
+        self._shown = 0
+
+    def _on_training_start(self) -> None:
+        self.bar = ProgressBar(self.total, self.desc, enabled=self.enabled)
+        self._shown = min(self.num_timesteps, self.total)
+        self.bar.update(self._shown)
+
+    def _on_step(self) -> bool:
+        assert self.bar is not None
+        now = min(self.num_timesteps, self.total)
+        # redraw at most 200 times a run (a terminal redraws on every update)
+        if now - self._shown >= max(self.total // 200, 1) or (now == self.total > self._shown):
+            self.bar.update(now - self._shown)
+            self._shown = now
+        return True
+
+    def _on_training_end(self) -> None:
+        if self.bar is not None:
+            now = min(self.num_timesteps, self.total)
+            if now > self._shown:
+                self.bar.update(now - self._shown)
+                self._shown = now
+            self.bar.close()

@@ -1,0 +1,428 @@
+"""PPO (stable-baselines3) on the search scenario: the entry point of ``rigid-env train``.
+
+Two modes (method.md section 6):
+
+``central``
+    one policy over the Gymnasium env (:class:`rigid_env.gym_env.RSSLocalizationEnv`), one
+    ``MultiDiscrete([41] * I)`` action per step (a heading index per UAV);
+``shared``
+    one policy shared by every UAV of the PettingZoo env
+    (:class:`rigid_env.pettingzoo_env.RSSLocalizationParallelEnv`), each UAV acting on its own
+    observation (own block first); every ``(copy, UAV)`` pair is one slot of
+    :class:`agents.sb3_adapters.ParallelEnvVecEnv`, so SB3's timesteps count UAV steps (one epoch
+    of a copy is ``I`` timesteps).
+
+Training episodes end on success (``terminate_on_success``). The discount of PPO is the reward's
+``gamma`` (:class:`rigid_env.config.RewardConfig`), so the potential-based shaping is exact for
+the learner. A run folder holds::
+
+    config.json          the TrainConfig, ScenarioConfig, EstimatorConfig, RewardConfig, versions
+    tb/PPO_0/            TensorBoard logs (a resumed run appends to the same folder)
+    checkpoints/model_<timesteps>_steps.zip
+    model.zip            the final model (written when the run reaches its timesteps)
+
+Usage::
+
+    cfg = TrainConfig(mode="shared", timesteps=100_000, out="out/ppo")
+    result = train(cfg, ScenarioConfig(), EstimatorConfig(), RewardConfig(kind="rigidity"))
+    result = train(dataclasses.replace(cfg, timesteps=200_000), resume=True)  # continue
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import platform
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+
+from rigid_env.config import EstimatorConfig, RewardConfig, ScenarioConfig, check_compatible
+
+__all__ = [
+    "TrainConfig",
+    "TrainResult",
+    "load_run_config",
+    "make_vec_env",
+    "train",
+]
+
+Mode = Literal["central", "shared"]
+
+
+@dataclass(frozen=True, kw_only=True)
+class TrainConfig:
+    """One PPO training run (CleanRL's ``Args``): mode, budget, seed, PPO hyperparameters.
+
+    The scenario, estimator and reward are their own dataclasses (:mod:`rigid_env.config`);
+    the reward's ``gamma`` is PPO's discount.
+    """
+
+    mode: Mode = "central"
+    """"central": one policy steers every UAV (Gymnasium env); "shared": one policy shared by
+    every UAV, each on its own observation (PettingZoo env)"""
+    timesteps: int = 1_000_000
+    """total SB3 timesteps of the run (shared mode: UAV steps, I per epoch of a copy)"""
+    seed: int = 0
+    """seed of PPO (torch, numpy) and of the envs (copy c gets seed + c)"""
+    out: str | None = None
+    """run folder (default: a new out/train-<date>-<time>)"""
+    n_envs: int = 1
+    """env copies stepped together (shared mode: each holds I slots)"""
+    vec: Literal["dummy", "batched"] = "dummy"
+    """central mode: "dummy" (SB3 DummyVecEnv of single envs) or "batched" (one numpy-batched
+    RSSLocalizationVectorEnv); the shared mode always uses the PettingZoo adapter"""
+    terminate_on_success: bool = True
+    """end a training episode at its first success (method.md section 6)"""
+    learning_rate: float = 3e-4
+    """Adam step size"""
+    n_steps: int = 1024
+    """steps per slot and rollout (a rollout holds n_steps x slots transitions)"""
+    batch_size: int = 256
+    """minibatch size"""
+    n_epochs: int = 10
+    """passes over each rollout"""
+    gae_lambda: float = 0.95
+    """GAE lambda"""
+    clip_range: float = 0.2
+    """PPO clipping of the probability ratio"""
+    ent_coef: float = 0.01
+    """entropy bonus (41 headings per UAV: some exploration pressure helps early on)"""
+    vf_coef: float = 0.5
+    """value-loss weight"""
+    max_grad_norm: float = 0.5
+    """gradient-norm clip"""
+    net_arch: tuple[int, ...] = (64, 64)
+    """hidden layers of the policy and of the (separate) value network"""
+    checkpoint_every: int = 50_000
+    """timesteps between checkpoints (0: only at the end)"""
+    device: str = "cpu"
+    """torch device ("cpu", "cuda", "auto"); an MLP this small runs fastest on the CPU"""
+    torch_threads: int = 1
+    """torch intra-op threads (0: torch's default); 1 avoids oversubscribing the env's CPU"""
+
+    def __post_init__(self) -> None:
+        def fail(name: str, why: str) -> None:
+            raise ValueError(f"{name} {why}, got {getattr(self, name)!r}")
+
+        if self.mode not in ("central", "shared"):
+            fail("mode", "must be one of ('central', 'shared')")
+        if self.vec not in ("dummy", "batched"):
+            fail("vec", "must be one of ('dummy', 'batched')")
+        if self.vec == "batched" and self.mode != "central":
+            fail("vec", "'batched' needs mode='central'")
+        for name, lo in (
+            ("timesteps", 1),
+            ("seed", 0),
+            ("n_envs", 1),
+            ("n_steps", 2),
+            ("batch_size", 2),
+            ("n_epochs", 1),
+            ("checkpoint_every", 0),
+            ("torch_threads", 0),
+        ):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < lo:
+                fail(name, f"must be an integer >= {lo}")
+        for name in ("learning_rate", "clip_range", "max_grad_norm"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+                fail(name, "must be a finite number > 0")
+        for name in ("ent_coef", "vf_coef"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+                fail(name, "must be a finite number >= 0")
+        if not 0.0 <= self.gae_lambda <= 1.0:
+            fail("gae_lambda", "must lie in [0, 1]")
+        arch = tuple(self.net_arch)
+        if not arch or any(isinstance(h, bool) or not isinstance(h, int) or h < 1 for h in arch):
+            fail("net_arch", "must hold one or more integers >= 1")
+        object.__setattr__(self, "net_arch", arch)
+        if not isinstance(self.terminate_on_success, bool):
+            fail("terminate_on_success", "must be a bool")
+
+
+@dataclass(frozen=True)
+class TrainResult:
+    """What :func:`train` returns."""
+
+    out: Path
+    """the run folder"""
+    model_path: Path | None
+    """``model.zip`` (None when the run was interrupted)"""
+    num_timesteps: int
+    """SB3 timesteps reached (all runs of the folder together)"""
+    env_steps: int
+    """env epochs stepped in this call (timesteps / I in the shared mode)"""
+    wall_time_s: float
+    """wall time of this call's learning [s]"""
+    model: Any = dataclasses.field(default=None, repr=False, compare=False)
+    """the trained ``stable_baselines3.PPO`` (its env closed)"""
+
+    @property
+    def env_steps_per_s(self) -> float:
+        return self.env_steps / self.wall_time_s if self.wall_time_s > 0 else float("nan")
+
+
+# --------------------------------------------------------------------------- envs
+def make_vec_env(
+    cfg: TrainConfig,
+    scenario: ScenarioConfig,
+    estimator: EstimatorConfig,
+    reward: RewardConfig,
+) -> Any:
+    """The SB3 ``VecEnv`` of a run (monitored: SB3 logs ``rollout/ep_rew_mean``)."""
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
+
+    kw: dict[str, Any] = {
+        "estimator": estimator,
+        "reward": reward,
+        "terminate_on_success": cfg.terminate_on_success,
+    }
+    if cfg.mode == "shared":
+        from agents.sb3_adapters import ParallelEnvVecEnv
+        from rigid_env.pettingzoo_env import RSSLocalizationParallelEnv
+
+        def make_parallel() -> RSSLocalizationParallelEnv:
+            return RSSLocalizationParallelEnv(scenario, **kw)
+
+        return VecMonitor(ParallelEnvVecEnv([make_parallel] * cfg.n_envs))
+    if cfg.vec == "batched":
+        from agents.sb3_adapters import BatchedVecEnv
+        from rigid_env.vector_env import RSSLocalizationVectorEnv
+
+        return VecMonitor(BatchedVecEnv(RSSLocalizationVectorEnv(cfg.n_envs, scenario, **kw)))
+    from rigid_env.gym_env import RSSLocalizationEnv
+
+    def make_single() -> Monitor:
+        return Monitor(RSSLocalizationEnv(scenario, **kw))
+
+    return DummyVecEnv([make_single] * cfg.n_envs)
+
+
+# --------------------------------------------------------------------------- run folder
+def _to_json(obj: Any) -> Any:
+    return dataclasses.asdict(obj)
+
+
+def _versions() -> dict[str, str]:
+    import gymnasium
+    import stable_baselines3
+    import torch
+
+    import rigid_env
+
+    return {
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "torch": torch.__version__,
+        "stable_baselines3": stable_baselines3.__version__,
+        "gymnasium": gymnasium.__version__,
+        "rigid_env": rigid_env.__version__,
+    }
+
+
+def load_run_config(
+    folder: str | Path,
+) -> tuple[TrainConfig, ScenarioConfig, EstimatorConfig, RewardConfig]:
+    """The four configs of a run folder's ``config.json``."""
+    path = Path(folder) / "config.json"
+    if not path.is_file():
+        raise FileNotFoundError(f"no config.json in {folder} (not a rigid-env train folder)")
+    d = json.loads(path.read_text())
+
+    def tup(v: Any) -> Any:
+        return tuple(tup(x) for x in v) if isinstance(v, list) else v
+
+    def build(cls: type, values: dict[str, Any]) -> Any:
+        return cls(**{k: tup(v) for k, v in values.items()})
+
+    return (
+        build(TrainConfig, d["train"]),
+        build(ScenarioConfig, d["scenario"]),
+        build(EstimatorConfig, d["estimator"]),
+        build(RewardConfig, d["reward"]),
+    )
+
+
+def _write_json(path: Path, data: dict[str, Any]) -> None:
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(data, indent=2) + "\n")
+    tmp.replace(path)
+
+
+def _derived_seed(seed: int, timesteps: int) -> int:
+    """A fresh seed for a resumed run, so that it does not replay the first run's episodes."""
+    ss = np.random.SeedSequence(entropy=int(seed), spawn_key=(int(timesteps),))
+    return int(ss.generate_state(1, dtype=np.uint32)[0])
+
+
+# --------------------------------------------------------------------------- training
+def train(
+    cfg: TrainConfig,
+    scenario: ScenarioConfig | None = None,
+    estimator: EstimatorConfig | None = None,
+    reward: RewardConfig | None = None,
+    *,
+    resume: bool = False,
+    progress: bool = True,
+    verbose: int = 0,
+    command: Sequence[str] | None = None,
+) -> TrainResult:
+    """Train PPO and write the run folder ``cfg.out``.
+
+    Parameters
+    ----------
+    cfg : TrainConfig
+        The run; with ``resume``, only its ``timesteps`` (the new total) and ``out`` are used,
+        the rest comes from the folder's ``config.json``.
+    scenario, estimator, reward : configs, optional
+        Defaults: the paper's scenario, the default estimator, the "rigidity" reward. Must be
+        None with ``resume`` (the saved ones are used).
+    resume : bool
+        Continue the run in ``cfg.out`` from its last checkpoint; the timestep count goes on
+        (``reset_num_timesteps=False``) up to ``cfg.timesteps``.
+    progress : bool
+        Show a progress bar on stderr.
+    verbose : int
+        SB3's verbosity (1: its log table on stdout).
+    command : sequence of str, optional
+        The command line, recorded in ``config.json``.
+
+    Raises
+    ------
+    FileExistsError
+        ``cfg.out`` already holds a run and ``resume`` is False.
+    FileNotFoundError
+        ``resume`` without a run or a checkpoint in ``cfg.out``.
+    """
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import CallbackList
+
+    from agents.callbacks import (
+        CheckpointCallback,
+        EpisodeStatsCallback,
+        ProgressCallback,
+        latest_checkpoint,
+    )
+
+    if cfg.out is None:
+        stamp = time.strftime("%Y%m%d-%H%M%S")
+        cfg = dataclasses.replace(cfg, out=f"out/train-{stamp}")
+    assert cfg.out is not None
+    out = Path(cfg.out)
+    ckpt_dir, tb_dir = out / "checkpoints", out / "tb"
+    if resume:
+        if scenario is not None or estimator is not None or reward is not None:
+            raise ValueError(
+                "resume uses the run's saved configs: pass no scenario/estimator/reward"
+            )
+        saved, scenario, estimator, reward = load_run_config(out)
+        cfg = dataclasses.replace(saved, timesteps=cfg.timesteps, out=str(out))
+        last = latest_checkpoint(ckpt_dir)
+        if last is None:
+            raise FileNotFoundError(f"no checkpoint to resume from in {ckpt_dir}")
+    else:
+        scenario = scenario if scenario is not None else ScenarioConfig()
+        estimator = estimator if estimator is not None else EstimatorConfig()
+        reward = reward if reward is not None else RewardConfig()
+        check_compatible(scenario, estimator)
+        if (out / "config.json").exists() or latest_checkpoint(ckpt_dir) is not None:
+            raise FileExistsError(
+                f"{out} already holds a training run: pass --resume to continue it, or choose "
+                "another --out"
+            )
+        out.mkdir(parents=True, exist_ok=True)
+    config_doc = {
+        "train": _to_json(cfg),
+        "scenario": _to_json(scenario),
+        "estimator": _to_json(estimator),
+        "reward": _to_json(reward),
+        "ppo_gamma": reward.gamma,
+        "versions": _versions(),
+        "command": list(command) if command is not None else None,
+    }
+    if resume:
+        old = json.loads((out / "config.json").read_text())
+        config_doc["resumed"] = [*old.get("resumed", []), {"command": config_doc["command"]}]
+        config_doc["command"] = old.get("command")
+    _write_json(out / "config.json", config_doc)
+
+    if cfg.torch_threads:
+        torch.set_num_threads(cfg.torch_threads)
+    venv = make_vec_env(cfg, scenario, estimator, reward)
+    group = scenario.num_uavs if cfg.mode == "shared" else 1
+    if resume:
+        assert last is not None
+        model = PPO.load(last[0], env=venv, device=cfg.device, tensorboard_log=str(tb_dir))
+        # load() re-seeds with the first run's seed; a fresh one avoids replaying its episodes
+        model.set_random_seed(_derived_seed(cfg.seed, model.num_timesteps))
+    else:
+        model = PPO(
+            "MlpPolicy",
+            venv,
+            learning_rate=cfg.learning_rate,
+            n_steps=cfg.n_steps,
+            batch_size=cfg.batch_size,
+            n_epochs=cfg.n_epochs,
+            gamma=reward.gamma,
+            gae_lambda=cfg.gae_lambda,
+            clip_range=cfg.clip_range,
+            ent_coef=cfg.ent_coef,
+            vf_coef=cfg.vf_coef,
+            max_grad_norm=cfg.max_grad_norm,
+            policy_kwargs={"net_arch": list(cfg.net_arch)},
+            tensorboard_log=str(tb_dir),
+            seed=cfg.seed,
+            device=cfg.device,
+            verbose=verbose,
+        )
+    start = int(model.num_timesteps)
+    remaining = cfg.timesteps - start
+    model_path = out / "model.zip"
+    if remaining <= 0:
+        venv.close()
+        if not model_path.exists():
+            model.save(model_path)
+        return TrainResult(out, model_path, start, 0, 0.0, model)
+    ckpt = CheckpointCallback(ckpt_dir, cfg.checkpoint_every)
+    callbacks = CallbackList(
+        [
+            EpisodeStatsCallback(group_size=group),
+            ckpt,
+            ProgressCallback(cfg.timesteps, desc=f"train {cfg.mode}", enabled=progress),
+        ]
+    )
+    t0 = time.perf_counter()
+    interrupted = False
+    try:
+        model.learn(
+            total_timesteps=remaining,
+            callback=callbacks,
+            reset_num_timesteps=False,
+            tb_log_name="PPO",
+        )
+    except KeyboardInterrupt:
+        interrupted = True
+    wall = time.perf_counter() - t0
+    ckpt.save_now()  # the last checkpoint is always the latest state: --resume starts there
+    if not interrupted:
+        model.save(model_path)
+    venv.close()
+    steps = (int(model.num_timesteps) - start) // group
+    if interrupted:
+        print(
+            f"interrupted at {model.num_timesteps} timesteps; continue with --resume",
+            file=sys.stderr,
+        )
+    return TrainResult(
+        out, None if interrupted else model_path, int(model.num_timesteps), steps, wall, model
+    )

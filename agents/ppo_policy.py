@@ -1,0 +1,147 @@
+"""A trained PPO model as a planner of the evaluation harness (a :class:`BasePolicy`).
+
+The harness hands a policy a :class:`~rigid_env.state.PlannerState`, not an observation:
+:class:`PPOPolicy` rebuilds the observation the model was trained on
+(:func:`agents.observation.observation_from_state`, with the run's estimator region) and maps
+it to one heading index per UAV. The mode (``central`` or ``shared``) and the configs are read
+from the ``config.json`` of the run folder that holds the model (``model.zip`` in it, or a
+checkpoint in its ``checkpoints/``). Usage::
+
+    policy = PPOPolicy("results/ppo/central-rigidity-s0/model.zip")
+    policy.reset(seed=0)
+    action = policy.act(env.state)          # ndarray of shape (I,), int64
+
+and in ``rigid-env evaluate``: ``--policy PPO=agents.ppo_policy.PPOPolicy:path=<model.zip>``.
+"""
+
+from __future__ import annotations
+
+import functools
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agents.observation import observation_from_state
+from agents.ppo import TrainConfig, load_run_config
+from baselines.base import BasePolicy
+from rigid_env._types import IntArray
+from rigid_env.config import EstimatorConfig, RewardConfig, ScenarioConfig
+from rigid_env.state import PlannerState
+
+__all__ = ["PPOPolicy", "find_run_folder"]
+
+
+def find_run_folder(model_path: str | Path) -> Path:
+    """The run folder of a model: the nearest of its folder and that folder's parent with a
+    ``config.json`` (``model.zip`` lies in the run folder, checkpoints one level below)."""
+    p = Path(model_path).resolve()
+    for folder in (p.parent, p.parent.parent):
+        if (folder / "config.json").is_file():
+            return folder
+    raise FileNotFoundError(
+        f"no config.json next to {model_path} or one folder up: not a rigid-env train model"
+    )
+
+
+@functools.lru_cache(maxsize=8)
+def _load_model(path: str, mtime_ns: int, device: str) -> Any:
+    # One load per process and file version: the harness builds a policy for every episode.
+    from stable_baselines3 import PPO
+
+    return PPO.load(path, device=device)
+
+
+class PPOPolicy(BasePolicy):
+    """A trained PPO model acting on the planner state.
+
+    Parameters
+    ----------
+    path : str or Path
+        The model (``model.zip`` or a checkpoint) of a ``rigid-env train`` run.
+    deterministic : bool
+        True (default): the most probable heading of each UAV (SB3's ``deterministic=True``).
+        False: sample from the policy with the policy's own Generator (seeded by
+        :meth:`reset`), so stochastic episodes are reproducible too.
+    device : str
+        torch device of the model.
+    torch_threads : int or None
+        Set torch's intra-op threads of this process (the harness runs one episode per
+        process; 1 avoids oversubscribing the CPU); None leaves torch's setting alone.
+
+    Raises
+    ------
+    ValueError
+        At the first decision, when the state's scenario has another number of UAVs or of
+        candidate headings than the training scenario (the observation or action would not
+        fit). Other scenario differences (target sampling, horizon, channel) are allowed: the
+        evaluation may test a policy off its training distribution.
+    """
+
+    name = "ppo"
+
+    def __init__(
+        self,
+        path: str | Path,
+        *,
+        deterministic: bool = True,
+        device: str = "cpu",
+        torch_threads: int | None = 1,
+    ) -> None:
+        super().__init__()
+        self.path = Path(path)
+        if not self.path.is_file():
+            raise FileNotFoundError(f"no PPO model at {path}")
+        self.run_folder = find_run_folder(self.path)
+        configs = load_run_config(self.run_folder)
+        self.train_config: TrainConfig = configs[0]
+        self.scenario: ScenarioConfig = configs[1]
+        self.estimator: EstimatorConfig = configs[2]
+        self.reward: RewardConfig = configs[3]
+        self.mode = self.train_config.mode
+        self.deterministic = bool(deterministic)
+        if torch_threads is not None:
+            import torch
+
+            torch.set_num_threads(int(torch_threads))
+        resolved = self.path.resolve()
+        self.model = _load_model(str(resolved), resolved.stat().st_mtime_ns, device)
+
+    def observation(self, state: PlannerState) -> np.ndarray:
+        """The model's input: ``(6 I + 7,)`` (central) or ``(I, 6 I + 7)`` (shared)."""
+        s = state.config
+        t = self.scenario
+        if s.num_uavs != t.num_uavs or s.num_headings != t.num_headings:
+            raise ValueError(
+                f"the PPO model at {self.path} was trained with num_uavs={t.num_uavs}, "
+                f"num_headings={t.num_headings}; the episode has num_uavs={s.num_uavs}, "
+                f"num_headings={s.num_headings}"
+            )
+        central, per_agent = observation_from_state(state, self.estimator)
+        return central if self.mode == "central" else per_agent
+
+    def _decide(self, state: PlannerState) -> IntArray:
+        obs = self.observation(state)
+        if self.deterministic:
+            action, _ = self.model.predict(obs, deterministic=True)
+            return np.asarray(action, dtype=np.int64).reshape(state.num_uavs)
+        return self._sample(obs, state.num_uavs)
+
+    def _sample(self, obs: np.ndarray, num_uavs: int) -> IntArray:
+        import torch
+
+        policy = self.model.policy
+        with torch.no_grad():
+            obs_t, _ = policy.obs_to_tensor(obs)
+            dist = policy.get_distribution(obs_t).distribution
+        # central: MultiCategorical (a list of I Categoricals over a batch of 1);
+        # shared: one Categorical over a batch of I observations
+        parts = dist if isinstance(dist, list) else [dist]
+        probs = np.concatenate([p.probs.cpu().numpy().astype(np.float64) for p in parts])
+        probs /= probs.sum(axis=1, keepdims=True)
+        u = np.asarray(self.rng.random(probs.shape[0]))[:, None]
+        idx = (np.cumsum(probs, axis=1) < u).sum(axis=1)
+        return np.minimum(idx, probs.shape[1] - 1).astype(np.int64).reshape(num_uavs)
+
+    def __repr__(self) -> str:
+        return f"PPOPolicy(path={str(self.path)!r}, mode={self.mode!r})"

@@ -1,0 +1,202 @@
+"""PPO training (agents.ppo), the `rigid-env train` CLI and trained policies in the harness."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+import torch
+from stable_baselines3 import PPO
+
+from agents.callbacks import latest_checkpoint
+from agents.observation import observation_from_state
+from agents.ppo import TrainConfig, load_run_config, train
+from agents.ppo_policy import PPOPolicy
+from rigid_env.cli import main
+from rigid_env.config import EstimatorConfig, RewardConfig, ScenarioConfig
+from rigid_env.evaluate import PolicySpec, run_episode
+from rigid_env.gym_env import RSSLocalizationEnv
+
+SCENARIO = ScenarioConfig(horizon_epochs=20)
+# A small estimator region (not the default) checks that the policy uses the run's region.
+ESTIMATOR = EstimatorConfig(region_m=(-400.0, 400.0, -400.0, 400.0))
+TINY = {"n_steps": 64, "batch_size": 64, "n_epochs": 2, "net_arch": (8,)}
+
+
+def _tiny(out: Path, **kw: object) -> TrainConfig:
+    opts: dict[str, object] = {"timesteps": 256, "checkpoint_every": 128, **TINY, **kw}
+    return TrainConfig(out=str(out), **opts)  # type: ignore[arg-type]
+
+
+def _params(model: PPO) -> dict[str, torch.Tensor]:
+    return {k: v.detach().clone() for k, v in model.policy.state_dict().items()}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("mode", "kind", "vec"),
+    [
+        ("central", "rigidity", "dummy"),
+        ("shared", "fim", "dummy"),
+        ("central", "sparse", "batched"),
+    ],
+    ids=["central-rigidity", "shared-fim", "central-sparse-batched"],
+)
+def test_smoke_train_save_load_act(tmp_path: Path, mode: str, kind: str, vec: str) -> None:
+    cfg = _tiny(tmp_path / "run", mode=mode, timesteps=1024, n_envs=2, vec=vec)
+    res = train(cfg, SCENARIO, ESTIMATOR, RewardConfig(kind=kind), progress=False)
+    assert res.num_timesteps == 1024 and res.model_path is not None
+    I = SCENARIO.num_uavs
+    assert res.env_steps == (1024 // I if mode == "shared" else 1024)
+    run = tmp_path / "run"
+    assert (run / "model.zip").is_file()
+    assert {p.name for p in (run / "checkpoints").iterdir()} == {
+        f"model_{t}_steps.zip"
+        for t in range(128, 1025, 128)  # checked after every env step: each 128 is met
+    }
+    train_cfg, scenario, estimator, reward = load_run_config(run)
+    assert train_cfg == dataclasses.replace(cfg, out=str(run))
+    assert (scenario, estimator, reward) == (SCENARIO, ESTIMATOR, RewardConfig(kind=kind))
+    doc = json.loads((run / "config.json").read_text())
+    assert doc["ppo_gamma"] == reward.gamma == res.model.gamma
+    # TensorBoard: the reward terms, success rate and search time were logged
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    ea = EventAccumulator(str(next((run / "tb").iterdir())))
+    ea.Reload()
+    tags = set(ea.Tags()["scalars"])
+    assert {"episode/reward_shaping", "episode/reward_success", "episode/reward_time"} <= tags
+    assert {"episode/success_rate", "rollout/ep_rew_mean"} <= tags
+    if kind == "sparse":
+        assert all(e.value == 0.0 for e in ea.Scalars("episode/reward_shaping"))
+
+    # the loaded model acts as the trained one, and PPOPolicy acts as the loaded model
+    loaded = PPO.load(run / "model.zip", device="cpu")
+    policy = PPOPolicy(run / "model.zip")
+    policy.reset(seed=0)
+    env = RSSLocalizationEnv(SCENARIO, estimator=ESTIMATOR)
+    env.reset(seed=5)
+    for _ in range(SCENARIO.horizon_epochs):
+        central, per_agent = observation_from_state(env.state, ESTIMATOR)
+        x = central if mode == "central" else per_agent
+        a_trained, _ = res.model.predict(x, deterministic=True)
+        a_loaded, _ = loaded.predict(x, deterministic=True)
+        np.testing.assert_array_equal(a_trained, a_loaded)
+        action = policy.act(env.state)
+        np.testing.assert_array_equal(action, np.asarray(a_loaded).reshape(I))
+        _, _, term, trunc, _ = env.step(action)
+        if term or trunc:
+            break
+    assert len(policy.pop_records()) > 0
+
+
+def test_same_seed_same_model(tmp_path: Path) -> None:
+    runs = [
+        train(_tiny(tmp_path / name, seed=seed), SCENARIO, progress=False)
+        for name, seed in (("a", 3), ("b", 3), ("c", 4))
+    ]
+    pa, pb, pc = (_params(r.model) for r in runs)
+    assert pa.keys() == pb.keys()
+    for k in pa:
+        torch.testing.assert_close(pa[k], pb[k], rtol=0, atol=0)
+    assert any(not torch.equal(pa[k], pc[k]) for k in pa)
+
+
+def test_resume_continues_the_timestep_count(tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    first = train(_tiny(run, mode="shared"), SCENARIO, progress=False)
+    assert first.num_timesteps == 256
+    assert latest_checkpoint(run / "checkpoints") == (
+        run / "checkpoints" / "model_256_steps.zip",
+        256,
+    )
+    with pytest.raises(FileExistsError, match="resume"):
+        train(_tiny(run, mode="shared"), SCENARIO, progress=False)
+    again = train(_tiny(run, timesteps=512), resume=True, progress=False)
+    assert again.num_timesteps == 512  # continued from 256, not restarted at 0
+    assert again.env_steps == 256 // SCENARIO.num_uavs  # only the new ones (shared mode)
+    assert latest_checkpoint(run / "checkpoints") == (
+        run / "checkpoints" / "model_512_steps.zip",
+        512,
+    )
+    assert PPO.load(run / "model.zip", device="cpu").num_timesteps == 512
+    assert load_run_config(run)[0].mode == "shared"  # the saved config, not the passed one
+    # TensorBoard: one run folder whose steps go on past the first run's
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    (tb,) = (run / "tb").iterdir()
+    ea = EventAccumulator(str(tb))
+    ea.Reload()
+    steps = [e.step for e in ea.Scalars("time/fps")]
+    assert max(steps) == 512 and min(steps) <= 256
+
+
+def test_cli_train_and_resume(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "cli"
+    base = ["train", "--out", str(out), "--no-progress"]
+    opts = ["--n-steps", "64", "--batch-size", "64", "--n-epochs", "1", "--net-arch", "[8]"]
+    rc = main(
+        [
+            *base,
+            "--mode",
+            "central",
+            "--reward",
+            "sparse",
+            "--timesteps",
+            "128",
+            *opts,
+            "--horizon-epochs",
+            "15",
+            "--reward-w-time",
+            "0.02",
+            "--checkpoint-every",
+            "64",
+        ]
+    )
+    assert rc == 0, capsys.readouterr().err
+    assert "env steps/s" in capsys.readouterr().out
+    doc = json.loads((out / "config.json").read_text())
+    assert doc["reward"]["kind"] == "sparse" and doc["reward"]["w_time"] == 0.02
+    assert doc["scenario"]["horizon_epochs"] == 15 and doc["train"]["net_arch"] == [8]
+    assert doc["command"][:2] == ["rigid-env", "train"]
+    # the same folder again without --resume: a clear error
+    assert main([*base, "--timesteps", "128"]) == 2
+    assert "--resume" in capsys.readouterr().err
+    # --resume takes no config options
+    assert main([*base, "--resume", "--reward", "fim"]) == 2
+    assert "--reward-kind" in capsys.readouterr().err
+    assert main([*base, "--resume", "--timesteps", "256"]) == 0
+    assert PPO.load(out / "model.zip", device="cpu").num_timesteps == 256
+    assert main(["train", "--out", str(tmp_path / "none"), "--resume"]) == 2
+
+
+def test_ppo_policy_in_the_harness(tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    train(_tiny(run, mode="shared", timesteps=128), SCENARIO, ESTIMATOR, progress=False)
+    spec = PolicySpec.parse(f"PPO=agents.ppo_policy.PPOPolicy:path={run / 'model.zip'}")
+    recs = [run_episode(spec, SCENARIO, ESTIMATOR, episode=0, seed=9) for _ in range(2)]
+    assert len(recs[0]["rows"]) == SCENARIO.horizon_epochs + 1
+    strip = [[r[:11] + r[12:] for r in rec["rows"]] for rec in recs]  # drop the wall times
+    assert strip[0] == strip[1]  # deterministic
+    # the short spelling of the issue: ppo:<path to model.zip>
+    short = PolicySpec.parse(f"ppo:{run / 'model.zip'}")
+    assert short.name == "ppo" and dict(short.options) == {"path": str(run / "model.zip")}
+    rec = run_episode(short, SCENARIO, ESTIMATOR, episode=0, seed=9)
+    assert [r[1:11] + r[12:] for r in rec["rows"]] == [r[1:11] + r[12:] for r in recs[0]["rows"]]
+    # a stochastic policy is reproducible through its own seeded Generator
+    stoch = PolicySpec.parse(
+        f"agents.ppo_policy.PPOPolicy:path={run / 'model.zip'},deterministic=false"
+    )
+    a, b = (run_episode(stoch, SCENARIO, ESTIMATOR, episode=0, seed=9) for _ in range(2))
+    assert [r[:11] for r in a["rows"]] == [r[:11] for r in b["rows"]]
+    # another team size does not fit the model: a clear error
+    with pytest.raises(ValueError, match="num_uavs=2"):
+        run_episode(spec, dataclasses.replace(SCENARIO, num_uavs=3), ESTIMATOR, episode=0, seed=0)
+    with pytest.raises(FileNotFoundError):
+        PPOPolicy(tmp_path / "missing.zip")
