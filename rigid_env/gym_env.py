@@ -9,7 +9,8 @@ import numpy as np
 from gymnasium import spaces
 
 from rigid_env.config import EstimatorConfig, RewardConfig, ScenarioConfig
-from rigid_env.simulation import build_simulation, obs_bounds
+from rigid_env.observation import obs_bounds
+from rigid_env.simulation import build_simulation
 from rigid_env.state import PlannerState
 
 __all__ = ["RSSLocalizationEnv", "check_action"]

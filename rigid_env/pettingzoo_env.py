@@ -34,7 +34,8 @@ from pettingzoo.utils import parallel_to_aec, wrappers
 
 from rigid_env.config import EstimatorConfig, RewardConfig, ScenarioConfig
 from rigid_env.gym_env import check_action
-from rigid_env.simulation import build_simulation, obs_bounds
+from rigid_env.observation import obs_bounds
+from rigid_env.simulation import build_simulation
 from rigid_env.state import PlannerState
 
 __all__ = ["RSSLocalizationParallelEnv", "env", "parallel_env", "raw_env"]

@@ -31,36 +31,11 @@ from rigid_env.config import (
 from rigid_env.estimator import GridEstimator
 from rigid_env.fim import fim_logdet, fisher_weights
 from rigid_env.kinematics import advance, turn_offsets, wrap_angle
+from rigid_env.observation import ObservationBuilder
 from rigid_env.rigidity import sigma_k_batch, sigma_k_sparse_batch
 from rigid_env.state import PlannerState, _frozen
 
-__all__ = ["OBS_GLOBAL", "OBS_PER_UAV", "Simulation", "StepResult", "obs_size"]
-
-OBS_PER_UAV = 6
-"""Features per UAV in an observation (see :meth:`Simulation.observations`)."""
-OBS_GLOBAL = 7
-"""Features shared by all UAVs in an observation."""
-
-# Observation bounds (the Box of the envs); values are clipped into them.
-OBS_REL_POS_MAX = 4.0
-OBS_LOG_RANGE_MIN, OBS_LOG_RANGE_MAX = -1.0, 3.0
-OBS_LOG_STD_MAX = 2.0
-
-
-def obs_size(num_uavs: int) -> int:
-    """Length of one observation vector: ``6 I + 7``."""
-    return OBS_PER_UAV * num_uavs + OBS_GLOBAL
-
-
-def obs_bounds(num_uavs: int) -> tuple[np.ndarray, np.ndarray]:
-    """Lower and upper bounds of an observation vector (float32 Box)."""
-    lo_u = [-OBS_REL_POS_MAX, -OBS_REL_POS_MAX, -1.0, -1.0, OBS_LOG_RANGE_MIN, -OBS_REL_POS_MAX]
-    hi_u = [OBS_REL_POS_MAX, OBS_REL_POS_MAX, 1.0, 1.0, OBS_LOG_RANGE_MAX, OBS_REL_POS_MAX]
-    lo_g = [-1.0, -1.0, 0.0, 0.0, -1.0, -1.0, 0.0]
-    hi_g = [1.0, 1.0, OBS_LOG_STD_MAX, OBS_LOG_STD_MAX, 1.0, 1.0, 1.0]
-    lo = np.array(lo_u * num_uavs + lo_g, dtype=np.float32)
-    hi = np.array(hi_u * num_uavs + hi_g, dtype=np.float32)
-    return lo, hi
+__all__ = ["Simulation", "StepResult", "build_simulation"]
 
 
 @dataclass(frozen=True)
@@ -145,12 +120,7 @@ class Simulation:
         self.offsets = turn_offsets(scenario.turn_limit_deg, scenario.num_headings)
         self.estimator = GridEstimator(scenario, estimator, B)
         self._starts = np.array(scenario.starts(), dtype=np.float64)
-        r = estimator.region_m
-        self._centre = np.array([0.5 * (r[0] + r[1]), 0.5 * (r[2] + r[3])])
-        self._half = np.array([0.5 * (r[1] - r[0]), 0.5 * (r[3] - r[2])])
-        self._scale = float(self._half.max())  # length scale of the observations [m]
-        s0 = scenario.reference_distance_m
-        self._log_range_scale = 10.0 * scenario.path_loss_exponent * np.log10(self._scale / s0)
+        self.obs = ObservationBuilder(scenario, estimator)
 
         self.rngs: list[np.random.Generator] = [np.random.default_rng(0) for _ in range(B)]
         self.target = np.zeros((B, 2))
@@ -177,9 +147,6 @@ class Simulation:
         self.kept_pri = np.zeros((B, self.prune_k))
         self._seq = np.arange((H + 1) * I)
         self.last_rss = np.zeros((B, I))
-        self._pm = np.array([1.0, -1.0])
-        self._obs_lo, self._obs_hi = (b.astype(np.float64) for b in obs_bounds(I))
-        self._cyclic = (np.arange(I)[:, None] + np.arange(I)[None, :]) % I  # row i: i, i+1, ...
 
     # ------------------------------------------------------------------ episodes
     def reset(self, idx: Sequence[int] | IntArray, rngs: Sequence[np.random.Generator]) -> None:
@@ -377,66 +344,20 @@ class Simulation:
     def observations(self) -> tuple[FloatArray, FloatArray]:
         """Central observations (B, D) and per-UAV observations (B, I, D), float32.
 
-        See :meth:`central_observations` for the layout. The per-UAV view of UAV ``i`` lists
-        its own block first, then the others in cyclic order ``i + 1, ..., i - 1``, then the
-        global block.
+        Layout: :mod:`rigid_env.observation`.
         """
         central = self.central_observations()
         return central, self.agent_observations(central)
 
     def central_observations(self) -> FloatArray:
-        """Central observations, ``ndarray of shape (B, 6 I + 7)``, float32.
-
-        Layout, each value clipped to its bound (:func:`obs_bounds`):
-
-        per UAV ``i`` (6 values, UAV-major):
-          0, 1: ``(p_i - x_hat) / L`` (L = half-width of the search region) in [-4, 4];
-          2, 3: ``cos h_i, sin h_i``;
-          4: latest RSS as a normalised log-range ``(P0 - P_i) / (10 beta log10(L / s0))``
-             in [-1, 3] (0 at s0, 1 at L);
-          5: distance flown from the start ``|p_i - start_i| / L`` in [0, 4];
-        global (7 values):
-          ``(x_hat - centre) / half-width`` (2, in [-1, 1]), ``log10(1 + sigma) / log10(1 + L)``
-          for the major and minor axis std of the covariance (2, in [0, 2]), ``cos 2 theta,
-          sin 2 theta`` of the major axis (2), elapsed fraction ``t / horizon`` (1, in [0, 1]).
-        """
-        B, I = self.batch, self.num_uavs
-        out = np.empty((B, I * OBS_PER_UAV + OBS_GLOBAL))
-        per = out[:, : I * OBS_PER_UAV].reshape(B, I, OBS_PER_UAV)
-        np.subtract(self.positions, self.estimate[:, None, :], out=per[..., 0:2])
-        per[..., 0:2] /= self._scale
-        np.cos(self.headings, out=per[..., 2])
-        np.sin(self.headings, out=per[..., 3])
-        np.multiply(self.last_rss, -1.0 / self._log_range_scale, out=per[..., 4])
-        per[..., 4] += self.scenario.tx_power_dbm / self._log_range_scale
-        off = self.positions - self._starts
-        np.hypot(off[..., 0], off[..., 1], out=per[..., 5])
-        per[..., 5] /= self._scale
-        glob = out[:, I * OBS_PER_UAV :]
-        np.subtract(self.estimate, self._centre, out=glob[:, 0:2])
-        glob[:, 0:2] /= self._half
-        # axes of the 2 x 2 covariance [[a, c], [c, d]] in closed form
-        C = self.covariance
-        a, c, d = C[:, 0, 0], C[:, 0, 1], C[:, 1, 1]
-        half = 0.5 * (a - d)
-        rad = np.hypot(half, c)
-        lam = (0.5 * (a + d))[:, None] + rad[:, None] * self._pm  # major, minor
-        glob[:, 2:4] = np.log10(1.0 + np.sqrt(np.maximum(lam, 0.0))) / np.log10(1.0 + self._scale)
-        two_theta = np.arctan2(c, half)  # (0, 0) -> 0: an isotropic ellipse reads as angle 0
-        np.cos(two_theta, out=glob[:, 4])
-        np.sin(two_theta, out=glob[:, 5])
-        np.divide(self.epoch, self.scenario.horizon_epochs, out=glob[:, 6])
-        np.clip(out, self._obs_lo, self._obs_hi, out=out)
-        return out.astype(np.float32)
+        """Central observations, ``ndarray of shape (B, 6 I + 7)``, float32."""
+        return self.obs.central(
+            self.positions, self.headings, self.estimate, self.covariance, self.last_rss, self.epoch
+        )
 
     def agent_observations(self, central: FloatArray | None = None) -> FloatArray:
         """Per-UAV observations, ``ndarray of shape (B, I, 6 I + 7)``, float32."""
-        if central is None:
-            central = self.central_observations()
-        B, I = self.batch, self.num_uavs
-        blocks = central[:, : I * OBS_PER_UAV].reshape(B, I, OBS_PER_UAV)[:, self._cyclic]
-        glob = np.broadcast_to(central[:, None, I * OBS_PER_UAV :], (B, I, OBS_GLOBAL))
-        return np.concatenate((blocks.reshape(B, I, I * OBS_PER_UAV), glob), axis=2)
+        return self.obs.per_agent(self.central_observations() if central is None else central)
 
     def info(self, b: int, terms: dict[str, FloatArray] | None = None) -> dict[str, object]:
         """The info dict of episode ``b`` (plain Python floats, bools and small arrays)."""

@@ -7,7 +7,7 @@ from gymnasium.utils.env_checker import check_env
 
 import rigid_env
 from rigid_env import ENV_ID, RewardConfig
-from rigid_env.simulation import obs_size
+from rigid_env.observation import obs_size
 
 
 def _rollout(env: gym.Env, seed: int, actions: np.ndarray) -> list[tuple]:
