@@ -127,6 +127,8 @@ def _evaluate(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
         "bootstrap_samples": ns.bootstrap_samples,
     }
     given = {k: v for k, v in experiment_opts.items() if v is not None}
+    if given.get("timing_horizon_epochs") == 0:
+        given["timing_horizon_epochs"] = None  # 0: the scenario's horizon
     config: EvaluationConfig | None = None
     if given or scenario_given or estimator_given or not ns.resume:
         if "policies" in given:
@@ -287,13 +289,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--timing-episodes",
         type=int,
         help="episodes per policy with the literal solvers, run one at a time, for the "
-        "decision-time figure (default: 3; 0: none)",
+        "decision-time figure (default: 1; 0: none)",
     )
     e.add_argument(
         "--timing-horizon-epochs",
         type=int,
-        help="horizon of the timing episodes (default: the scenario's); the literal Full SVD "
-        "and R take seconds per decision beyond about 100 measurements",
+        help="horizon of the timing episodes (default: 40 epochs; 0: the scenario's); the "
+        "literal Full SVD and R take seconds per decision beyond about 100 measurements",
     )
     e.add_argument(
         "--report-times",

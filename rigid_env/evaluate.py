@@ -112,13 +112,15 @@ EPISODE_COLUMNS: tuple[str, ...] = (
 PAPER_POLICIES: tuple[str, ...] = (
     "fim",
     "full_svd=full_svd:solver=exact",
-    "r",
-    "rs",
+    "r=r:solver=exact",
+    "rs=rs:solver=exact",
     "rsv",
 )
-"""The paper's experiment: FIM and the four rigidity cases. ``full_svd`` runs its Monte Carlo
-episodes with the exact solver (identical decisions, far faster); its timing episodes use the
-literal ``numpy.linalg.svd``."""
+"""The paper's experiment: FIM and the four rigidity cases. ``full_svd``, ``r`` and ``rs`` run
+their Monte Carlo episodes with the exact fast solver, which makes the literal solvers'
+decisions (tested in tests/test_baselines.py; for ``r`` because its sketch ``p = min(2k, n)``
+is ``n``, so the randomized SVD is exact up to rounding) at a small fraction of their cost;
+their timing episodes use the literal solvers (``numpy.linalg.svd``, randomized SVD)."""
 
 _NAME_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_.]*$")
 _OUR_OUTPUTS = (
@@ -257,11 +259,12 @@ class EvaluationConfig:
     """Monte Carlo episodes per policy"""
     base_seed: int = 0
     """episode e uses episode_seed(base_seed, e), for every policy"""
-    timing_episodes: int = 3
+    timing_episodes: int = 1
     """episodes per policy with the literal solvers, for the decision-time figure (0: none)"""
-    timing_horizon_epochs: int | None = None
+    timing_horizon_epochs: int | None = 40
     """horizon of the timing episodes (None: the scenario's); the literal Full SVD and R take
-    seconds per decision beyond about 100 measurements"""
+    seconds per decision beyond about 100 measurements (``rigid-env bench planners`` times
+    them up to 200, and the fast solvers up to 1,000)"""
     scenario: ScenarioConfig = field(default_factory=ScenarioConfig)
     """the scenario (paper defaults)"""
     estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
@@ -518,11 +521,17 @@ def _atomic_write(path: Path, data: bytes) -> None:
     _fsync_dir(path.parent)
 
 
+CSV_FLOAT_FORMAT = ".5g"
+"""Floats in the CSV tables keep 5 significant digits (1 cm at 100 m, 10 ns at 1 ms): enough
+for every figure and summary, and it keeps the committed per-epoch records small. The
+per-episode JSON files under ``episodes/`` keep full precision."""
+
+
 def _csv_cell(v: Any) -> str:
     if v is None:
         return ""
     if isinstance(v, float):
-        return repr(v)  # round-trips exactly
+        return format(v, CSV_FLOAT_FORMAT)
     return str(v)
 
 
