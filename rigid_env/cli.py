@@ -77,6 +77,11 @@ def _bench(ns: argparse.Namespace) -> int:
             "cartpole_v1_steps_per_s",
             "goal_met",
         ]
+    elif ns.what == "vector":
+        from rigid_env.bench_vector import run_vector_bench
+
+        res = run_vector_bench(out)
+        keys = ["goal"] if "goal" in res else []
     else:
         from rigid_env.bench_planners import run_planner_bench
 
@@ -259,7 +264,7 @@ def build_parser() -> argparse.ArgumentParser:
     d.set_defaults(func=_demo)
 
     b = sub.add_parser("bench", help="benchmarks that write their figures to files")
-    b.add_argument("what", choices=["env", "planners"])
+    b.add_argument("what", choices=["env", "planners", "vector"])
     b.add_argument("--out", default="results/bench", help="output folder (default: results/bench)")
     b.add_argument("--steps", type=int, default=20_000, help="env steps per measurement (env)")
     b.add_argument(

@@ -1,0 +1,159 @@
+"""Batched-env throughput against ``num_envs`` (``rigid-env bench vector``).
+
+Writes ``vector.json`` and ``vector.png``: env steps/s (sub-env steps per second, random
+actions, paper defaults, one process) of the numpy-batched env
+(:class:`~rigid_env.vector_env.RSSLocalizationVectorEnv`) with the default rigidity reward and
+with the sparse reward, of ``gym.make_vec(..., vectorization_mode="sync")`` over the single env,
+and, from the same run when installed (the optional ``bench`` extra), PettingZoo MPE
+``simple_spread`` (3 agents, ``mpe2``) and VMAS ``simple_spread`` on the CPU (``vmas``).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["run_vector_bench"]
+
+DEFAULT_SIZES = (1, 4, 16, 64, 256, 1024, 4096)
+
+
+def _rate(step: Callable[[], None], num_envs: int, min_env_steps: int, min_calls: int = 3) -> float:
+    """Sub-env steps per second of ``step`` (one call steps ``num_envs`` sub-envs)."""
+    calls = max(min_calls, -(-min_env_steps // num_envs))
+    step()  # warm-up (first-call allocations)
+    t0 = time.perf_counter()
+    for _ in range(calls):
+        step()
+    return calls * num_envs / (time.perf_counter() - t0)
+
+
+def _batched(n: int, kind: str, min_env_steps: int) -> float:
+    from rigid_env.config import RewardConfig
+    from rigid_env.vector_env import RSSLocalizationVectorEnv
+
+    env = RSSLocalizationVectorEnv(num_envs=n, reward=RewardConfig(kind=kind))  # type: ignore[arg-type]
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    nvec = env.single_action_space.nvec  # type: ignore[attr-defined]
+    return _rate(lambda: env.step(rng.integers(0, nvec, size=(n, len(nvec)))), n, min_env_steps)
+
+
+def _sync(n: int, min_env_steps: int) -> float:
+    import gymnasium as gym
+
+    import rigid_env
+
+    envs = gym.make_vec(rigid_env.ENV_ID, num_envs=n, vectorization_mode="sync")
+    envs.reset(seed=0)
+    envs.action_space.seed(0)
+    return _rate(lambda: envs.step(envs.action_space.sample()), n, min_env_steps)
+
+
+def _mpe(min_env_steps: int) -> float | None:
+    try:
+        from mpe2 import simple_spread_v3
+    except ImportError:
+        return None
+    env = simple_spread_v3.parallel_env(N=3, max_cycles=25)
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+
+    def step() -> None:
+        if not env.agents:
+            env.reset()
+        env.step({a: int(rng.integers(0, env.action_space(a).n)) for a in env.agents})
+
+    return _rate(step, 1, min_env_steps)
+
+
+def _vmas(n: int, min_env_steps: int) -> float | None:
+    try:
+        import torch
+        import vmas
+    except ImportError:
+        return None
+    torch.manual_seed(0)
+    env = vmas.make_env("simple_spread", num_envs=n, device="cpu", continuous_actions=False, seed=0)
+    env.reset()
+
+    def step() -> None:
+        env.step([torch.randint(0, 5, (n,)) for _ in range(env.n_agents)])
+
+    return _rate(step, n, min_env_steps)
+
+
+def run_vector_bench(
+    out_dir: Path,
+    *,
+    sizes: Sequence[int] = DEFAULT_SIZES,
+    sync_max: int = 64,
+    min_env_steps: int = 4096,
+) -> dict[str, Any]:
+    """Measure, write ``out_dir / "vector.json"`` and ``vector.png``; return the figures."""
+    if not sizes or any(int(n) < 1 for n in sizes):
+        raise ValueError(f"sizes must be integers >= 1, got {tuple(sizes)!r}")
+    if min_env_steps < 1:
+        raise ValueError(f"min_env_steps must be >= 1, got {min_env_steps}")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    sizes = [int(n) for n in sizes]
+    res: dict[str, Any] = {
+        "command": "rigid-env bench vector",
+        "machine": {
+            "platform": platform.platform(),
+            "cpu_count": os.cpu_count(),
+            "openblas_num_threads": os.environ.get("OPENBLAS_NUM_THREADS"),
+        },
+        "num_envs": sizes,
+        "min_env_steps": min_env_steps,
+        "batched_rigidity": [_batched(n, "rigidity", min_env_steps) for n in sizes],
+        "batched_sparse": [_batched(n, "sparse", min_env_steps) for n in sizes],
+        "sync_num_envs": [n for n in sizes if n <= sync_max],
+    }
+    res["sync"] = [_sync(n, min_env_steps) for n in res["sync_num_envs"]]
+    res["mpe_simple_spread_single"] = _mpe(min_env_steps)
+    vm = [_vmas(n, min_env_steps) for n in sizes]
+    res["vmas_simple_spread"] = vm if any(v is not None for v in vm) else None
+    goal_n = 1024
+    if goal_n in sizes:
+        i = sizes.index(goal_n)
+        res["goal"] = {
+            "num_envs": goal_n,
+            "target_steps_per_s": 25_000,
+            "batched_rigidity": res["batched_rigidity"][i],
+            "met": bool(res["batched_rigidity"][i] >= 25_000),
+        }
+    (out_dir / "vector.json").write_text(json.dumps(res, indent=2) + "\n")
+    _plot(res, out_dir / "vector.png")
+    return res
+
+
+def _plot(res: dict[str, Any], path: Path) -> None:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(7.5, 4.8), dpi=110)
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot(1, 1, 1)
+    n = res["num_envs"]
+    ax.loglog(n, res["batched_rigidity"], "o-", label="rigid-env batched (rigidity reward)")
+    ax.loglog(n, res["batched_sparse"], "o-", label="rigid-env batched (sparse reward)")
+    ax.loglog(res["sync_num_envs"], res["sync"], "s--", label="gym.make_vec sync (single env)")
+    if res["vmas_simple_spread"] is not None:
+        ax.loglog(n, res["vmas_simple_spread"], "^-", label="VMAS simple_spread (CPU)")
+    if res["mpe_simple_spread_single"] is not None:
+        ax.axhline(res["mpe_simple_spread_single"], ls=":", c="grey", label="MPE simple_spread")
+    ax.set_xlabel("num_envs (episodes per step call)")
+    ax.set_ylabel("env steps / s (one process)")
+    ax.set_title("Throughput of batched environments")
+    ax.grid(True, which="both", lw=0.3, alpha=0.5)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path)

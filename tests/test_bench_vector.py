@@ -1,0 +1,23 @@
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from rigid_env.bench_vector import run_vector_bench
+
+
+def test_vector_bench_writes_json_and_plot(tmp_path: Path) -> None:
+    res = run_vector_bench(tmp_path, sizes=(1, 8), sync_max=8, min_env_steps=16)
+    data = json.loads((tmp_path / "vector.json").read_text())
+    assert data["num_envs"] == [1, 8]
+    assert len(data["batched_rigidity"]) == len(data["batched_sparse"]) == 2
+    assert all(v > 0 for v in data["batched_rigidity"] + data["sync"])
+    assert (tmp_path / "vector.png").stat().st_size > 1000
+    assert res["sync_num_envs"] == [1, 8]
+
+
+def test_vector_bench_bad_sizes(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="sizes"):
+        run_vector_bench(tmp_path, sizes=(0,))
