@@ -25,7 +25,9 @@ __all__ = ["run_vector_bench"]
 DEFAULT_SIZES = (1, 4, 16, 64, 256, 1024, 4096)
 
 
-def _rate(step: Callable[[], None], num_envs: int, min_env_steps: int, min_calls: int = 3) -> float:
+def _rate(
+    step: Callable[[], object], num_envs: int, min_env_steps: int, min_calls: int = 3
+) -> float:
     """Sub-env steps per second of ``step`` (one call steps ``num_envs`` sub-envs)."""
     calls = max(min_calls, -(-min_env_steps // num_envs))
     step()  # warm-up (first-call allocations)
