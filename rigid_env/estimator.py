@@ -251,13 +251,6 @@ class GridEstimator:
         np.square(d2, out=d2)
         self.sse[idx] += d2.sum(axis=1)
 
-    def best_cell(self, idx: slice | np.ndarray) -> FloatArray:
-        """Centre of the cell with the smallest residual sum, ``ndarray of shape (b, 2)``."""
-        sse = self.sse[idx]
-        flat = sse.reshape(sse.shape[0], -1).argmin(axis=1)
-        iy, ix = np.divmod(flat, self.grid_x.size)
-        return np.stack((self.grid_x[ix], self.grid_y[iy]), axis=-1)
-
     def estimate(
         self,
         idx: slice | np.ndarray,

@@ -341,14 +341,6 @@ class Simulation:
         return sig / rc.rigidity_scale
 
     # ------------------------------------------------------------------ views
-    def observations(self) -> tuple[FloatArray, FloatArray]:
-        """Central observations (B, D) and per-UAV observations (B, I, D), float32.
-
-        Layout: :mod:`rigid_env.observation`.
-        """
-        central = self.central_observations()
-        return central, self.agent_observations(central)
-
     def central_observations(self) -> FloatArray:
         """Central observations, ``ndarray of shape (B, 6 I + 7)``, float32."""
         return self.obs.central(
