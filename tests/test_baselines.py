@@ -15,16 +15,11 @@ from baselines import (
     available_policies,
     make_policy,
 )
-from rigid_env.bench_planners import blas_threads, synthetic_episode
+from rigid_env.bench_planners import synthetic_episode
 from rigid_env.config import ScenarioConfig
 from rigid_env.fim import fim_det_with_candidates, fisher_coefficient, fisher_information
 
-
-@pytest.fixture(autouse=True, scope="module")
-def _one_blas_thread():
-    """OpenBLAS threading makes the matrices here 10-30x slower on small machines."""
-    with blas_threads(1):
-        yield
+pytestmark = pytest.mark.usefixtures("one_blas_thread")
 
 
 ALL = available_policies()

@@ -7,7 +7,6 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from rigid_env.bench_planners import blas_threads
 from rigid_env.rigidity import (
     PruningQueue,
     _coupling,
@@ -33,12 +32,7 @@ from rigid_env.rigidity import (
     trivial_motions,
 )
 
-
-@pytest.fixture(autouse=True, scope="module")
-def _one_blas_thread():
-    """OpenBLAS threading makes the matrices here 10-30x slower on small machines."""
-    with blas_threads(1):
-        yield
+pytestmark = pytest.mark.usefixtures("one_blas_thread")
 
 
 # Tolerance of the exact solvers against numpy.linalg.svd: both are backward stable, so their
