@@ -15,6 +15,7 @@
 from __future__ import annotations
 
 import re
+import time
 from collections import deque
 from pathlib import Path
 from typing import Any
@@ -22,6 +23,7 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
+from agents.curves import append_curve_row, last_wall_time
 from rigid_env.progress import ProgressBar
 
 __all__ = [
@@ -70,14 +72,30 @@ class EpisodeStatsCallback(BaseCallback):
     ``episode/success_rate`` (fraction of episodes that reached the success radius),
     ``episode/search_time_s`` (mean over the successful ones; absent while none succeeded),
     ``episode/length`` (epochs) and ``episode/count`` (episodes finished so far).
+
+    With ``csv_path``, the same means go as one row per rollout into a CSV file
+    (:data:`agents.curves.CURVE_COLUMNS`; appended to, so a resumed run continues the file),
+    with the wall time and the env-step throughput of the rollout: the training curves.
     """
 
-    def __init__(self, *, window: int = 100, group_size: int = 1, verbose: int = 0) -> None:
+    def __init__(
+        self,
+        *,
+        window: int = 100,
+        group_size: int = 1,
+        csv_path: str | Path | None = None,
+        verbose: int = 0,
+    ) -> None:
         super().__init__(verbose)
         if window < 1 or group_size < 1:
             raise ValueError(f"window and group_size must be >= 1, got {window}, {group_size}")
         self.window = window
         self.group_size = group_size
+        self.csv_path = None if csv_path is None else Path(csv_path)
+        self._t_start = 0.0
+        self._t_last = 0.0
+        self._steps_last = 0
+        self._wall_before = 0.0
         self.terms: dict[str, deque[float]] = {}
         self.success: deque[float] = deque(maxlen=window)
         self.search_time: deque[float] = deque(maxlen=window)
@@ -90,6 +108,9 @@ class EpisodeStatsCallback(BaseCallback):
         n = self.training_env.num_envs
         self._sums = [{} for _ in range(n)]
         self._len = np.zeros(n, dtype=np.int64)
+        self._t_start = self._t_last = time.perf_counter()
+        self._steps_last = self.num_timesteps
+        self._wall_before = last_wall_time(self.csv_path)
 
     def _on_step(self) -> bool:
         infos: list[dict[str, Any]] = self.locals["infos"]
@@ -117,6 +138,10 @@ class EpisodeStatsCallback(BaseCallback):
         self._len[k] = 0
 
     def _on_rollout_end(self) -> None:
+        now = time.perf_counter()
+        env_steps = (self.num_timesteps - self._steps_last) / self.group_size
+        rate = env_steps / (now - self._t_last) if now > self._t_last else float("nan")
+        self._t_last, self._steps_last = now, self.num_timesteps
         if not self.success:
             return
         for name, values in self.terms.items():
@@ -126,6 +151,22 @@ class EpisodeStatsCallback(BaseCallback):
             self.logger.record("episode/search_time_s", float(np.mean(self.search_time)))
         self.logger.record("episode/length", float(np.mean(self.length)))
         self.logger.record("episode/count", self.episodes)
+        self.logger.record("time/env_steps_per_s", rate)
+        if self.csv_path is not None:
+            ret = sum(float(np.mean(v)) for v in self.terms.values())
+            task = sum(float(np.mean(v)) for k, v in self.terms.items() if k != "shaping")
+            row = {
+                "timesteps": self.num_timesteps,
+                "wall_s": self._wall_before + (now - self._t_start),
+                "episodes": self.episodes,
+                "return": ret,
+                "task_return": task,
+                "success_rate": float(np.mean(self.success)),
+                "search_time_s": float(np.mean(self.search_time)) if self.search_time else "",
+                "length": float(np.mean(self.length)),
+                "env_steps_per_s": rate,
+            }
+            append_curve_row(self.csv_path, row)
 
 
 class CheckpointCallback(BaseCallback):

@@ -18,6 +18,7 @@ the learner. A run folder holds::
 
     config.json          the TrainConfig, ScenarioConfig, EstimatorConfig, RewardConfig, versions
     tb/PPO_0/            TensorBoard logs (a resumed run appends to the same folder)
+    curves.csv           one row per rollout: return, success rate, search time, throughput
     checkpoints/model_<timesteps>_steps.zip
     model.zip            the final model (written when the run reaches its timesteps)
 
@@ -313,6 +314,7 @@ def train(
         ProgressCallback,
         latest_checkpoint,
     )
+    from agents.curves import truncate_curves
 
     if cfg.out is None:
         stamp = time.strftime("%Y%m%d-%H%M%S")
@@ -363,6 +365,7 @@ def train(
     if resume:
         assert last is not None
         model = PPO.load(last[0], env=venv, device=cfg.device, tensorboard_log=str(tb_dir))
+        truncate_curves(out / "curves.csv", int(model.num_timesteps))
         # load() re-seeds with the first run's seed; a fresh one avoids replaying its episodes
         model.set_random_seed(_derived_seed(cfg.seed, model.num_timesteps))
     else:
@@ -396,7 +399,7 @@ def train(
     ckpt = CheckpointCallback(ckpt_dir, cfg.checkpoint_every)
     callbacks = CallbackList(
         [
-            EpisodeStatsCallback(group_size=group),
+            EpisodeStatsCallback(group_size=group, csv_path=out / "curves.csv"),
             ckpt,
             ProgressCallback(cfg.timesteps, desc=f"train {cfg.mode}", enabled=progress),
         ]

@@ -185,8 +185,44 @@ outputs (in --out): config.json, tb/ (TensorBoard: tensorboard --logdir <out>/tb
   checkpoints/model_<timesteps>_steps.zip, model.zip
 resume: rigid-env train --out <folder> --resume [--timesteps <new total>] continues from the
   last checkpoint with the saved configs (no other option may be given)
-evaluate a model: rigid-env evaluate --policy PPO=agents.ppo_policy.PPOPolicy:path=<model.zip>
+batched: --vec batched --num-envs N steps N episodes in one numpy-batched env (central mode)
+curves: rigid-env curves --run LABEL=<folder> [LABEL=<folder> ...] --out curves.png
+evaluate a model: rigid-env evaluate --policy ppo:<folder>/model.zip
 """
+
+
+def _curves(ns: argparse.Namespace) -> int:
+    import json
+
+    from agents.curves import plot_curves, summarize_curves
+
+    runs: dict[str, list[str]] = {}
+    for item in ns.run:
+        label, sep, path = item.partition("=")
+        if not sep or not label or not path:
+            raise ValueError(f"--run must be LABEL=FOLDER, got {item!r}")
+        runs.setdefault(label, []).append(path)
+    try:
+        png = plot_curves(ns.out, runs)
+        summary = summarize_curves(runs)
+    except FileNotFoundError as exc:
+        print(f"rigid-env: error: {exc}", file=sys.stderr)
+        return 2
+    print(f"wrote {png}")
+    for label, s in summary.items():
+        n = len(s["runs"])
+        print(
+            f"{label:24s} {n} run(s)  final task return {s['final_task_return_mean']:.3f} "
+            f"+- {s['final_task_return_std']:.3f}  search time {s['final_search_time_s_mean']:.2f} "
+            f"+- {s['final_search_time_s_std']:.2f} s"
+        )
+    if ns.json:
+        path = Path(ns.json)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(summary, indent=2) + "\n")
+        print(f"wrote {path}")
+    return 0
+
 
 _TRAIN_RUN_OPTIONS = ("resume", "no_progress", "verbose")
 
@@ -353,10 +389,33 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
     t.add_argument("--verbose", type=int, default=0, help="SB3 verbosity (1: its log table)")
     add_dataclass_options(t, TrainConfig, title="training (TrainConfig)")
+    t.add_argument(
+        "--num-envs",
+        dest="n_envs",
+        type=int,
+        default=argparse.SUPPRESS,
+        help="the same as --n-envs (Gymnasium's name)",
+    )
     add_dataclass_options(t, ScenarioConfig, title="scenario")
     add_dataclass_options(t, EstimatorConfig, prefix="estimator_", title="estimator")
     add_dataclass_options(t, RewardConfig, prefix="reward_", title="reward")
     t.set_defaults(func=_train)
+
+    c = sub.add_parser(
+        "curves",
+        help="training curves of rigid-env train runs (seed mean and min-max band) as a PNG",
+    )
+    c.add_argument(
+        "--run",
+        nargs="+",
+        action="extend",
+        required=True,
+        metavar="LABEL=FOLDER",
+        help="a run folder and its label; folders with the same label are seeds of one curve",
+    )
+    c.add_argument("--out", default="out/curves.png", help="the PNG (default: out/curves.png)")
+    c.add_argument("--json", help="also write the final values and throughput per label here")
+    c.set_defaults(func=_curves)
     return p
 
 

@@ -14,7 +14,7 @@ pytest.importorskip("stable_baselines3")
 import torch
 from stable_baselines3 import PPO
 
-from agents.callbacks import latest_checkpoint
+from agents.callbacks import latest_checkpoint, read_curves
 from agents.observation import observation_from_state
 from agents.ppo import TrainConfig, load_run_config, train
 from agents.ppo_policy import PPOPolicy
@@ -135,6 +135,23 @@ def test_resume_continues_the_timestep_count(tmp_path: Path) -> None:
     ea.Reload()
     steps = [e.step for e in ea.Scalars("time/fps")]
     assert max(steps) == 512 and min(steps) <= 256
+    # curves.csv: one row per rollout of both runs, timesteps and wall time increasing
+    curves = read_curves(run / "curves.csv")
+    assert curves["timesteps"][-1] == 512 and curves["timesteps"][0] <= 256
+    assert np.all(np.diff(curves["timesteps"]) > 0) and np.all(np.diff(curves["wall_s"]) > 0)
+    assert np.all((curves["success_rate"] >= 0) & (curves["success_rate"] <= 1))
+    assert np.all(curves["env_steps_per_s"] > 0)
+
+
+def test_resume_drops_curve_rows_past_the_checkpoint(tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    train(_tiny(run, checkpoint_every=0), SCENARIO, progress=False)
+    # rows written after the last checkpoint (a run killed between two checkpoints)
+    with (run / "curves.csv").open("a") as f:
+        f.write("9999,1,1,0,0,,1,1\n")
+    train(_tiny(run, timesteps=384), resume=True, progress=False)
+    ts = read_curves(run / "curves.csv")["timesteps"]
+    assert 9999 not in ts and ts[-1] == 384 and np.all(np.diff(ts) > 0)
 
 
 def test_cli_train_and_resume(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
