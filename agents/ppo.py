@@ -37,7 +37,7 @@ import math
 import platform
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
@@ -76,8 +76,9 @@ class TrainConfig:
     """run folder (default: a new out/train-<date>-<time>)"""
     n_envs: int = 1
     """env copies stepped together (shared mode: each holds I slots)"""
-    vec: Literal["dummy", "batched"] = "dummy"
-    """central mode: "dummy" (SB3 DummyVecEnv of single envs) or "batched" (one numpy-batched
+    vec: Literal["dummy", "subproc", "batched"] = "dummy"
+    """central mode: "dummy" (SB3 DummyVecEnv of single envs, one process), "subproc" (SB3
+    SubprocVecEnv, one process per copy) or "batched" (one numpy-batched
     RSSLocalizationVectorEnv); the shared mode always uses the PettingZoo adapter"""
     terminate_on_success: bool = True
     """end a training episode at its first success (method.md section 6)"""
@@ -114,10 +115,10 @@ class TrainConfig:
 
         if self.mode not in ("central", "shared"):
             fail("mode", "must be one of ('central', 'shared')")
-        if self.vec not in ("dummy", "batched"):
-            fail("vec", "must be one of ('dummy', 'batched')")
-        if self.vec == "batched" and self.mode != "central":
-            fail("vec", "'batched' needs mode='central'")
+        if self.vec not in ("dummy", "subproc", "batched"):
+            fail("vec", "must be one of ('dummy', 'subproc', 'batched')")
+        if self.vec != "dummy" and self.mode != "central":
+            fail("vec", f"{self.vec!r} needs mode='central'")
         for name, lo in (
             ("timesteps", 1),
             ("seed", 0),
@@ -180,7 +181,7 @@ def make_vec_env(
 ) -> Any:
     """The SB3 ``VecEnv`` of a run (monitored: SB3 logs ``rollout/ep_rew_mean``)."""
     from stable_baselines3.common.monitor import Monitor
-    from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor
 
     kw: dict[str, Any] = {
         "estimator": estimator,
@@ -202,10 +203,30 @@ def make_vec_env(
         return VecMonitor(BatchedVecEnv(RSSLocalizationVectorEnv(cfg.n_envs, scenario, **kw)))
     from rigid_env.gym_env import RSSLocalizationEnv
 
+    if cfg.vec == "subproc":
+        # a picklable factory (a closure is not, under forkserver/spawn)
+        fns: list[Callable[[], Any]] = [_SingleEnvFactory(scenario, kw)] * cfg.n_envs
+        return SubprocVecEnv(fns)
+
     def make_single() -> Monitor:
         return Monitor(RSSLocalizationEnv(scenario, **kw))
 
     return DummyVecEnv([make_single] * cfg.n_envs)
+
+
+class _SingleEnvFactory:
+    """A picklable ``() -> Monitor(RSSLocalizationEnv(...))`` for SubprocVecEnv workers."""
+
+    def __init__(self, scenario: ScenarioConfig, kw: dict[str, Any]) -> None:
+        self.scenario = scenario
+        self.kw = kw
+
+    def __call__(self) -> Any:
+        from stable_baselines3.common.monitor import Monitor
+
+        from rigid_env.gym_env import RSSLocalizationEnv
+
+        return Monitor(RSSLocalizationEnv(self.scenario, **self.kw))
 
 
 # --------------------------------------------------------------------------- run folder

@@ -46,6 +46,7 @@ _OURS_COMPLEXITY: dict[str, str] = {
     "fim": "O(N + l I): J accumulated once, O(1) per candidate",
     "exact": "O(l |V|) per UAV: secular solver, O(|V|) per candidate and iteration",
     "rs_exact": "O(|V|) per UAV: exact reference + O(|V|) smooth update per candidate",
+    "rsv_exact": "O(K) per UAV: rs_exact on the K retained vertices",
 }
 
 
@@ -211,7 +212,7 @@ def run_planner_bench(
     slow_sizes, fast_sizes : sequence of int, optional
         Measurement counts (multiples of the number of UAVs) for the slow solvers (full_svd,
         r, rs: dense ``m x n`` rigidity matrices) and the fast ones (rsv, fim, exact,
-        rs_exact). Defaults: 10 ... 200 and 10 ... 1000.
+        rs_exact, rsv_exact). Defaults: 10 ... 200 and 10 ... 1000.
     repeats : int, optional
         Decisions timed per size (consecutive epochs); default 3 (1 when quick). Full SVD and R
         take one decision of tens of seconds at 200 measurements, so they get
@@ -253,6 +254,7 @@ def run_planner_bench(
         "fim": ("fim", {}, fast, False),
         "exact": ("full_svd", {"solver": "exact"}, fast, False),
         "rs_exact": ("rs", {"solver": "exact"}, fast, False),
+        "rsv_exact": ("rsv", {"prune_k": prune_k, "solver": "exact"}, fast, True),
     }
     t_start = time.perf_counter()
     means: dict[str, dict[int, float]] = {}
@@ -295,6 +297,19 @@ def run_planner_bench(
             "met": bool(flat_ratio is not None and flat_ratio <= 1.5),
         },
         "rsv_under_1ms": {"worst_mean_s": rsv_worst, "met": bool(rsv_worst < 1e-3)},
+    }
+    # the same goals for R+S and R+S+V with the exact solver in place of the randomized SVD
+    # (same decisions as svd/randomized, tested): what the paper's structure gives without the
+    # randomized SVD, whose sketch p = min(2k, n) = n costs a full SVD
+    rs_exact_ratio = ratios.get("rs_exact")
+    rsv_exact_t = [means["rsv_exact"][n] for n in flat_sizes] or list(means["rsv_exact"].values())
+    goals["rs_exact_100x_full_svd_at_" + str(ref_n)] = {
+        "ratio": rs_exact_ratio,
+        "met": bool(rs_exact_ratio is not None and rs_exact_ratio >= 100.0),
+    }
+    goals["rsv_exact_under_1ms"] = {
+        "worst_mean_s": max(rsv_exact_t),
+        "met": bool(max(rsv_exact_t) < 1e-3),
     }
     slopes = {}
     for key, res in means.items():

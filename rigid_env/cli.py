@@ -77,6 +77,11 @@ def _bench(ns: argparse.Namespace) -> int:
             "cartpole_v1_steps_per_s",
             "goal_met",
         ]
+    elif ns.what == "train":
+        from agents.bench_train import run_train_bench
+
+        res = run_train_bench(out, timesteps=ns.steps if ns.steps != 20_000 else 16_384)
+        keys = [k for k in res if k.startswith("goal")]
     elif ns.what == "vector":
         from rigid_env.bench_vector import run_vector_bench
 
@@ -300,9 +305,14 @@ def build_parser() -> argparse.ArgumentParser:
     d.set_defaults(func=_demo)
 
     b = sub.add_parser("bench", help="benchmarks that write their figures to files")
-    b.add_argument("what", choices=["env", "planners", "vector"])
+    b.add_argument("what", choices=["env", "planners", "vector", "train"])
     b.add_argument("--out", default="results/bench", help="output folder (default: results/bench)")
-    b.add_argument("--steps", type=int, default=20_000, help="env steps per measurement (env)")
+    b.add_argument(
+        "--steps",
+        type=int,
+        default=20_000,
+        help="env steps per measurement (env; train: timesteps per case, default 16384)",
+    )
     b.add_argument(
         "--accuracy-episodes", type=int, default=5, help="episodes for the estimator check (env)"
     )

@@ -21,6 +21,7 @@ def test_quick_bench_writes_outputs(tmp_path) -> None:
         "fim",
         "exact",
         "rs_exact",
+        "rsv_exact",
     }
     assert set(data["goals"]) == set(report["goals"])
     assert all(isinstance(g["met"], bool) for g in data["goals"].values())

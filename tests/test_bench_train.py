@@ -1,0 +1,71 @@
+"""`rigid-env bench train`: PPO training throughput by VecEnv kind (agents.bench_train)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+from agents.bench_train import ROLLOUT, run_train_bench
+from agents.ppo import TrainConfig, make_vec_env
+from rigid_env.config import EstimatorConfig, RewardConfig, ScenarioConfig
+
+
+@pytest.mark.slow
+def test_bench_writes_every_case_and_the_goal_ratio(tmp_path: Path) -> None:
+    cases = [("dummy", 2), ("subproc", 2), ("batched", 4)]
+    res = run_train_bench(tmp_path, timesteps=ROLLOUT, cases=cases)
+    doc = json.loads((tmp_path / "train.json").read_text())
+    assert doc == json.loads(json.dumps(res))
+    assert [(c["vec"], c["n_envs"]) for c in doc["cases"]] == cases
+    for c in doc["cases"]:
+        assert c["n_envs"] * c["n_steps"] == ROLLOUT and c["timesteps"] == ROLLOUT
+        assert c["env_steps_per_s"] > 0
+    goal = doc["goal_rigidity"]
+    rates = {c["vec"]: c["env_steps_per_s"] for c in doc["cases"]}
+    assert goal["batched_over_subproc"] == pytest.approx(rates["batched"] / rates["subproc"])
+    assert goal["met"] == (goal["batched_over_subproc"] >= 3.0)
+    assert (tmp_path / "train.png").stat().st_size > 10_000
+
+
+def test_bench_rejects_bad_cases(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="timesteps"):
+        run_train_bench(tmp_path, timesteps=ROLLOUT - 1)
+    with pytest.raises(ValueError, match="vec"):
+        run_train_bench(tmp_path, cases=[("threads", 2)])
+    with pytest.raises(ValueError, match="n_envs"):
+        run_train_bench(tmp_path, cases=[("batched", 0)])
+
+
+def test_subproc_vec_env_steps_the_same_episodes_as_dummy() -> None:
+    import numpy as np
+
+    scenario = ScenarioConfig(horizon_epochs=12)
+    envs = {
+        vec: make_vec_env(
+            TrainConfig(vec=vec, n_envs=2), scenario, EstimatorConfig(), RewardConfig()
+        )
+        for vec in ("dummy", "subproc")
+    }
+    try:
+        for v in envs.values():
+            v.seed(7)
+        obs = {k: v.reset() for k, v in envs.items()}
+        np.testing.assert_array_equal(obs["dummy"], obs["subproc"])
+        rng = np.random.default_rng(0)
+        for _ in range(30):  # across an autoreset
+            a = rng.integers(0, 41, size=(2, scenario.num_uavs))
+            out = {k: v.step(a) for k, v in envs.items()}
+            (o1, r1, d1, _), (o2, r2, d2, _) = out["dummy"], out["subproc"]
+            np.testing.assert_array_equal(o1, o2)
+            np.testing.assert_array_equal(d1, d2)
+            # DummyVecEnv keeps the rewards in float32, SubprocVecEnv in float64
+            np.testing.assert_allclose(r1, r2, rtol=1e-6)
+    finally:
+        for v in envs.values():
+            v.close()
+    with pytest.raises(ValueError, match="needs mode='central'"):
+        TrainConfig(mode="shared", vec="subproc")
