@@ -74,17 +74,17 @@ class TrainConfig:
     """seed of PPO (torch, numpy) and of the envs (copy c gets seed + c)"""
     out: str | None = None
     """run folder (default: a new out/train-<date>-<time>)"""
-    n_envs: int = 1
+    n_envs: int = 8
     """env copies stepped together (shared mode: each holds I slots)"""
-    vec: Literal["dummy", "subproc", "batched"] = "dummy"
-    """central mode: "dummy" (SB3 DummyVecEnv of single envs, one process), "subproc" (SB3
-    SubprocVecEnv, one process per copy) or "batched" (one numpy-batched
-    RSSLocalizationVectorEnv); the shared mode always uses the PettingZoo adapter"""
+    vec: Literal["auto", "dummy", "subproc", "batched"] = "auto"
+    """central mode: "batched" (one numpy-batched RSSLocalizationVectorEnv; what "auto" picks),
+    "dummy" (SB3 DummyVecEnv of single envs, one process) or "subproc" (SB3 SubprocVecEnv, one
+    process per copy); the shared mode always uses the PettingZoo adapter ("auto")"""
     terminate_on_success: bool = True
     """end a training episode at its first success (method.md section 6)"""
     learning_rate: float = 3e-4
     """Adam step size"""
-    n_steps: int = 1024
+    n_steps: int = 256
     """steps per slot and rollout (a rollout holds n_steps x slots transitions)"""
     batch_size: int = 256
     """minibatch size"""
@@ -115,9 +115,9 @@ class TrainConfig:
 
         if self.mode not in ("central", "shared"):
             fail("mode", "must be one of ('central', 'shared')")
-        if self.vec not in ("dummy", "subproc", "batched"):
-            fail("vec", "must be one of ('dummy', 'subproc', 'batched')")
-        if self.vec != "dummy" and self.mode != "central":
+        if self.vec not in ("auto", "dummy", "subproc", "batched"):
+            fail("vec", "must be one of ('auto', 'dummy', 'subproc', 'batched')")
+        if self.vec not in ("auto", "dummy") and self.mode != "central":
             fail("vec", f"{self.vec!r} needs mode='central'")
         for name, lo in (
             ("timesteps", 1),
@@ -196,7 +196,7 @@ def make_vec_env(
             return RSSLocalizationParallelEnv(scenario, **kw)
 
         return VecMonitor(ParallelEnvVecEnv([make_parallel] * cfg.n_envs))
-    if cfg.vec == "batched":
+    if cfg.vec in ("batched", "auto"):
         from agents.sb3_adapters import BatchedVecEnv
         from rigid_env.vector_env import RSSLocalizationVectorEnv
 

@@ -14,7 +14,8 @@ pytest.importorskip("stable_baselines3")
 import torch
 from stable_baselines3 import PPO
 
-from agents.callbacks import latest_checkpoint, read_curves
+from agents.callbacks import latest_checkpoint
+from agents.curves import read_curves
 from agents.observation import observation_from_state
 from agents.ppo import TrainConfig, load_run_config, train
 from agents.ppo_policy import PPOPolicy
@@ -30,7 +31,13 @@ TINY = {"n_steps": 64, "batch_size": 64, "n_epochs": 2, "net_arch": (8,)}
 
 
 def _tiny(out: Path, **kw: object) -> TrainConfig:
-    opts: dict[str, object] = {"timesteps": 256, "checkpoint_every": 128, **TINY, **kw}
+    opts: dict[str, object] = {
+        "timesteps": 256,
+        "checkpoint_every": 128,
+        "n_envs": 1,
+        **TINY,
+        **kw,
+    }
     return TrainConfig(out=str(out), **opts)  # type: ignore[arg-type]
 
 
@@ -158,6 +165,7 @@ def test_cli_train_and_resume(tmp_path: Path, capsys: pytest.CaptureFixture[str]
     out = tmp_path / "cli"
     base = ["train", "--out", str(out), "--no-progress"]
     opts = ["--n-steps", "64", "--batch-size", "64", "--n-epochs", "1", "--net-arch", "[8]"]
+    opts += ["--num-envs", "1"]  # Gymnasium's name of --n-envs
     rc = main(
         [
             *base,
