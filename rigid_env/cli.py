@@ -187,10 +187,11 @@ rewards (--reward, or --reward-kind): rigidity (sigma_k shaping), sparse, fim (l
   shaping); weights --reward-w-shaping, --reward-w-success, --reward-w-time; --reward-gamma is
   also PPO's discount
 outputs (in --out): config.json, tb/ (TensorBoard: tensorboard --logdir <out>/tb),
-  checkpoints/model_<timesteps>_steps.zip, model.zip
+  curves.csv (one row per rollout), checkpoints/model_<timesteps>_steps.zip, model.zip
 resume: rigid-env train --out <folder> --resume [--timesteps <new total>] continues from the
   last checkpoint with the saved configs (no other option may be given)
-batched: --vec batched --num-envs N steps N episodes in one numpy-batched env (central mode)
+envs: --num-envs N episodes at once; the central mode steps them in one numpy-batched env
+  (--vec auto/batched), or in SB3's DummyVecEnv / SubprocVecEnv (--vec dummy / subproc)
 curves: rigid-env curves --run LABEL=<folder> [LABEL=<folder> ...] --out curves.png
 evaluate a model: rigid-env evaluate --policy ppo:<folder>/model.zip
 """

@@ -52,6 +52,13 @@ if [[ $stage == evaluate || $stage == all ]]; then
     --policy ppo-central-sparse=ppo:$OUT/central-sparse-s0/model.zip \
     --policy ppo-shared-sparse=ppo:$OUT/shared-sparse-s0/model.zip \
     --policy rsv --policy fim --policy random
+  # ablation: every seed of the central mode, rigidity-shaped against sparse, on the same episodes
+  abl=()
+  for r in rigidity sparse; do for s in 0 1 2; do
+    abl+=(--policy "$r-s$s=ppo:$OUT/central-$r-s$s/model.zip")
+  done; done
+  rigid-env evaluate --episodes 250 --workers 2 --resume --out $OUT/eval-ablation --no-progress \
+    --timing-episodes 0 "${abl[@]}"
   # generalisation: targets drawn uniformly in the 500 m square (the fixed-target models have
   # only ever seen the target at the origin)
   rigid-env evaluate --episodes 250 --workers 2 --resume --out $OUT/eval-uniform --no-progress \
