@@ -136,8 +136,9 @@ def _plot(path: Path, rows: list[dict[str, Any]], rewards: Sequence[str]) -> Non
 
     fig, ax = plt.subplots(figsize=(7.0, 4.5), dpi=120, layout="constrained")
     markers = {"dummy": "s", "subproc": "^", "batched": "o"}
+    styles = ("-", "--", ":")
     for i, reward in enumerate(rewards):
-        for vec, m in markers.items():
+        for j, (vec, m) in enumerate(markers.items()):
             pts = sorted(
                 (r["n_envs"], r["env_steps_per_s"])
                 for r in rows
@@ -149,8 +150,8 @@ def _plot(path: Path, rows: list[dict[str, Any]], rewards: Sequence[str]) -> Non
                     xs,
                     ys,
                     marker=m,
-                    color=f"C{i}",
-                    ls="-" if vec == "batched" else ":",
+                    color=f"C{j}",
+                    ls=styles[i % len(styles)],
                     label=f"{vec} ({reward})",
                 )
     ax.set_xscale("log", base=2)

@@ -37,6 +37,18 @@ def _rate(
     return calls * num_envs / (time.perf_counter() - t0)
 
 
+def _episode_calls() -> int:
+    """Step calls that take every sub-env through one whole episode and its autoreset.
+
+    The cost of an epoch grows with the episode (more measurements for the estimator's
+    refinement, a larger rigidity framework until pruning caps it), so a rate taken over the
+    first few epochs after a reset overstates the throughput several times.
+    """
+    from rigid_env.config import ScenarioConfig
+
+    return ScenarioConfig().horizon_epochs + 1
+
+
 def _batched(n: int, kind: str, min_env_steps: int) -> float:
     from rigid_env.config import RewardConfig
     from rigid_env.vector_env import RSSLocalizationVectorEnv
@@ -45,7 +57,12 @@ def _batched(n: int, kind: str, min_env_steps: int) -> float:
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     nvec = env.single_action_space.nvec  # type: ignore[attr-defined]
-    return _rate(lambda: env.step(rng.integers(0, nvec, size=(n, len(nvec)))), n, min_env_steps)
+    return _rate(
+        lambda: env.step(rng.integers(0, nvec, size=(n, len(nvec)))),
+        n,
+        min_env_steps,
+        min_calls=_episode_calls(),
+    )
 
 
 def _sync(n: int, min_env_steps: int) -> float:
@@ -56,7 +73,12 @@ def _sync(n: int, min_env_steps: int) -> float:
     envs = gym.make_vec(rigid_env.ENV_ID, num_envs=n, vectorization_mode="sync")
     envs.reset(seed=0)
     envs.action_space.seed(0)
-    return _rate(lambda: envs.step(envs.action_space.sample()), n, min_env_steps)
+    return _rate(
+        lambda: envs.step(envs.action_space.sample()),
+        n,
+        min_env_steps,
+        min_calls=_episode_calls(),
+    )
 
 
 def _mpe(min_env_steps: int) -> float | None:
@@ -115,6 +137,9 @@ def run_vector_bench(
         },
         "num_envs": sizes,
         "min_env_steps": min_env_steps,
+        "rigid_env_calls_per_rate": (
+            f"at least {_episode_calls()} (a whole episode of every sub-env and its autoreset)"
+        ),
         "batched_rigidity": [_batched(n, "rigidity", min_env_steps) for n in sizes],
         "batched_sparse": [_batched(n, "sparse", min_env_steps) for n in sizes],
         "sync_num_envs": [n for n in sizes if n <= sync_max],

@@ -3,6 +3,7 @@
 # Resumable: a finished run is skipped, an interrupted one continues from its last checkpoint
 # (--resume), and the evaluation continues from its per-episode files (--resume).
 # Usage: bash results/ppo/make.sh [train|evaluate|figures|all]   (default: all)
+# About 40 minutes of training (14 runs, two at a time) and 25 minutes of evaluation on 2 cores.
 # Two runs train at a time (one per core); each uses one torch and one BLAS thread.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -22,6 +23,11 @@ RUNS=(
   "central-rigidity-s2 central rigidity 2"
   "central-sparse-s2 central sparse 2"
   "central-rigidity-uniform-s0 central rigidity 0 --target-sampling uniform"
+  "central-sparse-uniform-s0 central sparse 0 --target-sampling uniform"
+  "central-rigidity-uniform-s1 central rigidity 1 --target-sampling uniform"
+  "central-sparse-uniform-s1 central sparse 1 --target-sampling uniform"
+  "central-rigidity-uniform-s2 central rigidity 2 --target-sampling uniform"
+  "central-sparse-uniform-s2 central sparse 2 --target-sampling uniform"
 )
 
 train_one() {
@@ -66,6 +72,13 @@ if [[ $stage == evaluate || $stage == all ]]; then
     --policy ppo-central-rigidity-uniform=ppo:$OUT/central-rigidity-uniform-s0/model.zip \
     --policy ppo-central-rigidity=ppo:$OUT/central-rigidity-s0/model.zip \
     --policy rsv --policy fim --policy random
+  # ablation on uniformly drawn targets, where the sparse problem is harder
+  abl=()
+  for r in rigidity sparse; do for s in 0 1 2; do
+    abl+=(--policy "$r-s$s=ppo:$OUT/central-$r-uniform-s$s/model.zip")
+  done; done
+  rigid-env evaluate --episodes 250 --workers 2 --resume --out $OUT/eval-uniform-ablation \
+    --no-progress --timing-episodes 0 --target-sampling uniform "${abl[@]}"
 fi
 if [[ $stage == figures || $stage == all ]]; then
   rigid-env curves --out $OUT/curves.png --json $OUT/curves.json \
@@ -74,6 +87,7 @@ if [[ $stage == figures || $stage == all ]]; then
     --run shared-rigidity=$OUT/shared-rigidity-s0 \
     --run shared-sparse=$OUT/shared-sparse-s0
   rigid-env curves --out $OUT/curves-uniform.png --json $OUT/curves-uniform.json \
-    --run central-rigidity-uniform=$OUT/central-rigidity-uniform-s0 \
+    --run central-rigidity-uniform=$OUT/central-rigidity-uniform-s{0,1,2} \
+    --run central-sparse-uniform=$OUT/central-sparse-uniform-s{0,1,2} \
     --run central-rigidity-fixed=$OUT/central-rigidity-s0
 fi
