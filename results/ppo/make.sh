@@ -51,6 +51,18 @@ export OUT STEPS
 if [[ $stage == train || $stage == all ]]; then
   printf '%s\n' "${RUNS[@]}" | xargs -P 2 -L 1 bash -c 'train_one "$@"' _
 fi
+# evaluate_ablation FOLDER RUN_SUFFIX [scenario options]: the 3 seeds x 2 rewards of the
+# central mode (runs central-<reward><suffix>-s<seed>) on the same 250 episodes
+evaluate_ablation() {
+  local folder=$1 suffix=$2 abl=()
+  shift 2
+  for r in rigidity sparse; do for s in 0 1 2; do
+    abl+=(--policy "$r-s$s=ppo:$OUT/central-$r$suffix-s$s/model.zip")
+  done; done
+  rigid-env evaluate --episodes 250 --workers 2 --resume --out "$OUT/$folder" --no-progress \
+    --timing-episodes 0 "$@" "${abl[@]}"
+}
+
 if [[ $stage == evaluate || $stage == all ]]; then
   rigid-env evaluate --episodes 250 --workers 2 --resume --out $OUT/eval --no-progress \
     --policy ppo-central-rigidity=ppo:$OUT/central-rigidity-s0/model.zip \
@@ -59,12 +71,7 @@ if [[ $stage == evaluate || $stage == all ]]; then
     --policy ppo-shared-sparse=ppo:$OUT/shared-sparse-s0/model.zip \
     --policy rsv --policy fim --policy random
   # ablation: every seed of the central mode, rigidity-shaped against sparse, on the same episodes
-  abl=()
-  for r in rigidity sparse; do for s in 0 1 2; do
-    abl+=(--policy "$r-s$s=ppo:$OUT/central-$r-s$s/model.zip")
-  done; done
-  rigid-env evaluate --episodes 250 --workers 2 --resume --out $OUT/eval-ablation --no-progress \
-    --timing-episodes 0 "${abl[@]}"
+  evaluate_ablation eval-ablation ""
   # generalisation: targets drawn uniformly in the 500 m square (the fixed-target models have
   # only ever seen the target at the origin)
   rigid-env evaluate --episodes 250 --workers 2 --resume --out $OUT/eval-uniform --no-progress \
@@ -73,12 +80,7 @@ if [[ $stage == evaluate || $stage == all ]]; then
     --policy ppo-central-rigidity=ppo:$OUT/central-rigidity-s0/model.zip \
     --policy rsv --policy fim --policy random
   # ablation on uniformly drawn targets, where the sparse problem is harder
-  abl=()
-  for r in rigidity sparse; do for s in 0 1 2; do
-    abl+=(--policy "$r-s$s=ppo:$OUT/central-$r-uniform-s$s/model.zip")
-  done; done
-  rigid-env evaluate --episodes 250 --workers 2 --resume --out $OUT/eval-uniform-ablation \
-    --no-progress --timing-episodes 0 --target-sampling uniform "${abl[@]}"
+  evaluate_ablation eval-uniform-ablation "-uniform" --target-sampling uniform
 fi
 if [[ $stage == figures || $stage == all ]]; then
   rigid-env curves --out $OUT/curves.png --json $OUT/curves.json \
