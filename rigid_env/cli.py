@@ -69,7 +69,8 @@ def _bench(ns: argparse.Namespace) -> int:
     if ns.what == "env":
         from rigid_env.bench_env import run_env_bench
 
-        res = run_env_bench(out, steps=ns.steps, accuracy_episodes=ns.accuracy_episodes)
+        steps = {} if ns.steps is None else {"steps": ns.steps}
+        res = run_env_bench(out, accuracy_episodes=ns.accuracy_episodes, **steps)
         keys = [
             "gym_raw_steps_per_s",
             "gym_make_steps_per_s",
@@ -80,7 +81,7 @@ def _bench(ns: argparse.Namespace) -> int:
     elif ns.what == "train":
         from agents.bench_train import run_train_bench
 
-        res = run_train_bench(out, timesteps=ns.steps if ns.steps != 20_000 else 16_384)
+        res = run_train_bench(out, **({} if ns.steps is None else {"timesteps": ns.steps}))
         keys = [k for k in res if k.startswith("goal")]
     elif ns.what == "vector":
         from rigid_env.bench_vector import run_vector_bench
@@ -311,8 +312,8 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument(
         "--steps",
         type=int,
-        default=20_000,
-        help="env steps per measurement (env; train: timesteps per case, default 16384)",
+        help="env steps per measurement (env, default 20000); timesteps per case (train, "
+        "default 16384)",
     )
     b.add_argument(
         "--accuracy-episodes", type=int, default=5, help="episodes for the estimator check (env)"
