@@ -72,6 +72,17 @@ def _evaluate(
     return np.matmul(r[:, None, :], r[:, :, None])[:, 0, 0], r, d, s2
 
 
+# Episodes per chunk: the batch is processed in slices whose arrays stay in the CPU cache
+# (a pass over a 1,024-episode grid or history is memory-bound otherwise). Every operation acts
+# on each episode's own rows, so the results do not depend on the chunking.
+_CHUNK_VALUES = 1 << 16
+
+
+def _chunk_size(values_per_episode: int) -> int:
+    """Episodes per cache-sized chunk when each episode holds ``values_per_episode`` values."""
+    return max(1, _CHUNK_VALUES // max(1, values_per_episode))
+
+
 def refine_gauss_newton(
     x0: FloatArray,
     positions: FloatArray,
@@ -102,8 +113,7 @@ def refine_gauss_newton(
         ``P0``, :func:`~rigid_env.channel.log_range_coefficient`, ``s0``.
     iterations : int
         Most LM iterations. A step is kept only where it lowers the cost, else the damping
-        grows; an episode whose Gauss-Newton step is shorter than ``tol_m`` stops there, so
-        each episode's iterates do not depend on the other episodes of the batch.
+        grows; an episode whose Gauss-Newton step is shorter than ``tol_m`` stops there.
     region : (x_min, x_max, y_min, y_max)
         The estimate is kept inside the search region.
     tol_m : float
@@ -114,16 +124,69 @@ def refine_gauss_newton(
     Returns
     -------
     x : ndarray of shape (B, 2)
+
+    Notes
+    -----
+    Each episode's iterates are its own (no operation mixes episodes), so an episode gives the
+    same estimate alone or in a batch. The batch runs in cache-sized chunks, and an episode
+    leaves its chunk's working set once it has converged, so the work follows the episodes
+    still iterating rather than the slowest one.
     """
     x = np.array(x0, dtype=np.float64)
-    lo = np.array([region[0], region[2]])
-    hi = np.array([region[1], region[3]])
     s02 = s0 * s0
     a = rss - p0 - c * np.log(s02)
-    cost, r, d, s2 = _evaluate(x, positions, a, mask, c, s02) if initial is None else initial
-    mu = np.full(x.shape[0], 1e-6)
-    active = np.ones(x.shape[0], dtype=bool)
-    eye = np.eye(2)
+    lo = np.array([region[0], region[2]])
+    hi = np.array([region[1], region[3]])
+    step = _chunk_size(3 * positions.shape[1])
+    for s in range(0, x.shape[0], step):
+        sl = slice(s, s + step)
+        ev = (
+            None
+            if initial is None
+            else (initial[0][sl], initial[1][sl], initial[2][sl], initial[3][sl])
+        )
+        x[sl] = _refine_chunk(
+            x[sl],
+            positions[sl],
+            a[sl],
+            None if mask is None else mask[sl],
+            c=c,
+            s02=s02,
+            iterations=iterations,
+            lo=lo,
+            hi=hi,
+            tol_m=tol_m,
+            initial=ev,
+        )
+    return x
+
+
+_EYE2 = np.eye(2)
+_EYE2.setflags(write=False)
+
+
+def _refine_chunk(
+    x: FloatArray,
+    positions: FloatArray,
+    a: FloatArray,
+    mask: BoolArray | None,
+    *,
+    c: float,
+    s02: float,
+    iterations: int,
+    lo: FloatArray,
+    hi: FloatArray,
+    tol_m: float,
+    initial: tuple[FloatArray, FloatArray, FloatArray, FloatArray] | None,
+) -> FloatArray:
+    """:func:`refine_gauss_newton` on one chunk; ``a`` is the residual offset of _evaluate."""
+    out = np.array(x, dtype=np.float64)
+    cost, r, d, s2 = _evaluate(out, positions, a, mask, c, s02) if initial is None else initial
+    live = np.arange(out.shape[0])  # episodes still iterating (rows of the working arrays)
+    x = out
+    mu = np.full(out.shape[0], 1e-6)
+    eye = _EYE2
+    tol2 = tol_m * tol_m
     for _ in range(iterations):
         # dr/dx = 2 c (x - p) / s^2 outside the clamp, 0 inside it (the model is flat there)
         g = np.where(s2 > s02, 2.0 * c / np.maximum(s2, s02), 0.0)
@@ -142,19 +205,23 @@ def refine_gauss_newton(
         H = np.where(pd[:, None, None], Hn, H)
         # scale-aware Levenberg-Marquardt damping; the floor keeps H + damp I invertible
         H += (mu * (np.trace(H, axis1=1, axis2=2) + 1e-12))[:, None, None] * eye
-        step = np.linalg.solve(H, -grad[..., None])[..., 0]
-        small = step[:, 0] * step[:, 0] + step[:, 1] * step[:, 1] < tol_m * tol_m
-        x_new = np.minimum(np.maximum(x + step, lo), hi)
-        # converged: take the last (negligible) step without another evaluation, then freeze,
-        # so that each episode's iterates are the same alone or in a batch
-        conv = small & active
-        if conv.any():
-            x = np.where(conv[:, None], x_new, x)
-            active = active & ~small
-        if not active.any():
-            return x
+        stp = np.linalg.solve(H, -grad[..., None])[..., 0]
+        small = stp[:, 0] * stp[:, 0] + stp[:, 1] * stp[:, 1] < tol2
+        x_new = np.minimum(np.maximum(x + stp, lo), hi)
+        if small.any():
+            # converged: take the last (negligible) step without another evaluation, and
+            # drop the episode from the working set
+            out[live[small]] = x_new[small]
+            if small.all():
+                return out
+            keep = ~small
+            live, x, x_new, mu = live[keep], x[keep], x_new[keep], mu[keep]
+            cost, r, d, s2 = cost[keep], r[keep], d[keep], s2[keep]
+            positions, a = positions[keep], a[keep]
+            if mask is not None:
+                mask = mask[keep]
         cost_n, r_n, d_n, s2_n = _evaluate(x_new, positions, a, mask, c, s02)
-        better = (cost_n < cost) & active
+        better = cost_n < cost
         if better.all():
             x, cost, r, d, s2 = x_new, cost_n, r_n, d_n, s2_n
         elif better.any():
@@ -164,7 +231,8 @@ def refine_gauss_newton(
             d = np.where(better[:, None, None], d_n, d)
             s2 = np.where(better[:, None], s2_n, s2)
         mu = np.where(better, mu * 0.3, mu * 10.0)
-    return x
+    out[live] = x
+    return out
 
 
 def covariance_crlb(
@@ -189,6 +257,21 @@ def covariance_crlb(
     C[:, 1, 1] = J[:, 0, 0] / det
     C[:, 0, 1] = C[:, 1, 0] = -J[:, 0, 1] / det
     return C, J
+
+
+def _as_slice(idx: slice | np.ndarray, n: int) -> slice | None:
+    """``idx`` as a unit-stride slice of ``range(n)`` when it is one (cheaper than a gather)."""
+    if isinstance(idx, slice):
+        start, stop, stride = idx.indices(n)
+        return slice(start, stop) if stride == 1 else None
+    arr = np.asarray(idx)
+    if arr.ndim == 1 and arr.size and arr.dtype.kind in "iu":
+        first = int(arr[0])
+        if int(arr[-1]) - first == arr.size - 1 and (
+            arr.size < 3 or bool((np.diff(arr) == 1).all())
+        ):
+            return slice(first, first + arr.size)
+    return None
 
 
 class GridEstimator:
@@ -239,17 +322,39 @@ class GridEstimator:
         selected by ``idx``.
         """
         s0 = self.scenario.reference_distance_m
-        dx = self.grid_x - positions[..., 0:1]  # (b, I, nx)
-        dy = self.grid_y - positions[..., 1:2]  # (b, I, ny)
-        d2 = np.square(dy)[..., :, None] + np.square(dx)[..., None, :]  # (b, I, ny, nx)
-        np.maximum(d2, s0 * s0, out=d2)
-        np.log(d2, out=d2)
+        nb, ni = rss.shape
+        ny, nx = self.sse.shape[1:]
+        sel = _as_slice(idx, self.sse.shape[0])
+        rows = np.arange(self.sse.shape[0])[idx] if sel is None else None
         # r = P - P0 + c ln(d^2 / s0^2)
         offset = rss - self.scenario.tx_power_dbm - self.c * np.log(s0 * s0)
-        d2 *= self.c
-        d2 += offset[..., None, None]
-        np.square(d2, out=d2)
-        self.sse[idx] += d2.sum(axis=1)
+        step = _chunk_size(ni * ny * nx)
+        for s in range(0, nb, step):
+            e = min(s + step, nb)
+            pos = positions[s:e]
+            dx = self.grid_x - pos[..., 0:1]  # (c, I, nx)
+            dy = self.grid_y - pos[..., 1:2]  # (c, I, ny)
+            dy2, dx2 = np.square(dy), np.square(dx)
+            d2 = np.empty((e - s, ni, ny, nx))
+            np.copyto(d2, dx2[..., None, :])
+            d2 += dy2[..., :, None]  # (c, I, ny, nx): dx^2 + dy^2 (cheaper than a broadcast sum)
+            # The clamp s >= s0 matters only near a UAV; rounding is monotonic, so the
+            # smallest cell value is the sum of the smallest squared offsets on each axis.
+            if (dy2.min(axis=-1) + dx2.min(axis=-1)).min() < s0 * s0:
+                np.maximum(d2, s0 * s0, out=d2)
+            np.log(d2, out=d2)
+            d2 *= self.c
+            d2 += offset[s:e, :, None, None]
+            np.square(d2, out=d2)
+            # sum over the UAVs in their order (as d2.sum(axis=1)), then into the grid
+            acc = d2[:, 0]
+            for i in range(1, ni):
+                acc += d2[:, i]
+            if sel is not None:
+                self.sse[sel.start + s : sel.start + e] += acc
+            else:
+                assert rows is not None
+                self.sse[rows[s:e]] += acc
 
     def estimate(
         self,
@@ -264,7 +369,35 @@ class GridEstimator:
         ``positions`` (b, N, 2), ``rss`` (b, N) and ``mask`` (b, N) hold every measurement so
         far (padded); ``previous`` (b, 2), the last estimate, is used as a second start point.
         """
-        sse = self.sse[idx]
+        sel = _as_slice(idx, self.sse.shape[0])
+        rows = np.arange(self.sse.shape[0])[idx] if sel is None else None
+        nb = positions.shape[0]
+        out = np.empty((nb, 2))
+        step = _chunk_size(3 * positions.shape[1])
+        for s in range(0, nb, step):
+            e = min(s + step, nb)
+            if sel is not None:
+                sse = self.sse[sel.start + s : sel.start + e]
+            else:
+                assert rows is not None
+                sse = self.sse[rows[s:e]]
+            out[s:e] = self._estimate_chunk(
+                sse,
+                positions[s:e],
+                rss[s:e],
+                None if mask is None else mask[s:e],
+                None if previous is None else previous[s:e],
+            )
+        return out
+
+    def _estimate_chunk(
+        self,
+        sse: FloatArray,
+        positions: FloatArray,
+        rss: FloatArray,
+        mask: BoolArray | None,
+        previous: FloatArray | None,
+    ) -> FloatArray:
         flat = sse.reshape(sse.shape[0], -1)
         k = flat.argmin(axis=1)
         iy, ix = np.divmod(k, self.grid_x.size)
@@ -299,14 +432,20 @@ class GridEstimator:
         self, x: FloatArray, positions: FloatArray, mask: BoolArray | None
     ) -> tuple[FloatArray, FloatArray]:
         """``(C, J)`` at the estimates ``x`` (b, 2); see :func:`covariance_crlb`."""
-        return covariance_crlb(
-            x,
-            positions,
-            mask,
-            b=self.b,
-            s0=self.scenario.reference_distance_m,
-            prior_std=self.config.prior_std,
-        )
+        nb = x.shape[0]
+        C, J = np.empty((nb, 2, 2)), np.empty((nb, 2, 2))
+        step = _chunk_size(3 * positions.shape[1])
+        for s in range(0, nb, step):
+            e = min(s + step, nb)
+            C[s:e], J[s:e] = covariance_crlb(
+                x[s:e],
+                positions[s:e],
+                None if mask is None else mask[s:e],
+                b=self.b,
+                s0=self.scenario.reference_distance_m,
+                prior_std=self.config.prior_std,
+            )
+        return C, J
 
     def log_likelihood(self, b: int) -> FloatArray:
         """Log-likelihood grid of episode ``b`` up to a constant, ``(ny, nx)``, for plots."""

@@ -28,7 +28,7 @@ from rigid_env.config import (
     check_compatible,
     split_overrides,
 )
-from rigid_env.estimator import GridEstimator
+from rigid_env.estimator import GridEstimator, _as_slice
 from rigid_env.fim import fim_logdet, fisher_weights
 from rigid_env.kinematics import advance, turn_offsets, wrap_angle
 from rigid_env.observation import ObservationBuilder
@@ -191,27 +191,29 @@ class Simulation:
             ended = idx[self.done[idx]].tolist()
             raise RuntimeError(f"step() called on ended episodes {ended}: reset them")
         cfg, rc = self.scenario, self.reward_config
+        sel = _as_slice(idx, self.batch)
+        ix: slice | IntArray = idx if sel is None else sel
         h = wrap_angle(headings)
-        self.headings[idx] = h
-        self.positions[idx] = advance(self.positions[idx], h, cfg.step_m)
-        self.epoch[idx] += 1
+        self.headings[ix] = h
+        self.positions[ix] = advance(self.positions[ix], h, cfg.step_m)
+        self.epoch[ix] += 1
         self._measure(idx)
-        success = self.error[idx] <= cfg.success_radius_m
+        success = self.error[ix] <= cfg.success_radius_m
         terminated = success & self.terminate_on_success
-        truncated = (self.epoch[idx] >= cfg.horizon_epochs) & ~terminated
+        truncated = (self.epoch[ix] >= cfg.horizon_epochs) & ~terminated
         phi_new = self._potential(idx)
         phi_next = np.where(terminated, 0.0, phi_new)  # Phi(terminal) = 0 keeps shaping exact
         if rc.kind == "sparse":
             shaping = np.zeros(idx.size)
         else:
-            shaping = rc.w_shaping * (rc.gamma * phi_next - self.potential[idx])
+            shaping = rc.w_shaping * (rc.gamma * phi_next - self.potential[ix])
         terms = {
             "shaping": shaping,
             "success": rc.w_success * success.astype(np.float64),
             "time": np.full(idx.size, -rc.w_time),
         }
-        self.potential[idx] = phi_new
-        self.done[idx] = terminated | truncated
+        self.potential[ix] = phi_new
+        self.done[ix] = terminated | truncated
         reward = terms["shaping"] + terms["success"] + terms["time"]
         return StepResult(reward, terms, terminated, truncated)
 
@@ -230,32 +232,44 @@ class Simulation:
     def _measure(self, idx: IntArray) -> None:
         """Measure at the current positions of ``idx``; refit the estimate; update metrics."""
         I = self.num_uavs
+        # contiguous episodes (every step of a batch without autoreset, and a single env) are
+        # read through slices: views rather than gathered copies
+        sel = _as_slice(idx, self.batch)
+        ix: slice | IntArray = idx if sel is None else sel
         if idx.size == 1:
             b = int(idx[0])
             noise = self.rngs[b].standard_normal((1, I))
         else:
             noise = np.stack([self.rngs[b].standard_normal(I) for b in idx])
         cfg = self.scenario
-        pos = self.positions[idx]
-        rss = mean_rss(pos, self.target[idx][:, None, :], cfg) + cfg.shadowing_std_db * noise
-        ep = self.epoch[idx]
-        slots = ep[:, None] * I + np.arange(I)  # (b, I) history slots, epoch-major
-        self.hist_pos[idx[:, None], slots] = pos
-        self.hist_rss[idx[:, None], slots] = rss
-        self.last_rss[idx] = rss
-        self.estimator.add(idx, pos, rss)
+        pos = self.positions[ix]
+        rss = mean_rss(pos, self.target[ix][:, None, :], cfg) + cfg.shadowing_std_db * noise
+        ep = self.epoch[ix]
+        same_epoch = bool((ep == ep[0]).all())  # every episode at the same epoch: no padding
+        if same_epoch:
+            e0 = int(ep[0])
+            slots = np.broadcast_to(np.arange(e0 * I, (e0 + 1) * I), (idx.size, I))
+            self.hist_pos[ix, e0 * I : (e0 + 1) * I] = pos
+            self.hist_rss[ix, e0 * I : (e0 + 1) * I] = rss
+        else:
+            slots = ep[:, None] * I + np.arange(I)  # (b, I) history slots, epoch-major
+            self.hist_pos[idx[:, None], slots] = pos
+            self.hist_rss[idx[:, None], slots] = rss
+        self.last_rss[ix] = rss
+        self.estimator.add(ix, pos, rss)
         n = int(ep.max() + 1) * I
-        hp, hr = self.hist_pos[idx, :n], self.hist_rss[idx, :n]
-        full = bool((ep == ep[0]).all())  # every episode at the same epoch: no padding
-        mask = None if full else self._seq[:n] < ((ep + 1) * I)[:, None]
+        hp, hr = self.hist_pos[ix, :n], self.hist_rss[ix, :n]
+        mask = None if same_epoch else self._seq[:n] < ((ep + 1) * I)[:, None]
         # warm start from the previous estimate (none yet right after reset, at epoch 0)
-        prev = self.estimate[idx] if bool((ep > 0).all()) else None
-        x = self.estimator.estimate(idx, hp, hr, mask, previous=prev)
-        self.estimate[idx] = x
-        self.covariance[idx], self.information[idx] = self.estimator.covariance(x, hp, mask)
-        self.error[idx] = np.hypot(*(x - self.target[idx]).T)
-        first = (self.search_epoch[idx] < 0) & (self.error[idx] <= cfg.success_radius_m)
-        self.search_epoch[idx[first]] = ep[first]
+        prev = self.estimate[ix] if bool((ep > 0).all()) else None
+        x = self.estimator.estimate(ix, hp, hr, mask, previous=prev)
+        self.estimate[ix] = x
+        self.covariance[ix], self.information[ix] = self.estimator.covariance(x, hp, mask)
+        err = np.hypot(*(x - self.target[ix]).T)
+        self.error[ix] = err
+        first = (self.search_epoch[ix] < 0) & (err <= cfg.success_radius_m)
+        if first.any():
+            self.search_epoch[idx[first]] = ep[first]
         self._update_pruned(idx, slots, rss)
 
     def _update_pruned(self, idx: IntArray, slots: IntArray, rss: FloatArray) -> None:
@@ -270,6 +284,26 @@ class Simulation:
             return  # "fisher" priorities move with x_hat: recomputed in _kept_slots
         K = self.prune_k
         pri_all = rss if rc.rigidity_priority == "rss" else slots.astype(np.float64)
+        if idx.size == 1:  # one episode (the single envs): the same rule on Python scalars
+            b = int(idx[0])
+            count = int(self.kept_n[b])
+            kept, pri = self.kept_idx[b], self.kept_pri[b]
+            for new, new_pri in zip(slots[0].tolist(), pri_all[0].tolist(), strict=True):
+                if count < K:
+                    kept[count], pri[count] = new, new_pri
+                    count += 1
+                    continue
+                plist, klist = pri.tolist(), kept.tolist()
+                low_pri = min(plist)
+                low = min(
+                    (k, j)
+                    for j, (p, k) in enumerate(zip(plist, klist, strict=True))
+                    if p == low_pri
+                )[1]
+                if new_pri > low_pri or (new_pri == low_pri and new > klist[low]):
+                    kept[low], pri[low] = new, new_pri
+            self.kept_n[b] = count
+            return
         for j in range(slots.shape[1]):
             new, new_pri = slots[:, j], pri_all[:, j]
             n = self.kept_n[idx]
@@ -314,29 +348,40 @@ class Simulation:
         if rc.kind == "fim":
             return np.asarray(fim_logdet(self.information[idx]) / rc.fim_scale)
         # Framework: the kept UAV vertices plus a target vertex at the estimate. Episodes are
-        # grouped by framework size so that each group is one batched eigensolve.
-        slots = [self._kept_slots(int(b)) for b in idx]
-        sizes = np.array([len(k) for k in slots])
+        # grouped by framework size so that each group is one batched solve.
+        if rc.rigidity_priority == "fisher":
+            slots = [self._kept_slots(int(b)) for b in idx]
+            sizes = np.array([len(k) for k in slots])
+            kept = np.zeros((idx.size, int(sizes.max())), dtype=np.int64)
+            for j, k in enumerate(slots):
+                kept[j, : len(k)] = k
+        else:
+            sizes = self.kept_n[idx]
+            kept = self.kept_idx[idx]
         sig = np.empty(idx.size)
         I = self.num_uavs
-        groups = (
-            [(sizes[0], np.arange(1))]
-            if idx.size == 1
-            else [(size, np.flatnonzero(sizes == size)) for size in np.unique(sizes)]
-        )
+        groups: list[tuple[int, IntArray | None]]
+        if bool((sizes == sizes[0]).all()):
+            groups = [(int(sizes[0]), None)]
+        else:
+            groups = [(int(size), np.flatnonzero(sizes == size)) for size in np.unique(sizes)]
         for size, sel in groups:
-            pts = np.empty((sel.size, size + 1, 2))
-            for j, e in enumerate(sel):
-                pts[j, :size] = self.hist_pos[idx[e], slots[e]]
-                pts[j, size] = self.estimate[idx[e]]
+            eps = idx if sel is None else idx[sel]
+            slot = kept[:, :size] if sel is None else kept[sel, :size]
+            pts = np.empty((eps.size, size + 1, 2))
+            pts[:, :size] = self.hist_pos[eps[:, None], slot]
+            pts[:, size] = self.estimate[eps]
             if rc.rigidity_edges == "complete":
-                sig[sel] = sigma_k_batch(pts, unit_rows=rc.rigidity_unit_rows)
+                out = sigma_k_batch(pts, unit_rows=rc.rigidity_unit_rows)
             else:
-                meta = np.full((sel.size, size + 1, 2), -1, dtype=np.int64)
-                for j, e in enumerate(sel):
-                    meta[j, :size, 0] = slots[e] % I
-                    meta[j, :size, 1] = slots[e] // I
-                sig[sel] = sigma_k_sparse_batch(pts, meta, unit_rows=rc.rigidity_unit_rows)
+                meta = np.full((eps.size, size + 1, 2), -1, dtype=np.int64)
+                meta[:, :size, 0] = slot % I
+                meta[:, :size, 1] = slot // I
+                out = sigma_k_sparse_batch(pts, meta, unit_rows=rc.rigidity_unit_rows)
+            if sel is None:
+                sig[:] = out
+            else:
+                sig[sel] = out
         self.sigma_k[idx] = sig
         return sig / rc.rigidity_scale
 

@@ -103,3 +103,87 @@ def test_covariance_stays_finite_with_one_bearing() -> None:
     )
     assert np.all(np.isfinite(C))
     assert C[0, 1, 1] == pytest.approx(700.0**2)  # the unobserved axis falls back to the prior
+
+
+# ---------------------------------------------------------------- chunked, compacted batches
+
+
+def _naive_grid_terms(est: GridEstimator, positions: np.ndarray, rss: np.ndarray) -> np.ndarray:
+    """One measurement epoch's grid terms, the formula in one unchunked pass."""
+    cfg = est.scenario
+    s0 = cfg.reference_distance_m
+    dx = est.grid_x - positions[..., 0:1]
+    dy = est.grid_y - positions[..., 1:2]
+    d2 = np.square(dy)[..., :, None] + np.square(dx)[..., None, :]
+    offset = rss - cfg.tx_power_dbm - est.c * np.log(s0 * s0)
+    r = est.c * np.log(np.maximum(d2, s0 * s0)) + offset[..., None, None]
+    return np.asarray(np.square(r).sum(axis=1))
+
+
+@pytest.mark.parametrize("chunk_values", [1, 6000, 1 << 16])
+def test_chunked_grid_update_is_exactly_the_formula(
+    monkeypatch: pytest.MonkeyPatch, chunk_values: int
+) -> None:
+    import rigid_env.estimator as E
+
+    monkeypatch.setattr(E, "_CHUNK_VALUES", chunk_values)
+    cfg = ScenarioConfig(num_uavs=3)
+    B = 7
+    est = GridEstimator(cfg, EstimatorConfig(), B)
+    rng = np.random.default_rng(0)
+    pos = rng.uniform(-300, 300, (B, 3, 2))
+    pos[2, 1] = (est.grid_x[10], est.grid_y[31])  # on a cell centre: the clamp s >= s0 acts
+    pos[4, 0] = (est.grid_x[3] + 0.4, est.grid_y[3])  # 0.4 m from one
+    rss = rng.uniform(-70, -20, (B, 3))
+    want = _naive_grid_terms(est, pos, rss)
+    est.add(np.arange(B), pos, rss)  # contiguous: written through slices
+    np.testing.assert_array_equal(est.sse, want)
+    sub = np.array([5, 1, 3])  # not contiguous: written through a gather
+    est.add(sub, pos[sub], rss[sub])
+    want[sub] += _naive_grid_terms(est, pos[sub], rss[sub])
+    np.testing.assert_array_equal(est.sse, want)
+    assert np.isfinite(est.sse).all()
+
+
+def test_batched_refinement_equals_each_episode_alone(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Chunks of a few episodes, each dropping out as it converges: the same iterates."""
+    import rigid_env.estimator as E
+    from rigid_env.estimator import refine_gauss_newton
+
+    cfg = ScenarioConfig()
+    est = GridEstimator(cfg, EstimatorConfig(), 1)
+    rng = np.random.default_rng(3)
+    B, N = 11, 40
+    pos = rng.uniform(-400, 400, (B, N, 2))
+    target = rng.uniform(-200, 200, (B, 2))
+    rss = _noise_free_rss(cfg, pos, target[:, None, :]) + rng.normal(0, 5, (B, N))
+    # starts: some at the target (converge at once), some far (several LM iterations)
+    x0 = target + rng.normal(0, 1, (B, 2)) * np.where(np.arange(B) % 3 == 0, 0.001, 150.0)[:, None]
+    mask = np.ones((B, N), dtype=bool)
+    mask[::4, N // 2 :] = False  # padded histories
+    kw = dict(est._kw, iterations=8, region=EstimatorConfig().region_m)
+    monkeypatch.setattr(E, "_CHUNK_VALUES", 3 * N * 3)  # chunks of 3 episodes
+    batch = refine_gauss_newton(x0, pos, rss, mask, **kw)
+    alone = np.concatenate(
+        [
+            refine_gauss_newton(
+                x0[b : b + 1], pos[b : b + 1], rss[b : b + 1], mask[b : b + 1], **kw
+            )
+            for b in range(B)
+        ]
+    )
+    np.testing.assert_array_equal(batch, alone)
+    assert not np.array_equal(batch, x0)  # the refinement moved the far starts
+
+
+def test_index_as_slice() -> None:
+    from rigid_env.estimator import _as_slice
+
+    assert _as_slice(np.arange(3, 7), 10) == slice(3, 7)
+    assert _as_slice(np.array([4]), 10) == slice(4, 5)
+    assert _as_slice(slice(None), 10) == slice(0, 10)
+    assert _as_slice(slice(0, 10, 2), 10) is None
+    assert _as_slice(np.array([1, 3]), 10) is None
+    assert _as_slice(np.array([1, 2, 4]), 10) is None
+    assert _as_slice(np.array([2, 1, 0]), 10) is None
+    assert _as_slice(np.array([], dtype=np.int64), 10) is None

@@ -89,3 +89,32 @@ def test_gymnasium_vector_checks() -> None:
     assert a.action_space.contains(acts)
     oa, *_ = a.step(acts)
     assert a.observation_space.contains(oa)
+
+
+@pytest.mark.parametrize("priority", ["rss", "recent"])
+def test_reward_queue_keeps_the_heap_set_alone_and_batched(priority: str) -> None:
+    """The reward's size-K queue (scalar path for one episode, vectorised for a batch) keeps
+    exactly what a heap keeps, also with many tied priorities."""
+    from rigid_env.config import EstimatorConfig, RewardConfig, ScenarioConfig
+    from rigid_env.rigidity import PruningQueue
+    from rigid_env.simulation import Simulation
+
+    K, I, B = 5, 2, 4
+    cfg = ScenarioConfig(num_uavs=I)
+    rc = RewardConfig(rigidity_prune_k=K, rigidity_priority=priority)  # type: ignore[arg-type]
+    sims = {b: Simulation(cfg, EstimatorConfig(), rc, batch=1) for b in range(B)}
+    batch = Simulation(cfg, EstimatorConfig(), rc, batch=B)
+    heaps = [PruningQueue(K) for _ in range(B)]
+    rng = np.random.default_rng(7)
+    for ep in range(15):
+        slots = np.broadcast_to(ep * I + np.arange(I), (B, I))
+        pri = rng.integers(-3, 0, (B, I)).astype(np.float64)  # few values: many ties
+        batch._update_pruned(np.arange(B), slots, pri)
+        for b in range(B):
+            sims[b]._update_pruned(np.array([0]), slots[b : b + 1], pri[b : b + 1])
+            p = pri[b] if priority == "rss" else slots[b].astype(np.float64)
+            heaps[b].push_many(p, slots[b])
+    for b in range(B):
+        want = heaps[b].indices().tolist()
+        assert sorted(sims[b].kept_idx[0, : sims[b].kept_n[0]].tolist()) == want
+        assert sorted(batch.kept_idx[b, : batch.kept_n[b]].tolist()) == want
