@@ -28,11 +28,18 @@ from typing import Any
 
 import numpy as np
 
+from rigid_env._types import FloatArray
 from rigid_env.config import ScenarioConfig
 from rigid_env.kinematics import advance, turn_offsets
 from rigid_env.state import PlannerState, _frozen
 
-__all__ = ["PAPER_COMPLEXITY", "blas_threads", "run_planner_bench", "synthetic_episode"]
+__all__ = [
+    "PAPER_COMPLEXITY",
+    "blas_threads",
+    "literal_floors",
+    "run_planner_bench",
+    "synthetic_episode",
+]
 
 PAPER_COMPLEXITY: dict[str, str] = {
     "full_svd": "O(l * max(m, n) * min(m, n)^2)",
@@ -186,6 +193,62 @@ def _time_solver(
     return out
 
 
+def literal_floors(
+    states: list[PlannerState], *, prune_k: int, ref_n: int, repeats: int = 20
+) -> dict[str, Any]:
+    """What the literal randomized-SVD solvers cannot avoid, timed on the benchmark's states.
+
+    * ``rsv_lapack_floor_s``: per decision, the QR of the sketch ``Y = R Omega`` and the SVD of
+      ``B = Q^T R`` that R+S+V computes for each UAV's reference framework (``K`` retained
+      vertices, the UAVs already placed, one free vertex, the target), with the paper's sketch
+      ``p = min(2k, n) = n``; median of ``repeats``. No implementation of the algorithm as
+      specified decides faster than this.
+    * ``rs_ratio_bound``: ``l`` Full SVDs (one per candidate) over one randomized SVD, both of
+      the ``ref_n``-measurement framework: R+S replaces the ``l`` SVDs of a UAV's candidates by
+      one randomized SVD (plus the cheap smooth update), so this is the most it can gain.
+    """
+    from rigid_env.rigidity import complete_edges, randomized_svd, rigidity_matrix
+
+    rng = np.random.default_rng(0)
+    I = states[0].num_uavs
+    l = states[0].config.num_headings
+
+    def framework(n_meas: int, i: int) -> FloatArray:
+        st = states[n_meas // I - 1]
+        pts = np.concatenate(
+            (st.measurement_positions[-n_meas:], st.positions[: i + 1], st.estimate[None])
+        )
+        return rigidity_matrix(pts, complete_edges(pts.shape[0]))
+
+    mats = [framework(prune_k, i) for i in range(I)]
+    floor = []
+    for _ in range(repeats):
+        t = 0.0
+        for R in mats:
+            n = R.shape[1]
+            Y = R @ rng.standard_normal((n, n))
+            t0 = time.perf_counter()
+            Q, _ = np.linalg.qr(Y)
+            np.linalg.svd(Q.T @ R, full_matrices=False)
+            t += time.perf_counter() - t0
+        floor.append(t)
+    R = framework(ref_n, 0)
+    t0 = time.perf_counter()
+    np.linalg.svd(R, full_matrices=False)
+    t_svd = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    randomized_svd(R, R.shape[1] - 3, rng=rng)
+    t_rsvd = time.perf_counter() - t0
+    return {
+        "rsv_lapack_floor_s": float(np.median(floor)),
+        "rsv_reference_shapes": [list(R_.shape) for R_ in mats],
+        "rs_ratio_bound": l * t_svd / t_rsvd,
+        "rs_bound_at_measurements": ref_n,
+        "full_svd_one_s": t_svd,
+        "randomized_svd_one_s": t_rsvd,
+    }
+
+
 def run_planner_bench(
     out_dir: pathlib.Path,
     *,
@@ -265,12 +328,13 @@ def run_planner_bench(
                 r = reps if key not in ("full_svd", "r") or n <= 100 else max(1, reps // 3)
                 res.update(_time_solver(name, opts, states, [n], r, incremental))
             means[key] = res
+        ref_n = 200 if 200 in slow else max(slow)
+        floors = literal_floors(states, prune_k=prune_k, ref_n=ref_n, repeats=5 if quick else 20)
     elapsed = time.perf_counter() - t_start
 
     def at(key: str, n: int) -> float | None:
         return means.get(key, {}).get(n)
 
-    ref_n = 200 if 200 in slow else max(slow)
     full = at("full_svd", ref_n)
     ratios = {
         key: (full / t if (full is not None and t) else None)
@@ -332,6 +396,7 @@ def run_planner_bench(
         "loglog_slope": slopes,
         "speedup_vs_full_svd": {"at_measurements": ref_n, **ratios},
         "goals": goals,
+        "literal_floors": floors,
         "complexity_paper": PAPER_COMPLEXITY,
         "complexity_ours": _OURS_COMPLEXITY,
         "complexity_table": "\n".join(

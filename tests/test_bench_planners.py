@@ -27,6 +27,11 @@ def test_quick_bench_writes_outputs(tmp_path) -> None:
     assert all(isinstance(g["met"], bool) for g in data["goals"].values())
     assert "O(l * max(m, n) * min(m, n)^2)" in data["complexity_table"]
     assert all(t > 0 for v in data["mean_decision_time_s"].values() for t in v.values())
+    floors = data["literal_floors"]
+    # K = 20 retained vertices + the placed UAVs + one free vertex + the target, complete edges
+    assert floors["rsv_reference_shapes"] == [[231, 44], [253, 46]]
+    assert floors["rsv_lapack_floor_s"] > 0 and floors["rs_ratio_bound"] > 0
+    assert floors["rs_bound_at_measurements"] == 40  # the largest slow size in quick mode
 
 
 def test_synthetic_episode_shapes() -> None:
