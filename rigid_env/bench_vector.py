@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["run_vector_bench"]
+__all__ = ["run_vector_bench", "step_breakdown"]
 
 DEFAULT_SIZES = (1, 4, 16, 64, 256, 1024, 4096)
 
@@ -114,6 +114,50 @@ def _vmas(n: int, min_env_steps: int) -> float | None:
     return _rate(step, n, min_env_steps)
 
 
+def step_breakdown(num_envs: int, *, warm_calls: int = 100, calls: int = 20) -> dict[str, Any]:
+    """Where one step call of the batched env (rigidity reward) spends its time.
+
+    The env is stepped ``warm_calls`` times (to mid-episode, where the estimator's refinement
+    runs over ~200 measurements), then ``calls`` more with the simulation's parts wrapped in
+    timers. Returns milliseconds per step call: the likelihood-grid update, the estimate (best
+    cell plus Levenberg-Marquardt), the Cramer-Rao covariance, the reward's rigidity value,
+    and everything else (kinematics, channel, queue, observations, infos, the vector API).
+    """
+    from rigid_env.vector_env import RSSLocalizationVectorEnv
+
+    env = RSSLocalizationVectorEnv(num_envs=num_envs)
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    nvec = env.single_action_space.nvec  # type: ignore[attr-defined]
+    for _ in range(warm_calls):
+        env.step(rng.integers(0, nvec, size=(num_envs, len(nvec))))
+    spent = {"grid_update": 0.0, "estimate": 0.0, "covariance": 0.0, "rigidity_reward": 0.0}
+    sim, est = env.sim, env.sim.estimator
+
+    def timed(key: str, fn: Callable[..., Any]) -> Callable[..., Any]:
+        def run(*args: Any, **kwargs: Any) -> Any:
+            t0 = time.perf_counter()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                spent[key] += time.perf_counter() - t0
+
+        return run
+
+    est.add = timed("grid_update", est.add)  # type: ignore[method-assign]
+    est.estimate = timed("estimate", est.estimate)  # type: ignore[method-assign]
+    est.covariance = timed("covariance", est.covariance)  # type: ignore[method-assign]
+    sim._potential = timed("rigidity_reward", sim._potential)  # type: ignore[method-assign]
+    t0 = time.perf_counter()
+    for _ in range(calls):
+        env.step(rng.integers(0, nvec, size=(num_envs, len(nvec))))
+    total = time.perf_counter() - t0
+    out = {k: 1e3 * v / calls for k, v in spent.items()}
+    out["other"] = 1e3 * total / calls - sum(out.values())
+    out["total"] = 1e3 * total / calls
+    return {"num_envs": num_envs, "after_calls": warm_calls, "ms_per_step_call": out}
+
+
 def run_vector_bench(
     out_dir: Path,
     *,
@@ -149,6 +193,7 @@ def run_vector_bench(
     vm = [_vmas(n, min_env_steps) for n in sizes]
     res["vmas_simple_spread"] = vm if any(v is not None for v in vm) else None
     goal_n = 1024
+    res["step_breakdown"] = step_breakdown(min(goal_n, max(sizes)))
     if goal_n in sizes:
         i = sizes.index(goal_n)
         res["goal"] = {

@@ -16,6 +16,19 @@ def test_vector_bench_writes_json_and_plot(tmp_path: Path) -> None:
     assert all(v > 0 for v in data["batched_rigidity"] + data["sync"])
     assert (tmp_path / "vector.png").stat().st_size > 1000
     assert res["sync_num_envs"] == [1, 8]
+    br = data["step_breakdown"]
+    assert br["num_envs"] == 8
+    parts = br["ms_per_step_call"]
+    assert set(parts) == {
+        "grid_update",
+        "estimate",
+        "covariance",
+        "rigidity_reward",
+        "other",
+        "total",
+    }
+    assert all(parts[k] > 0 for k in ("grid_update", "estimate", "covariance", "rigidity_reward"))
+    assert sum(v for k, v in parts.items() if k != "total") == pytest.approx(parts["total"])
 
 
 def test_vector_bench_bad_sizes(tmp_path: Path) -> None:
