@@ -24,6 +24,8 @@ Solvers
   count from Sylvester's law of inertia (Haynsworth), ``O(|V|)`` per framework and iteration;
   other edge sets and unit rows use a dense ``eigvalsh`` of ``R^T R`` with the trivial motions
   deflated.
+* :func:`rigid_env.rigidity_batch.sigma_k_batch` - the env's reward (its own module): complete
+  edges, many frameworks at once.
 * :func:`smooth_update` - the first-order (smooth SVD) update of Dieci & Eirola (1999),
   ``sigma_k(alpha) ~ sigma_k(alpha_0) + u_k^T (R(alpha) - R(alpha_0)) v_k``, touching only the
   rows of edges at the moved vertices.
@@ -71,7 +73,6 @@ __all__ = [
     "num_trivial_and_k",
     "randomized_svd",
     "rigidity_matrix",
-    "sigma_k_batch",
     "sigma_k_exact",
     "sigma_k_randomized",
     "sigma_k_sparse_batch",
@@ -96,6 +97,7 @@ _BISECT_MAXITER = 200
 # A centred point cloud whose scatter has a relative eigenvalue below this spans fewer than d
 # dimensions (collinear in 2-D): its complete framework is flexible and sigma_k = 0.
 _FLAT_RTOL = 1e-14
+_EPS = float(np.finfo(np.float64).eps)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -833,51 +835,6 @@ def left_vector_rows(
     r = edge_rows(p, e, unit_rows=unit_rows)
     Rv = np.einsum("ek,ek->e", r, vv[e[:, 0]] - vv[e[:, 1]])
     return np.asarray(Rv / sigma) if sigma > 0.0 else np.zeros(e.shape[0])
-
-
-def sigma_k_batch(points: FloatArray, *, unit_rows: bool = False) -> FloatArray:
-    """Exact ``sigma_k`` of the complete framework on ``points``, batched over leading axes.
-
-    ``k = d N - d (d + 1) / 2`` (``2N - 3`` in 2-D), the smallest non-trivial singular value
-    of the rigidity matrix ``R``; ``sigma_k^2`` is the ``(d (d + 1) / 2 + 1)``-th smallest
-    eigenvalue of ``R^T R``. Zero when the framework is not infinitesimally rigid (collinear
-    points in 2-D) and for fewer than two vertices. Up to 32 vertices a plain ``eigvalsh`` of
-    ``R^T R``; beyond, :func:`sigma_k_exact` (the ``O(N)`` secular solver for raw rows).
-
-    Parameters
-    ----------
-    points : ndarray of shape (..., N, d)
-
-    Returns
-    -------
-    sigma_k : ndarray of shape (...)
-
-    Examples
-    --------
-    >>> tri = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
-    >>> bool(sigma_k_batch(tri) > 0), float(sigma_k_batch(tri[:, :1] * [[1.0, 0.0]]))
-    (True, 0.0)
-    """
-    p = np.asarray(points, dtype=np.float64)
-    *batch, v, d = p.shape
-    if v < 2:
-        return np.zeros(batch)
-    if v > _DENSE_MAX_VERTICES:
-        return sigma_k_exact(p, None, unit_rows=unit_rows)
-    # Small complete frameworks (the env's pruned reward framework): a plain eigvalsh of R^T R.
-    # Without deflation the d(d+1)/2 trivial zeros are the smallest eigenvalues, so sigma_k^2
-    # sits at ascending index t; this is exact for every complete framework (coincident points
-    # only add zeros) and is the cheapest dense route, per framework independent of the batch.
-    flatp = p.reshape(-1, v, d)
-    flatp = flatp - flatp.mean(axis=1, keepdims=True)
-    lam = np.linalg.eigvalsh(gram_complete(flatp, unit_rows=unit_rows))
-    out = np.sqrt(np.maximum(lam[:, min(trivial_dof(d), v * d - 1)], 0.0))
-    # Collinear points give sqrt of rounding (~ sqrt(eps) sigma_1) instead of 0; test flatness
-    # only where sigma_k is that small (the test costs as much as the rest).
-    suspect = out <= 1e-6 * np.sqrt(np.maximum(lam[:, -1], 0.0))
-    if v > d and suspect.any():
-        out[suspect & _is_flat(flatp)] = 0.0
-    return np.asarray(out.reshape(batch))
 
 
 def sigma_k_sparse_batch(

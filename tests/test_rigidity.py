@@ -20,7 +20,6 @@ from rigid_env.rigidity import (
     num_trivial_and_k,
     randomized_svd,
     rigidity_matrix,
-    sigma_k_batch,
     sigma_k_exact,
     sigma_k_randomized,
     sigma_k_sparse_batch,
@@ -30,6 +29,11 @@ from rigid_env.rigidity import (
     svd_triplet,
     top_k,
     trivial_motions,
+)
+from rigid_env.rigidity_batch import (
+    _laguerre_sigma,
+    _sigma_k_complete_polished,
+    sigma_k_batch,
 )
 
 pytestmark = pytest.mark.usefixtures("one_blas_thread")
@@ -256,6 +260,161 @@ def test_exact_triplet_matches_svd(v: int) -> None:
     e = complete_edges(v)
     u = left_vector_rows(p, e, vec, sigma)
     assert abs(float(u @ u_ref)) == pytest.approx(1.0, abs=1e-7)
+
+
+# ------------------------------------------------------- sigma_k_batch: the Laguerre route
+
+# The new route against the plain dense eigvalsh of R^T R (the previous sigma_k_batch) and
+# np.linalg.svd of R. The dense oracle itself is off by about eps lambda_max / lambda_k
+# (relative, in lambda): below 1e-12 for the random, UAV-like and scaled frameworks here, so
+# 1e-10 holds against it; near-collinear frameworks are compared with svd (relative error
+# eps sigma_1 / sigma_k) and with the oracle within its own error bound (gram_tolerance).
+REL_FAST = 1e-10
+# A framework's sigma_k alone (B = 1: the polished dense route) and in a batch (Laguerre).
+REL_BATCH = 1e-12
+
+
+def dense_oracle(points: np.ndarray) -> np.ndarray:
+    c = points - points.mean(axis=-2, keepdims=True)
+    lam = np.linalg.eigvalsh(gram_complete(c))
+    return np.sqrt(np.maximum(lam[..., 3], 0.0))
+
+
+def svd_refs(points: np.ndarray) -> np.ndarray:
+    return np.array([svd_ref(q) for q in points])
+
+
+def uav_frameworks(rng: np.random.Generator, b: int, v: int) -> np.ndarray:
+    """The env's reward framework: two nearly coincident random walks of 5 m steps from
+    (-125, -125) (the kept measurement positions) plus a target vertex near the origin."""
+    k = v - 1
+    n1 = (k + 1) // 2
+    steps = rng.standard_normal((b, n1, 2))
+    steps *= 5.0 / np.linalg.norm(steps, axis=2, keepdims=True)
+    walk = np.array([-125.0, -125.0]) + rng.normal(0.0, 1.0, (b, 1, 2)) + np.cumsum(steps, 1)
+    other = walk + rng.normal(0.0, 0.5, walk.shape)
+    target = rng.normal(0.0, 3.0, (b, 1, 2))
+    return np.concatenate((walk, other[:, : k - n1], target), axis=1)
+
+
+def framework_family(name: str, rng: np.random.Generator, b: int, v: int) -> np.ndarray:
+    if name == "uav":
+        return uav_frameworks(rng, b, v)
+    if name == "random":
+        return np.stack([random_points(rng, v) for _ in range(b)])
+    if name == "huge":
+        return rng.standard_normal((b, v, 2)) * 1e4 + rng.uniform(-1e5, 1e5, (b, 1, 2))
+    if name == "tiny":
+        return rng.standard_normal((b, v, 2)) * 1e-3 + rng.uniform(-1.0, 1.0, (b, 1, 2))
+    if name == "duplicated":  # a coincident triple and a coincident pair
+        p = rng.standard_normal((b, v, 2)) * rng.uniform(1.0, 100.0, (b, 1, 1))
+        p[:, 5] = p[:, 3]
+        p[:, 7] = p[:, 3]
+        p[:, 9] = p[:, 10]
+        return p
+    if name.startswith("flat"):  # near-collinear: minor/major extent 10^-flat
+        p = rng.standard_normal((b, v, 2)) * [1.0, 10.0 ** -int(name[4:])] * 50.0
+        th = rng.uniform(-np.pi, np.pi)
+        return p @ np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]]) + 7.0
+    raise ValueError(name)
+
+
+@pytest.mark.parametrize("v", range(3, 22), ids=lambda v: f"V{v}")
+def test_sigma_k_batch_random_sizes_match_dense_oracle(v: int) -> None:
+    rng = np.random.default_rng(100 + v)
+    p = framework_family("random", rng, 300, v)
+    got = sigma_k_batch(p)
+    np.testing.assert_allclose(got, dense_oracle(p), rtol=REL_FAST)
+    np.testing.assert_allclose(got[:3], svd_refs(p[:3]), rtol=REL_FAST)
+    if v >= 11:  # the Laguerre route resolved every framework (no dense fallback)
+        assert _laguerre_sigma(p)[1].all()
+
+
+@pytest.mark.parametrize("v", [11, 16, 21], ids=lambda v: f"V{v}")
+@pytest.mark.parametrize("family", ["uav", "huge", "tiny", "duplicated"])
+def test_sigma_k_batch_families_match_dense_oracle_and_svd(family: str, v: int) -> None:
+    rng = np.random.default_rng(200 + v)
+    p = framework_family(family, rng, 300, v)
+    got = sigma_k_batch(p)
+    assert np.isfinite(got).all()
+    np.testing.assert_allclose(got, dense_oracle(p), rtol=REL_FAST)
+    np.testing.assert_allclose(got[:5], svd_refs(p[:5]), rtol=REL_FAST)
+    ok = _laguerre_sigma(p)[1]
+    if family == "duplicated":
+        # a coincident pair puts an eigenvalue exactly on a pole, possibly lambda_4 on the
+        # starting one: those fall back to the polished dense route
+        assert ok.mean() > 0.4
+    else:
+        assert ok.all()
+
+
+@pytest.mark.parametrize("v", [11, 21], ids=lambda v: f"V{v}")
+@pytest.mark.parametrize("flat", [3, 4])
+def test_sigma_k_batch_near_collinear(flat: int, v: int) -> None:
+    rng = np.random.default_rng(300 + 10 * flat + v)
+    p = framework_family(f"flat{flat}", rng, 200, v)
+    got = sigma_k_batch(p)
+    np.testing.assert_allclose(got, svd_refs(p), rtol=REL_FAST)
+    # the dense oracle only within its own error (1e-9 relative at 1e-3, 1e-7 at 1e-4)
+    want = dense_oracle(p)
+    for q, g, w in zip(p[:20], got[:20], want[:20], strict=True):
+        assert g == pytest.approx(w, rel=REL_FAST, abs=gram_tolerance(q, False))
+
+
+@pytest.mark.parametrize("v", [11, 16, 21], ids=lambda v: f"V{v}")
+def test_sigma_k_batch_exactly_collinear_is_zero(v: int) -> None:
+    rng = np.random.default_rng(400 + v)
+    t = rng.uniform(-50.0, 80.0, (30, v))
+    direction = rng.standard_normal((30, 1, 2))
+    line = t[..., None] * direction + rng.uniform(-100.0, 100.0, (30, 1, 2))
+    line[::3, :, 1] = 3.0  # exactly horizontal ones too
+    # a mixed batch: collinear frameworks among ordinary ones
+    order = rng.permutation(60)
+    p = np.concatenate((line, framework_family("uav", rng, 30, v)))[order]
+    collinear = order < 30
+    got = sigma_k_batch(p)
+    assert np.all(got[collinear] == 0.0)
+    assert np.all(got[~collinear] > 0.0)
+    np.testing.assert_allclose(got[~collinear], dense_oracle(p[~collinear]), rtol=REL_FAST)
+    alone = np.array([float(sigma_k_batch(q)) for q in p[collinear][:5]])
+    assert np.all(alone == 0.0)
+
+
+@pytest.mark.parametrize("family", ["uav", "random", "flat3", "duplicated"])
+def test_sigma_k_batch_single_framework_matches_svd(family: str) -> None:
+    rng = np.random.default_rng(500)
+    for q in framework_family(family, rng, 8, 21):
+        got = sigma_k_batch(q)
+        assert got.shape == ()
+        assert float(got) == pytest.approx(svd_ref(q), rel=REL_FAST)
+
+
+@pytest.mark.parametrize("family", ["uav", "random", "flat3", "flat4", "duplicated", "huge"])
+def test_sigma_k_batch_same_alone_or_in_any_batch(family: str) -> None:
+    rng = np.random.default_rng(600)
+    p = framework_family(family, rng, 120, 21)
+    batch = sigma_k_batch(p)
+    alone = np.array([float(sigma_k_batch(q)) for q in p])
+    np.testing.assert_allclose(alone, batch, rtol=REL_BATCH)
+    # other batch sizes and orders (chunking, compaction, the small-batch route)
+    order = rng.permutation(120)
+    np.testing.assert_allclose(sigma_k_batch(p[order]), batch[order], rtol=REL_BATCH)
+    for b in (5, 13, 40):
+        np.testing.assert_allclose(sigma_k_batch(p[:b]), batch[:b], rtol=REL_BATCH)
+    # leading batch axes
+    np.testing.assert_allclose(sigma_k_batch(p.reshape(4, 30, 21, 2)), batch.reshape(4, 30))
+
+
+def test_polished_and_laguerre_routes_agree() -> None:
+    rng = np.random.default_rng(700)
+    for v in (11, 21):
+        p = np.concatenate([framework_family(f, rng, 100, v) for f in ("uav", "random")])
+        lag, ok = _laguerre_sigma(p)
+        pol, reliable = _sigma_k_complete_polished(p)
+        # the polished route applies where the dense eigenvalue is within 1e-10 (about all)
+        assert ok.all() and reliable.mean() > 0.9
+        np.testing.assert_allclose(pol[reliable], lag[reliable], rtol=REL_BATCH)
+        np.testing.assert_allclose(lag[::40], svd_refs(p[::40]), rtol=REL_FAST)
 
 
 # ----------------------------------------------------------------------------------- smooth
