@@ -5,7 +5,8 @@ actions, paper defaults, one process) of the numpy-batched env
 (:class:`~rigid_env.vector_env.RSSLocalizationVectorEnv`) with the default rigidity reward and
 with the sparse reward, of ``gym.make_vec(..., vectorization_mode="sync")`` over the single env,
 and, from the same run when installed (the optional ``bench`` extra), PettingZoo MPE
-``simple_spread`` (3 agents, ``mpe2``) and VMAS ``simple_spread`` on the CPU (``vmas``).
+``simple_spread`` (3 agents, ``mpe2``) and VMAS ``simple_spread`` on the CPU (``vmas``), and
+``step_breakdown`` (:func:`step_breakdown`): where one step call at 1,024 envs spends its time.
 """
 
 from __future__ import annotations
