@@ -14,7 +14,7 @@ do not use this module.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from functools import lru_cache
 
 import numpy as np
@@ -139,33 +139,9 @@ class _LaguerreSetup:
     vecs_jt: FloatArray
     pole_next: FloatArray
 
-    def part(self, sl: slice) -> _LaguerreSetup:
-        """The frameworks ``sl`` (views)."""
-        return _LaguerreSetup(
-            self.scale[sl],
-            self.flatness[sl],
-            self.poles_jc[sl],
-            self.affine_t[sl],
-            self.qq[sl],
-            self.poles_j[sl],
-            self.vecs_j[sl],
-            self.vecs_jt[sl],
-            self.pole_next[sl],
-        )
-
-    def take(self, idx: IntArray) -> _LaguerreSetup:
-        """The frameworks ``idx``."""
-        return _LaguerreSetup(
-            self.scale[idx],
-            self.flatness[idx],
-            self.poles_jc[idx],
-            self.affine_t[idx],
-            self.qq[idx],
-            self.poles_j[idx],
-            self.vecs_j[idx],
-            self.vecs_jt[idx],
-            self.pole_next[idx],
-        )
+    def take(self, idx: IntArray | slice) -> _LaguerreSetup:
+        """The frameworks ``idx`` (views for a slice, copies for an index array)."""
+        return _LaguerreSetup(*(getattr(self, f.name)[idx] for f in fields(self)))
 
 
 def _principal_frame(
@@ -384,7 +360,7 @@ def _laguerre_eval_chunked(
     g1, g2, ok = np.empty(bsz), np.empty(bsz), np.empty(bsz, dtype=bool)
     for c0 in range(0, bsz, _LAGUERRE_CHUNK):
         sl = slice(c0, c0 + _LAGUERRE_CHUNK)
-        g1[sl], g2[sl], ok[sl] = _laguerre_eval(s.part(sl), x[sl])
+        g1[sl], g2[sl], ok[sl] = _laguerre_eval(s.take(sl), x[sl])
     return g1, g2, ok
 
 
