@@ -28,6 +28,7 @@ import numpy as np
 
 from rigid_env._types import FloatArray, IntArray
 from rigid_env.config import EstimatorConfig, ScenarioConfig
+from rigid_env.kernels.epoch import observe_batch
 from rigid_env.state import PlannerState
 
 __all__ = ["OBS_GLOBAL", "OBS_PER_UAV", "ObservationBuilder", "obs_bounds", "obs_size"]
@@ -73,7 +74,10 @@ class ObservationBuilder:
         self.log_range_scale = 10.0 * scenario.path_loss_exponent * np.log10(self.scale / s0)
         self.starts = np.array(scenario.starts(), dtype=np.float64)
         self.lo, self.hi = (b.astype(np.float64) for b in obs_bounds(I))
-        self._pm = np.array([1.0, -1.0])
+        self._geo = np.array(
+            [self.scale, self.log_range_scale, scenario.tx_power_dbm, *self.centre, *self.half,
+             float(scenario.horizon_epochs)]
+        )  # fmt: skip
         self._cyclic = (np.arange(I)[:, None] + np.arange(I)[None, :]) % I  # row i: i, i+1, ...
 
     def central(
@@ -90,32 +94,12 @@ class ObservationBuilder:
         Inputs have shapes (B, I, 2), (B, I), (B, 2), (B, 2, 2), (B, I), (B,).
         """
         B, I = positions.shape[0], positions.shape[1]
-        out = np.empty((B, I * OBS_PER_UAV + OBS_GLOBAL))
-        per = out[:, : I * OBS_PER_UAV].reshape(B, I, OBS_PER_UAV)
-        np.subtract(positions, estimate[:, None, :], out=per[..., 0:2])
-        per[..., 0:2] /= self.scale
-        np.cos(headings, out=per[..., 2])
-        np.sin(headings, out=per[..., 3])
-        np.multiply(last_rss, -1.0 / self.log_range_scale, out=per[..., 4])
-        per[..., 4] += self.scenario.tx_power_dbm / self.log_range_scale
-        off = positions - self.starts
-        np.hypot(off[..., 0], off[..., 1], out=per[..., 5])
-        per[..., 5] /= self.scale
-        glob = out[:, I * OBS_PER_UAV :]
-        np.subtract(estimate, self.centre, out=glob[:, 0:2])
-        glob[:, 0:2] /= self.half
-        # axes of the 2 x 2 covariance [[a, c], [c, d]] in closed form
-        a, c, d = covariance[:, 0, 0], covariance[:, 0, 1], covariance[:, 1, 1]
-        half = 0.5 * (a - d)
-        rad = np.hypot(half, c)
-        lam = (0.5 * (a + d))[:, None] + rad[:, None] * self._pm  # major, minor
-        glob[:, 2:4] = np.log10(1.0 + np.sqrt(np.maximum(lam, 0.0))) / np.log10(1.0 + self.scale)
-        two_theta = np.arctan2(c, half)  # (0, 0) -> 0: an isotropic ellipse reads as angle 0
-        np.cos(two_theta, out=glob[:, 4])
-        np.sin(two_theta, out=glob[:, 5])
-        np.divide(epoch, self.scenario.horizon_epochs, out=glob[:, 6])
-        np.clip(out, self.lo, self.hi, out=out)
-        return out.astype(np.float32)
+        out = np.empty((B, I * OBS_PER_UAV + OBS_GLOBAL), dtype=np.float32)
+        observe_batch(
+            positions, headings, estimate, covariance, last_rss, epoch, self.starts, self._geo,
+            self.lo, self.hi, out,
+        )  # fmt: skip
+        return out
 
     def per_agent(self, central: FloatArray) -> FloatArray:
         """Per-UAV observations ``(B, I, D)`` from central ones ``(B, D)``."""

@@ -20,7 +20,6 @@ from typing import Any
 import numpy as np
 
 from rigid_env._types import BoolArray, FloatArray, IntArray
-from rigid_env.channel import mean_rss
 from rigid_env.config import (
     EstimatorConfig,
     RewardConfig,
@@ -28,15 +27,18 @@ from rigid_env.config import (
     check_compatible,
     split_overrides,
 )
-from rigid_env.estimator import GridEstimator, _as_slice
+from rigid_env.estimator import GridEstimator
 from rigid_env.fim import fim_logdet, fisher_weights
-from rigid_env.kinematics import advance, turn_offsets, wrap_angle
+from rigid_env.kernels import epoch as kernels
+from rigid_env.kinematics import turn_offsets
 from rigid_env.observation import ObservationBuilder
 from rigid_env.rigidity import sigma_k_sparse_batch
 from rigid_env.rigidity_batch import sigma_k_batch
 from rigid_env.state import PlannerState, _frozen
 
 __all__ = ["Simulation", "StepResult", "build_simulation"]
+
+_PARALLEL_MIN = 4
 
 
 @dataclass(frozen=True)
@@ -148,30 +150,62 @@ class Simulation:
         self.kept_pri = np.zeros((B, self.prune_k))
         self._seq = np.arange((H + 1) * I)
         self.last_rss = np.zeros((B, I))
+        self.noise = np.zeros((B, H + 1, I))  # standard-normal shadowing, drawn at reset
+        self.frame = np.zeros((B, self.prune_k + 1, 2))  # the reward's framework (kernel)
+        self.frame_n = np.zeros(B, dtype=np.int64)
+        self._all = np.arange(B, dtype=np.int64)
+        self._no_headings = np.zeros((B, I))
+        self._queue = (
+            kernels.QUEUE_NONE
+            if reward.kind != "rigidity" or reward.rigidity_priority == "fisher"
+            else kernels.QUEUE_RSS
+            if reward.rigidity_priority == "rss"
+            else kernels.QUEUE_RECENT
+        )
+        est = self.estimator
+        self._chan = np.array(
+            [
+                scenario.tx_power_dbm,
+                est.c,
+                scenario.reference_distance_m,
+                scenario.shadowing_std_db,
+                est.b,
+                estimator.prior_std,
+                scenario.success_radius_m,
+            ]
+        )
+        self._est = np.array(
+            [1.0 if estimator.refine != "none" else 0.0, float(estimator.refine_iterations)]
+        )
 
     # ------------------------------------------------------------------ episodes
     def reset(self, idx: Sequence[int] | IntArray, rngs: Sequence[np.random.Generator]) -> None:
-        """Start new episodes ``idx``, each drawing from its generator in ``rngs``."""
-        idx = np.asarray(idx, dtype=np.int64)
+        """Start new episodes ``idx``, each drawing from its generator in ``rngs``.
+
+        The generator gives the target (when drawn) and then, at once, the shadowing of every
+        epoch of the episode (one standard normal per UAV and epoch, epoch-major: the same
+        values as drawing each epoch's ``I`` in turn).
+        """
+        idx = np.ascontiguousarray(idx, dtype=np.int64)
         cfg = self.scenario
-        for j, b in enumerate(idx):
-            self.rngs[b] = rngs[j]
+        shape = self.noise.shape[1:]
+        for j, b in enumerate(idx.tolist()):
+            self.rngs[b] = rng = rngs[j]
             if cfg.target_sampling == "uniform":
                 x0, x1, y0, y1 = cfg.target_region_m
-                self.target[b] = rngs[j].uniform((x0, y0), (x1, y1))
+                self.target[b] = rng.uniform((x0, y0), (x1, y1))
             else:
                 self.target[b] = cfg.target_position_m
+            self.noise[b] = rng.standard_normal(shape)
         self.positions[idx] = self._starts
         self.headings[idx] = np.radians(cfg.initial_heading_deg)
         self.epoch[idx] = 0
-        self.hist_pos[idx] = 0.0
-        self.hist_rss[idx] = 0.0
         self.search_epoch[idx] = -1
         self.kept_n[idx] = 0
         self.done[idx] = False
         self.started[idx] = True
         self.estimator.reset(idx)
-        self._measure(idx)
+        self._epoch(idx, None)
         self.potential[idx] = self._potential(idx)
 
     def step(self, headings: FloatArray, idx: IntArray | None = None) -> StepResult:
@@ -185,36 +219,31 @@ class Simulation:
             Which episodes to step (default: all, ``b = B``). Each must be running (reset and
             not yet ended). The result's arrays follow the order of ``idx``.
         """
-        idx = np.arange(self.batch) if idx is None else np.asarray(idx, dtype=np.int64)
+        idx = self._all if idx is None else np.ascontiguousarray(idx, dtype=np.int64)
         if not self.started[idx].all():
             raise RuntimeError("step() called before reset(): reset every episode first")
         if self.done[idx].any():
             ended = idx[self.done[idx]].tolist()
             raise RuntimeError(f"step() called on ended episodes {ended}: reset them")
         cfg, rc = self.scenario, self.reward_config
-        sel = _as_slice(idx, self.batch)
-        ix: slice | IntArray = idx if sel is None else sel
-        h = wrap_angle(headings)
-        self.headings[ix] = h
-        self.positions[ix] = advance(self.positions[ix], h, cfg.step_m)
-        self.epoch[ix] += 1
-        self._measure(idx)
-        success = self.error[ix] <= cfg.success_radius_m
+        self._epoch(idx, np.ascontiguousarray(headings, dtype=np.float64))
+        ep = self.epoch[idx]
+        success = self.error[idx] <= cfg.success_radius_m
         terminated = success & self.terminate_on_success
-        truncated = (self.epoch[ix] >= cfg.horizon_epochs) & ~terminated
+        truncated = (ep >= cfg.horizon_epochs) & ~terminated
         phi_new = self._potential(idx)
-        phi_next = np.where(terminated, 0.0, phi_new)  # Phi(terminal) = 0 keeps shaping exact
         if rc.kind == "sparse":
             shaping = np.zeros(idx.size)
         else:
-            shaping = rc.w_shaping * (rc.gamma * phi_next - self.potential[ix])
+            phi_next = np.where(terminated, 0.0, phi_new)  # Phi(terminal) = 0 keeps shaping exact
+            shaping = rc.w_shaping * (rc.gamma * phi_next - self.potential[idx])
         terms = {
             "shaping": shaping,
             "success": rc.w_success * success.astype(np.float64),
             "time": np.full(idx.size, -rc.w_time),
         }
-        self.potential[ix] = phi_new
-        self.done[ix] = terminated | truncated
+        self.potential[idx] = phi_new
+        self.done[idx] = terminated | truncated
         reward = terms["shaping"] + terms["success"] + terms["time"]
         return StepResult(reward, terms, terminated, truncated)
 
@@ -230,107 +259,43 @@ class Simulation:
         return np.asarray(h + limit * np.clip(turns, -1.0, 1.0))
 
     # ------------------------------------------------------------------ internals
-    def _measure(self, idx: IntArray) -> None:
-        """Measure at the current positions of ``idx``; refit the estimate; update metrics."""
-        I = self.num_uavs
-        # contiguous episodes (every step of a batch without autoreset, and a single env) are
-        # read through slices: views rather than gathered copies
-        sel = _as_slice(idx, self.batch)
-        ix: slice | IntArray = idx if sel is None else sel
-        if idx.size == 1:
-            b = int(idx[0])
-            noise = self.rngs[b].standard_normal((1, I))
-        else:
-            noise = np.stack([self.rngs[b].standard_normal(I) for b in idx])
-        cfg = self.scenario
-        pos = self.positions[ix]
-        rss = mean_rss(pos, self.target[ix][:, None, :], cfg) + cfg.shadowing_std_db * noise
-        ep = self.epoch[ix]
-        same_epoch = bool((ep == ep[0]).all())  # every episode at the same epoch: no padding
-        if same_epoch:
-            e0 = int(ep[0])
-            slots = np.broadcast_to(np.arange(e0 * I, (e0 + 1) * I), (idx.size, I))
-            self.hist_pos[ix, e0 * I : (e0 + 1) * I] = pos
-            self.hist_rss[ix, e0 * I : (e0 + 1) * I] = rss
-        else:
-            slots = ep[:, None] * I + np.arange(I)  # (b, I) history slots, epoch-major
-            self.hist_pos[idx[:, None], slots] = pos
-            self.hist_rss[idx[:, None], slots] = rss
-        self.last_rss[ix] = rss
-        self.estimator.add(ix, pos, rss)
-        n = int(ep.max() + 1) * I
-        hp, hr = self.hist_pos[ix, :n], self.hist_rss[ix, :n]
-        mask = None if same_epoch else self._seq[:n] < ((ep + 1) * I)[:, None]
-        # warm start from the previous estimate (none yet right after reset, at epoch 0)
-        prev = self.estimate[ix] if bool((ep > 0).all()) else None
-        x = self.estimator.estimate(ix, hp, hr, mask, previous=prev)
-        self.estimate[ix] = x
-        self.covariance[ix], self.information[ix] = self.estimator.covariance(x, hp, mask)
-        err = np.hypot(*(x - self.target[ix]).T)
-        self.error[ix] = err
-        first = (self.search_epoch[ix] < 0) & (err <= cfg.success_radius_m)
-        if first.any():
-            self.search_epoch[idx[first]] = ep[first]
-        self._update_pruned(idx, slots, rss)
-
-    def _update_pruned(self, idx: IntArray, slots: IntArray, rss: FloatArray) -> None:
-        """Push this epoch's measurements into each episode's size-K queue.
-
-        The queue keeps the K largest ``(priority, sequence)`` pairs, as a heap of size K would:
-        a new measurement replaces the lowest kept one when its pair is larger (so among equal
-        priorities the more recent measurement stays).
-        """
-        rc = self.reward_config
-        if rc.kind != "rigidity" or rc.rigidity_priority == "fisher":
-            return  # "fisher" priorities move with x_hat: recomputed in _kept_slots
-        K = self.prune_k
-        pri_all = rss if rc.rigidity_priority == "rss" else slots.astype(np.float64)
-        if idx.size == 1:  # one episode (the single envs): the same rule on Python scalars
-            b = int(idx[0])
-            count = int(self.kept_n[b])
-            kept, pri = self.kept_idx[b], self.kept_pri[b]
-            for new, new_pri in zip(slots[0].tolist(), pri_all[0].tolist(), strict=True):
-                if count < K:
-                    kept[count], pri[count] = new, new_pri
-                    count += 1
-                    continue
-                plist, klist = pri.tolist(), kept.tolist()
-                low_pri = min(plist)
-                low = min(
-                    (k, j)
-                    for j, (p, k) in enumerate(zip(plist, klist, strict=True))
-                    if p == low_pri
-                )[1]
-                if new_pri > low_pri or (new_pri == low_pri and new > klist[low]):
-                    kept[low], pri[low] = new, new_pri
-            self.kept_n[b] = count
-            return
-        for j in range(slots.shape[1]):
-            new, new_pri = slots[:, j], pri_all[:, j]
-            n = self.kept_n[idx]
-            room = n < K
-            if room.all():
-                self.kept_idx[idx, n] = new
-                self.kept_pri[idx, n] = new_pri
-                self.kept_n[idx] += 1
-                continue
-            a = idx[room]
-            self.kept_idx[a, n[room]] = new[room]
-            self.kept_pri[a, n[room]] = new_pri[room]
-            self.kept_n[a] += 1
-            full = idx[~room]
-            pri, kept = self.kept_pri[full], self.kept_idx[full]
-            rows = np.arange(full.size)
-            low = pri.argmin(axis=1)
-            low_pri = pri[rows, low]
-            ties = (pri == low_pri[:, None]).sum(axis=1) > 1
-            if ties.any():  # lowest (priority, sequence): among equal priorities the oldest
-                low[ties] = np.lexsort((kept[ties], pri[ties]), axis=-1)[:, 0]
-            low_seq = kept[rows, low]
-            nf, npri = new[~room], new_pri[~room]
-            wins = (npri > low_pri) | ((npri == low_pri) & (nf > low_seq))
-            self.kept_idx[full[wins], low[wins]] = nf[wins]
-            self.kept_pri[full[wins], low[wins]] = npri[wins]
+    def _epoch(self, idx: IntArray, headings: FloatArray | None) -> None:
+        """One epoch of ``idx`` in the kernel: fly (unless a reset), measure, estimate, queue."""
+        est = self.estimator
+        fly = headings is not None
+        # one thread below a few episodes: starting the thread pool costs more than it saves
+        run = kernels.epoch_batch if idx.size >= _PARALLEL_MIN else kernels.epoch_serial
+        run(
+            idx,
+            fly,
+            headings if fly else self._no_headings,
+            self.scenario.step_m,
+            self.noise,
+            self.target,
+            self.positions,
+            self.headings,
+            self.epoch,
+            self.hist_pos,
+            self.hist_rss,
+            self.last_rss,
+            est.sse,
+            est.grid_x,
+            est.grid_y,
+            self.estimate,
+            self.covariance,
+            self.information,
+            self.error,
+            self.search_epoch,
+            self._queue,
+            self.kept_idx,
+            self.kept_pri,
+            self.kept_n,
+            self.frame,
+            self.frame_n,
+            self._chan,
+            self._est,
+            est.region,
+        )
 
     def _kept_slots(self, b: int) -> IntArray:
         """History slots of the UAV vertices in episode ``b``'s reward framework."""

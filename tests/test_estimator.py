@@ -105,7 +105,11 @@ def test_covariance_stays_finite_with_one_bearing() -> None:
     assert C[0, 1, 1] == pytest.approx(700.0**2)  # the unobserved axis falls back to the prior
 
 
-# ---------------------------------------------------------------- chunked, compacted batches
+# ------------------------------------------------------- the kernels against the numpy oracle
+# tests/oracle_estimator.py is the numpy estimator the numba kernels replaced. The kernels run
+# the same method; their logarithms (LLVM's libm call) and sums may round differently from
+# numpy's (SIMD log, pairwise sums), so cell values agree to a few ulps of the cost, and the LM
+# iterates, which stop at a 1 cm step, to well within that tolerance.
 
 
 def _naive_grid_terms(est: GridEstimator, positions: np.ndarray, rss: np.ndarray) -> np.ndarray:
@@ -120,13 +124,7 @@ def _naive_grid_terms(est: GridEstimator, positions: np.ndarray, rss: np.ndarray
     return np.asarray(np.square(r).sum(axis=1))
 
 
-@pytest.mark.parametrize("chunk_values", [1, 6000, 1 << 16])
-def test_chunked_grid_update_is_exactly_the_formula(
-    monkeypatch: pytest.MonkeyPatch, chunk_values: int
-) -> None:
-    import rigid_env.estimator as E
-
-    monkeypatch.setattr(E, "_CHUNK_VALUES", chunk_values)
+def test_grid_kernel_is_the_formula_for_any_rows() -> None:
     cfg = ScenarioConfig(num_uavs=3)
     B = 7
     est = GridEstimator(cfg, EstimatorConfig(), B)
@@ -136,18 +134,21 @@ def test_chunked_grid_update_is_exactly_the_formula(
     pos[4, 0] = (est.grid_x[3] + 0.4, est.grid_y[3])  # 0.4 m from one
     rss = rng.uniform(-70, -20, (B, 3))
     want = _naive_grid_terms(est, pos, rss)
-    est.add(np.arange(B), pos, rss)  # contiguous: written through slices
-    np.testing.assert_array_equal(est.sse, want)
-    sub = np.array([5, 1, 3])  # not contiguous: written through a gather
+    est.add(np.arange(B), pos, rss)
+    np.testing.assert_allclose(est.sse, want, rtol=1e-13)
+    sub = np.array([5, 1, 3])  # not contiguous, not sorted
     est.add(sub, pos[sub], rss[sub])
     want[sub] += _naive_grid_terms(est, pos[sub], rss[sub])
-    np.testing.assert_array_equal(est.sse, want)
+    np.testing.assert_allclose(est.sse, want, rtol=1e-13)
     assert np.isfinite(est.sse).all()
 
 
-def test_batched_refinement_equals_each_episode_alone(monkeypatch: pytest.MonkeyPatch) -> None:
-    """Chunks of a few episodes, each dropping out as it converges: the same iterates."""
-    import rigid_env.estimator as E
+def test_refinement_kernel_alone_batched_and_against_the_oracle() -> None:
+    """Each episode's iterates are its own (bit for bit alone or batched, 1 or 2 threads), and
+    the kernel lands where the numpy oracle lands, within the 1 cm convergence tolerance."""
+    import numba
+    import oracle_estimator as oracle
+
     from rigid_env.estimator import refine_gauss_newton
 
     cfg = ScenarioConfig()
@@ -161,8 +162,8 @@ def test_batched_refinement_equals_each_episode_alone(monkeypatch: pytest.Monkey
     x0 = target + rng.normal(0, 1, (B, 2)) * np.where(np.arange(B) % 3 == 0, 0.001, 150.0)[:, None]
     mask = np.ones((B, N), dtype=bool)
     mask[::4, N // 2 :] = False  # padded histories
+    mask[1, ::3] = False  # and a mask that is not a prefix
     kw = dict(est._kw, iterations=8, region=EstimatorConfig().region_m)
-    monkeypatch.setattr(E, "_CHUNK_VALUES", 3 * N * 3)  # chunks of 3 episodes
     batch = refine_gauss_newton(x0, pos, rss, mask, **kw)
     alone = np.concatenate(
         [
@@ -173,17 +174,44 @@ def test_batched_refinement_equals_each_episode_alone(monkeypatch: pytest.Monkey
         ]
     )
     np.testing.assert_array_equal(batch, alone)
+    threads = numba.get_num_threads()
+    try:
+        numba.set_num_threads(1)
+        one = refine_gauss_newton(x0, pos, rss, mask, **kw)
+    finally:
+        numba.set_num_threads(threads)
+    np.testing.assert_array_equal(batch, one)
     assert not np.array_equal(batch, x0)  # the refinement moved the far starts
+    want = oracle.refine_gauss_newton(x0, pos, rss, mask, **kw)
+    assert np.abs(batch - want).max() < 1e-2
 
 
-def test_index_as_slice() -> None:
-    from rigid_env.estimator import _as_slice
+def test_estimate_and_covariance_kernels_match_the_oracle() -> None:
+    import oracle_estimator as oracle
 
-    assert _as_slice(np.arange(3, 7), 10) == slice(3, 7)
-    assert _as_slice(np.array([4]), 10) == slice(4, 5)
-    assert _as_slice(slice(None), 10) == slice(0, 10)
-    assert _as_slice(slice(0, 10, 2), 10) is None
-    assert _as_slice(np.array([1, 3]), 10) is None
-    assert _as_slice(np.array([1, 2, 4]), 10) is None
-    assert _as_slice(np.array([2, 1, 0]), 10) is None
-    assert _as_slice(np.array([], dtype=np.int64), 10) is None
+    cfg = ScenarioConfig()
+    B, N = 9, 30
+    rng = np.random.default_rng(5)
+    new = GridEstimator(cfg, EstimatorConfig(), B)
+    old = oracle.GridEstimator(cfg, EstimatorConfig(), B)
+    target = rng.uniform(-250, 250, (B, 2))
+    pos = rng.uniform(-400, 400, (B, N, 2))
+    rss = _noise_free_rss(cfg, pos, target[:, None, :]) + rng.normal(0, 5, (B, N))
+    for k in range(0, N, 2):
+        new.add(slice(None), pos[:, k : k + 2], rss[:, k : k + 2])
+        old.add(slice(None), pos[:, k : k + 2], rss[:, k : k + 2])
+    np.testing.assert_allclose(new.sse, old.sse, rtol=1e-13)
+    mask = np.ones((B, N), dtype=bool)
+    prev = target + rng.normal(0, 30, (B, 2))
+    x_new = new.estimate(slice(None), pos, rss, mask, previous=prev)
+    x_old = old.estimate(slice(None), pos, rss, mask, previous=prev)
+    assert np.abs(x_new - x_old).max() < 1e-2
+    C_new, J_new = new.covariance(x_old, pos, mask)
+    C_old, J_old = old.covariance(x_old, pos, mask)
+    np.testing.assert_allclose(J_new, J_old, rtol=1e-12)
+    np.testing.assert_allclose(C_new, C_old, rtol=1e-10)
+    # and the SSE at the estimate is the grid formula's
+    sse = oracle.sse_at(x_old, pos, rss, mask, **new._kw)
+    from rigid_env.estimator import sse_at
+
+    np.testing.assert_allclose(sse_at(x_old, pos, rss, mask, **new._kw), sse, rtol=1e-12)

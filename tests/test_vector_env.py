@@ -93,28 +93,43 @@ def test_gymnasium_vector_checks() -> None:
 
 @pytest.mark.parametrize("priority", ["rss", "recent"])
 def test_reward_queue_keeps_the_heap_set_alone_and_batched(priority: str) -> None:
-    """The reward's size-K queue (scalar path for one episode, vectorised for a batch) keeps
-    exactly what a heap keeps, also with many tied priorities."""
+    """The reward's size-K queue (the epoch kernel's) keeps exactly what a heap keeps, also with
+    many tied priorities; and a batched env's queues are those of single envs."""
     from rigid_env.config import EstimatorConfig, RewardConfig, ScenarioConfig
+    from rigid_env.kernels.epoch import queue_push
     from rigid_env.rigidity import PruningQueue
     from rigid_env.simulation import Simulation
 
     K, I, B = 5, 2, 4
+    rng = np.random.default_rng(7)
+    for _ in range(B):
+        kept, pri, count = np.zeros(K, dtype=np.int64), np.zeros(K), 0
+        heap = PruningQueue(K)
+        for ep in range(15):
+            p = rng.integers(-3, 0, I).astype(np.float64)  # few values: many ties
+            slots = ep * I + np.arange(I)
+            if priority == "recent":
+                p = slots.astype(np.float64)
+            for s, q in zip(slots.tolist(), p.tolist(), strict=True):
+                count = queue_push(kept, pri, count, s, q)
+            heap.push_many(p, slots)
+        assert sorted(kept[:count].tolist()) == heap.indices().tolist()
+
     cfg = ScenarioConfig(num_uavs=I)
     rc = RewardConfig(rigidity_prune_k=K, rigidity_priority=priority)  # type: ignore[arg-type]
-    sims = {b: Simulation(cfg, EstimatorConfig(), rc, batch=1) for b in range(B)}
     batch = Simulation(cfg, EstimatorConfig(), rc, batch=B)
-    heaps = [PruningQueue(K) for _ in range(B)]
-    rng = np.random.default_rng(7)
-    for ep in range(15):
-        slots = np.broadcast_to(ep * I + np.arange(I), (B, I))
-        pri = rng.integers(-3, 0, (B, I)).astype(np.float64)  # few values: many ties
-        batch._update_pruned(np.arange(B), slots, pri)
-        for b in range(B):
-            sims[b]._update_pruned(np.array([0]), slots[b : b + 1], pri[b : b + 1])
-            p = pri[b] if priority == "rss" else slots[b].astype(np.float64)
-            heaps[b].push_many(p, slots[b])
+    batch.reset(np.arange(B), [np.random.default_rng(b) for b in range(B)])
+    sims = []
     for b in range(B):
-        want = heaps[b].indices().tolist()
-        assert sorted(sims[b].kept_idx[0, : sims[b].kept_n[0]].tolist()) == want
+        sim = Simulation(cfg, EstimatorConfig(), rc, batch=1)
+        sim.reset([0], [np.random.default_rng(b)])
+        sims.append(sim)
+    acts = rng.integers(0, 41, (15, B, I))
+    for ep in range(15):
+        batch.step(batch.headings_from_actions(acts[ep]))
+        for b in range(B):
+            sims[b].step(sims[b].headings_from_actions(acts[ep, b : b + 1]))
+    for b in range(B):
+        want = sorted(sims[b].kept_idx[0, : sims[b].kept_n[0]].tolist())
         assert sorted(batch.kept_idx[b, : batch.kept_n[b]].tolist()) == want
+        assert len(want) == K

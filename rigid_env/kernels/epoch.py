@@ -1,0 +1,380 @@
+"""One epoch of the simulation for a batch of episodes, fused: fly, measure, estimate, queue.
+
+:func:`epoch_batch` runs, for each selected episode and in one pass over its own arrays: the
+turn and flight of every UAV, the RSS measurement (path loss plus pre-drawn shadowing), the
+history write, the likelihood-grid update, the estimate (best cell + Levenberg-Marquardt),
+the Cramer-Rao covariance, the error and first-success epoch, the reward's pruning queue and
+the gather of the reward's framework. Episodes run in parallel over ``numba.prange``; each is
+computed serially, so its result does not depend on the batch or the thread count.
+
+:func:`observe_batch` writes the normalised float32 observations (the table in
+:mod:`rigid_env.observation`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from rigid_env.kernels.estimator import crlb_one, estimate_one, grid_add_one
+
+__all__ = [
+    "QUEUE_NONE",
+    "QUEUE_RECENT",
+    "QUEUE_RSS",
+    "epoch_batch",
+    "epoch_serial",
+    "observe_batch",
+    "queue_push",
+]
+
+QUEUE_NONE, QUEUE_RSS, QUEUE_RECENT = 0, 1, 2
+"""``queue`` of :func:`epoch_batch`: no queue, RSS priorities, most-recent priorities."""
+
+
+@njit(cache=True)
+def queue_push(kept: np.ndarray, pri: np.ndarray, count: int, new: int, new_pri: float) -> int:
+    """Push ``(new_pri, new)`` into a size-``K`` queue of the K largest (priority, sequence).
+
+    The same set as a heap of size K: a new entry replaces the lowest kept pair (lowest
+    priority, among equal priorities the oldest) when its pair is larger. Returns the count.
+    """
+    K = kept.shape[0]
+    if count < K:
+        kept[count] = new
+        pri[count] = new_pri
+        return count + 1
+    low = 0
+    for j in range(1, K):
+        if pri[j] < pri[low] or (pri[j] == pri[low] and kept[j] < kept[low]):
+            low = j
+    if new_pri > pri[low] or (new_pri == pri[low] and new > kept[low]):
+        kept[low] = new
+        pri[low] = new_pri
+    return count
+
+
+@njit(cache=True)
+def _epoch_one(
+    e: int,
+    fly: bool,
+    new_headings: np.ndarray,
+    step_m: float,
+    noise: np.ndarray,
+    target: np.ndarray,
+    positions: np.ndarray,
+    headings: np.ndarray,
+    epoch: np.ndarray,
+    hist_pos: np.ndarray,
+    hist_rss: np.ndarray,
+    last_rss: np.ndarray,
+    sse: np.ndarray,
+    grid_x: np.ndarray,
+    grid_y: np.ndarray,
+    estimate: np.ndarray,
+    covariance: np.ndarray,
+    information: np.ndarray,
+    error: np.ndarray,
+    search_epoch: np.ndarray,
+    queue: int,
+    kept_idx: np.ndarray,
+    kept_pri: np.ndarray,
+    kept_n: np.ndarray,
+    frame: np.ndarray,
+    frame_n: np.ndarray,
+    chan: np.ndarray,
+    est: np.ndarray,
+    region: np.ndarray,
+) -> None:
+    p0, c, s0, sigma, b, prior_std, radius = (
+        chan[0],
+        chan[1],
+        chan[2],
+        chan[3],
+        chan[4],
+        chan[5],
+        chan[6],
+    )
+    ni = positions.shape[1]
+    two_pi = 2.0 * math.pi
+    if fly:
+        for i in range(ni):
+            h = (new_headings[i] + math.pi) % two_pi - math.pi
+            headings[e, i] = h
+            positions[e, i, 0] += step_m * math.cos(h)
+            positions[e, i, 1] += step_m * math.sin(h)
+        epoch[e] += 1
+    ep = epoch[e]
+    s02 = s0 * s0
+    base = ep * ni
+    for i in range(ni):
+        ddx = positions[e, i, 0] - target[e, 0]
+        ddy = positions[e, i, 1] - target[e, 1]
+        s2 = ddx * ddx + ddy * ddy
+        if s2 < s02:
+            s2 = s02
+        rss = p0 - c * math.log(s2 / s02) + sigma * noise[e, ep, i]
+        hist_pos[e, base + i, 0] = positions[e, i, 0]
+        hist_pos[e, base + i, 1] = positions[e, i, 1]
+        hist_rss[e, base + i] = rss
+        last_rss[e, i] = rss
+    n = base + ni
+    grid_add_one(sse[e], grid_x, grid_y, positions[e], last_rss[e], p0, c, s0)
+    estimate_one(
+        sse[e],
+        grid_x,
+        grid_y,
+        hist_pos[e],
+        hist_rss[e],
+        n,
+        estimate[e],
+        ep > 0,
+        est[0] > 0.0,
+        int(est[1]),
+        region,
+        p0,
+        c,
+        s0,
+        estimate[e],
+    )
+    crlb_one(estimate[e], hist_pos[e], n, b, s0, prior_std, covariance[e], information[e])
+    err = math.hypot(estimate[e, 0] - target[e, 0], estimate[e, 1] - target[e, 1])
+    error[e] = err
+    if search_epoch[e] < 0 and err <= radius:
+        search_epoch[e] = ep
+    if queue == QUEUE_NONE:
+        return
+    count = kept_n[e]
+    for i in range(ni):
+        pri = hist_rss[e, base + i] if queue == QUEUE_RSS else float(base + i)
+        count = queue_push(kept_idx[e], kept_pri[e], count, base + i, pri)
+    kept_n[e] = count
+    # the reward's framework: the kept UAV vertices, then the target vertex at the estimate
+    for j in range(count):
+        s = kept_idx[e, j]
+        frame[e, j, 0] = hist_pos[e, s, 0]
+        frame[e, j, 1] = hist_pos[e, s, 1]
+    frame[e, count, 0] = estimate[e, 0]
+    frame[e, count, 1] = estimate[e, 1]
+    frame_n[e] = count + 1
+
+
+@njit(cache=True, parallel=True)
+def epoch_batch(
+    idx: np.ndarray,
+    fly: bool,
+    new_headings: np.ndarray,
+    step_m: float,
+    noise: np.ndarray,
+    target: np.ndarray,
+    positions: np.ndarray,
+    headings: np.ndarray,
+    epoch: np.ndarray,
+    hist_pos: np.ndarray,
+    hist_rss: np.ndarray,
+    last_rss: np.ndarray,
+    sse: np.ndarray,
+    grid_x: np.ndarray,
+    grid_y: np.ndarray,
+    estimate: np.ndarray,
+    covariance: np.ndarray,
+    information: np.ndarray,
+    error: np.ndarray,
+    search_epoch: np.ndarray,
+    queue: int,
+    kept_idx: np.ndarray,
+    kept_pri: np.ndarray,
+    kept_n: np.ndarray,
+    frame: np.ndarray,
+    frame_n: np.ndarray,
+    chan: np.ndarray,
+    est: np.ndarray,
+    region: np.ndarray,
+) -> None:
+    """One epoch of the episodes ``idx`` (b,), in place on the batch arrays.
+
+    Parameters
+    ----------
+    idx : ndarray of shape (b,), int64
+        The episodes to advance.
+    fly : bool
+        Turn to ``new_headings`` (b, I) [rad] and fly ``step_m`` first (a step), or measure
+        where the UAVs are (a reset).
+    noise : ndarray of shape (B, H + 1, I)
+        Standard-normal shadowing draws of every epoch, drawn at reset.
+    target, positions, headings, epoch, hist_pos, hist_rss, last_rss, sse, estimate,
+    covariance, information, error, search_epoch : the simulation's batch arrays
+        (B, 2), (B, I, 2), (B, I), (B,), (B, N, 2), (B, N), (B, I), (B, ny, nx), (B, 2),
+        (B, 2, 2), (B, 2, 2), (B,), (B,).
+    queue : int
+        :data:`QUEUE_NONE`, :data:`QUEUE_RSS` or :data:`QUEUE_RECENT`.
+    kept_idx, kept_pri, kept_n : (B, K), (B, K), (B,)
+        The pruning queue of the reward's framework (history slots, priorities, count).
+    frame, frame_n : (B, K + 1, 2), (B,)
+        Written: the reward's framework (kept vertices, then the estimate) and its size.
+    chan : ndarray of shape (7,)
+        ``P0, c, s0, sigma, b, prior_std, success_radius``.
+    est : ndarray of shape (2,)
+        ``refine (1 or 0), refine_iterations``.
+    region : ndarray of shape (4,)
+        The estimator's region (x_min, x_max, y_min, y_max).
+    """
+    for j in prange(idx.shape[0]):
+        _epoch_one(
+            idx[j],
+            fly,
+            new_headings[j],
+            step_m,
+            noise,
+            target,
+            positions,
+            headings,
+            epoch,
+            hist_pos,
+            hist_rss,
+            last_rss,
+            sse,
+            grid_x,
+            grid_y,
+            estimate,
+            covariance,
+            information,
+            error,
+            search_epoch,
+            queue,
+            kept_idx,
+            kept_pri,
+            kept_n,
+            frame,
+            frame_n,
+            chan,
+            est,
+            region,
+        )
+
+
+@njit(cache=True)
+def epoch_serial(
+    idx: np.ndarray,
+    fly: bool,
+    new_headings: np.ndarray,
+    step_m: float,
+    noise: np.ndarray,
+    target: np.ndarray,
+    positions: np.ndarray,
+    headings: np.ndarray,
+    epoch: np.ndarray,
+    hist_pos: np.ndarray,
+    hist_rss: np.ndarray,
+    last_rss: np.ndarray,
+    sse: np.ndarray,
+    grid_x: np.ndarray,
+    grid_y: np.ndarray,
+    estimate: np.ndarray,
+    covariance: np.ndarray,
+    information: np.ndarray,
+    error: np.ndarray,
+    search_epoch: np.ndarray,
+    queue: int,
+    kept_idx: np.ndarray,
+    kept_pri: np.ndarray,
+    kept_n: np.ndarray,
+    frame: np.ndarray,
+    frame_n: np.ndarray,
+    chan: np.ndarray,
+    est: np.ndarray,
+    region: np.ndarray,
+) -> None:
+    """:func:`epoch_batch` on the calling thread (small batches: no thread start-up)."""
+    for j in range(idx.shape[0]):
+        _epoch_one(
+            idx[j],
+            fly,
+            new_headings[j],
+            step_m,
+            noise,
+            target,
+            positions,
+            headings,
+            epoch,
+            hist_pos,
+            hist_rss,
+            last_rss,
+            sse,
+            grid_x,
+            grid_y,
+            estimate,
+            covariance,
+            information,
+            error,
+            search_epoch,
+            queue,
+            kept_idx,
+            kept_pri,
+            kept_n,
+            frame,
+            frame_n,
+            chan,
+            est,
+            region,
+        )
+
+
+@njit(cache=True)
+def observe_batch(
+    positions: np.ndarray,
+    headings: np.ndarray,
+    estimate: np.ndarray,
+    covariance: np.ndarray,
+    last_rss: np.ndarray,
+    epoch: np.ndarray,
+    starts: np.ndarray,
+    geo: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    """Central observations into ``out`` (B, 6 I + 7), float32.
+
+    ``geo`` = ``(L, log_range_scale, P0, centre_x, centre_y, half_x, half_y, horizon)``;
+    ``lo``/``hi`` (6 I + 7,) are the observation bounds.
+    """
+    B, ni = positions.shape[0], positions.shape[1]
+    L, lrs, p0 = geo[0], geo[1], geo[2]
+    cx, cy, hx, hy, horizon = geo[3], geo[4], geo[5], geo[6], geo[7]
+    log_l = math.log10(1.0 + L)
+    g = 6 * ni
+    row = np.empty(out.shape[1])
+    for e in range(B):
+        for i in range(ni):
+            row[6 * i] = (positions[e, i, 0] - estimate[e, 0]) / L
+            row[6 * i + 1] = (positions[e, i, 1] - estimate[e, 1]) / L
+            row[6 * i + 2] = math.cos(headings[e, i])
+            row[6 * i + 3] = math.sin(headings[e, i])
+            row[6 * i + 4] = last_rss[e, i] * (-1.0 / lrs) + p0 / lrs
+            ox = positions[e, i, 0] - starts[i, 0]
+            oy = positions[e, i, 1] - starts[i, 1]
+            row[6 * i + 5] = math.hypot(ox, oy) / L
+        row[g] = (estimate[e, 0] - cx) / hx
+        row[g + 1] = (estimate[e, 1] - cy) / hy
+        # axes of the 2 x 2 covariance [[a, c], [c, d]] in closed form
+        a, cc, d = covariance[e, 0, 0], covariance[e, 0, 1], covariance[e, 1, 1]
+        half = 0.5 * (a - d)
+        rad = math.hypot(half, cc)
+        mid = 0.5 * (a + d)
+        major, minor = max(mid + rad, 0.0), max(mid - rad, 0.0)
+        row[g + 2] = math.log10(1.0 + math.sqrt(major)) / log_l
+        row[g + 3] = math.log10(1.0 + math.sqrt(minor)) / log_l
+        two_theta = math.atan2(cc, half)  # (0, 0) -> 0: an isotropic ellipse reads as angle 0
+        row[g + 4] = math.cos(two_theta)
+        row[g + 5] = math.sin(two_theta)
+        row[g + 6] = epoch[e] / horizon
+        for k in range(row.shape[0]):
+            v = row[k]
+            if v < lo[k]:
+                v = lo[k]
+            elif v > hi[k]:
+                v = hi[k]
+            out[e, k] = v
