@@ -16,12 +16,15 @@ from __future__ import annotations
 import time
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
 
 from rigid_env._types import IntArray
 from rigid_env.state import PlannerState
+
+if TYPE_CHECKING:
+    from rigid_env.config import ScenarioConfig
 
 __all__ = ["BasePolicy", "DecisionRecord", "Policy", "agent_names"]
 
@@ -92,6 +95,14 @@ class BasePolicy(ABC):
 
     def _on_reset(self) -> None:  # noqa: B027 - an optional hook, empty by design
         """Hook for per-episode state (the pruning queue)."""
+
+    def check_scenario(self, scenario: ScenarioConfig) -> None:  # noqa: B027 - optional hook
+        """Raise ``ValueError`` (with the reason) when this policy cannot run ``scenario``.
+
+        The evaluation calls it before its first episode, so that a policy that cannot work
+        (a joint search too large to hold, a model trained for another team size) is refused
+        at once instead of failing every episode. The default accepts every scenario.
+        """
 
     @abstractmethod
     def _decide(self, state: PlannerState) -> IntArray:

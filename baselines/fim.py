@@ -7,7 +7,7 @@ position plus the candidate new positions, evaluated at the current estimate ``x
 from __future__ import annotations
 
 import itertools
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
@@ -16,7 +16,27 @@ from rigid_env._types import FloatArray, IntArray
 from rigid_env.fim import fim_det_with_candidates, fisher_information, planner_fisher_coefficient
 from rigid_env.state import PlannerState
 
-__all__ = ["FIMPolicy", "all_candidates", "joint_combinations"]
+if TYPE_CHECKING:
+    from rigid_env.config import ScenarioConfig
+
+__all__ = ["MAX_JOINT_COMBINATIONS", "FIMPolicy", "all_candidates", "joint_combinations"]
+
+MAX_JOINT_COMBINATIONS = 100_000
+"""Most joint actions ``l^I`` a joint search enumerates. The scorers hold arrays of
+``l^I x (vertices) x 2`` floats: 41^3 = 68,921 combinations (3 UAVs, the paper's 41 headings)
+fit, 41^4 = 2.8 million need gigabytes (and 41^5 ran out of memory)."""
+
+
+def check_joint_size(num_uavs: int, num_headings: int) -> int:
+    """``l^I``, or ``ValueError`` when it exceeds :data:`MAX_JOINT_COMBINATIONS`."""
+    n = int(num_headings) ** int(num_uavs)  # Python ints: no overflow
+    if n > MAX_JOINT_COMBINATIONS:
+        raise ValueError(
+            f"search='joint' would enumerate num_headings**num_uavs = {num_headings}**{num_uavs}"
+            f" = {n:,} joint actions, more than the limit of {MAX_JOINT_COMBINATIONS:,} (memory"
+            " and time grow as l^I); use search='sequential', fewer UAVs or fewer num_headings"
+        )
+    return n
 
 
 def all_candidates(state: PlannerState) -> FloatArray:
@@ -25,7 +45,11 @@ def all_candidates(state: PlannerState) -> FloatArray:
 
 
 def joint_combinations(num_uavs: int, num_headings: int) -> IntArray:
-    """Every joint action, ``ndarray of shape (l^I, I)``, lexicographic (UAV 0 slowest)."""
+    """Every joint action, ``ndarray of shape (l^I, I)``, lexicographic (UAV 0 slowest).
+
+    Raises ``ValueError`` beyond :data:`MAX_JOINT_COMBINATIONS` (:func:`check_joint_size`).
+    """
+    check_joint_size(num_uavs, num_headings)
     grid = itertools.product(range(num_headings), repeat=num_uavs)
     return np.array(list(grid), dtype=np.int64).reshape(-1, num_uavs)
 
@@ -52,6 +76,10 @@ class FIMPolicy(BasePolicy):
         if search not in ("sequential", "joint"):
             raise ValueError(f"search must be 'sequential' or 'joint', got {search!r}")
         self.search = search
+
+    def check_scenario(self, scenario: ScenarioConfig) -> None:
+        if self.search == "joint":
+            check_joint_size(scenario.num_uavs, scenario.num_headings)
 
     def _decide(self, state: PlannerState) -> IntArray:
         cfg = state.config

@@ -30,8 +30,9 @@ from typing import Any, Literal
 import numpy as np
 
 from baselines.base import BasePolicy
-from baselines.fim import all_candidates, joint_combinations
+from baselines.fim import all_candidates, check_joint_size, joint_combinations
 from rigid_env._types import FloatArray, IntArray
+from rigid_env.config import ScenarioConfig
 from rigid_env.fim import fisher_weights, planner_fisher_coefficient
 from rigid_env.rigidity import (
     PruningQueue,
@@ -182,6 +183,10 @@ class RigidityPolicy(BasePolicy):
         self._queue: PruningQueue | None = None
         self._seen = 0
         self._last_key: tuple[float, float, float] | None = None
+
+    def check_scenario(self, scenario: ScenarioConfig) -> None:
+        if self.config.search == "joint":
+            check_joint_size(scenario.num_uavs, scenario.num_headings)
 
     def _on_reset(self) -> None:
         self._queue = None

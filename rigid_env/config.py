@@ -272,7 +272,28 @@ class RewardConfig:
 
 
 def check_compatible(scenario: ScenarioConfig, estimator: EstimatorConfig) -> None:
-    """Raise ``ValueError`` when the estimator's grid does not contain every UAV start."""
+    """Raise ``ValueError`` when the scenario and the estimator do not fit together.
+
+    The estimator's grid must contain every UAV start and every target the scenario can place
+    (``target_position_m`` when fixed, ``target_region_m`` when uniform: a target off the grid
+    is never located). ``reference_distance_m`` must lie below the half-width ``L`` of the
+    grid, which normalises the RSS feature of the observation by ``log10(L / s0)``
+    (:mod:`rigid_env.observation`): at ``s0 = L`` it divides by zero, beyond it flips sign.
+    """
+    r = estimator.region_m
+    half = 0.5 * max(r[1] - r[0], r[3] - r[2])
+    if not scenario.reference_distance_m < half:
+        raise ValueError(
+            f"ScenarioConfig.reference_distance_m must be below the half-width L={half:g} m "
+            f"of EstimatorConfig.region_m={r!r} (the observation's RSS feature is normalised by "
+            f"log10(L / reference_distance_m)), got {scenario.reference_distance_m!r}"
+        )
+    if scenario.target_sampling == "fixed" and not _inside(r, scenario.target_position_m):
+        raise ValueError(
+            f"EstimatorConfig.region_m must contain target_position_m (a target off the "
+            f"estimator's grid is never located), got region_m={r!r} and target_position_m="
+            f"{scenario.target_position_m!r}"
+        )
     for i, p in enumerate(scenario.starts()):
         if not _inside(estimator.region_m, p):
             raise ValueError(

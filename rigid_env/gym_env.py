@@ -13,7 +13,7 @@ from rigid_env.observation import obs_bounds
 from rigid_env.simulation import build_simulation
 from rigid_env.state import PlannerState
 
-__all__ = ["RSSLocalizationEnv", "check_action"]
+__all__ = ["RSSLocalizationEnv", "check_action", "check_flag"]
 
 
 def check_action(
@@ -28,22 +28,37 @@ def check_action(
 
     Discrete: ``num_uavs`` integers in ``[0, num_headings)``. Continuous: ``num_uavs`` finite
     floats in ``[-1, 1]``. With ``batch``, the expected shape is ``(batch, num_uavs)``.
+
+    A value of the wrong type (strings, booleans, floats for a discrete action, complex
+    numbers) is a ``TypeError``; the wrong shape or a value out of range a ``ValueError``.
     """
+    if isinstance(action, (list, tuple)) and any(isinstance(x, (bool, np.bool_)) for x in action):
+        raise TypeError(f"action must not hold booleans, got {action!r}")  # [True, 3] -> [1, 3]
     a = np.asarray(action)
+    # dtype kinds: i/u signed/unsigned integers, f floats; b (bool), U/S/O (text, objects) and
+    # c (complex) are never actions, so "0.5" or True is not silently taken as 0.5 or index 1
+    if a.dtype.kind not in ("iuf" if continuous else "iu"):
+        want = "finite numbers" if continuous else "integer candidate indices"
+        raise TypeError(f"action must hold {want}, got {action!r} (dtype {a.dtype})")
     shape = (num_uavs,) if batch is None else (batch, num_uavs)
     if a.shape != shape:
         raise ValueError(f"action must have shape {shape}, got shape {a.shape}: {action!r}")
     if continuous:
-        if not np.issubdtype(a.dtype, np.number) or not np.all(np.isfinite(a)):
+        if not np.all(np.isfinite(a)):
             raise ValueError(f"action must hold finite numbers, got {action!r}")
         if np.any(np.abs(a) > 1.0):
             raise ValueError(f"action (turn fractions) must lie in [-1, 1], got {action!r}")
         return a.astype(np.float64)
-    if not np.issubdtype(a.dtype, np.integer):
-        raise ValueError(f"action must hold integer candidate indices, got {action!r}")
     if np.any(a < 0) or np.any(a >= num_headings):
         raise ValueError(f"action indices must lie in [0, {num_headings}), got {action!r}")
     return a.astype(np.int64)
+
+
+def check_flag(name: str, value: Any) -> bool:
+    """``value`` as a bool, or ``TypeError``: ``bool("no")`` would be True."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise TypeError(f"{name} must be a bool, got {value!r}")
+    return bool(value)
 
 
 class RSSLocalizationEnv(gym.Env[np.ndarray, np.ndarray]):
@@ -132,14 +147,14 @@ class RSSLocalizationEnv(gym.Env[np.ndarray, np.ndarray]):
             overrides,
             estimator=estimator,
             reward=reward,
-            terminate_on_success=terminate_on_success,
+            terminate_on_success=check_flag("terminate_on_success", terminate_on_success),
             render_mode=render_mode,
             render_modes=self.metadata["render_modes"],
         )
         self.config = scenario = self.sim.scenario
-        self.continuous_actions = bool(continuous_actions)
+        self.continuous_actions = check_flag("continuous_actions", continuous_actions)
         self.render_mode = render_mode
-        self.render_likelihood = bool(render_likelihood)
+        self.render_likelihood = check_flag("render_likelihood", render_likelihood)
         I = scenario.num_uavs
         lo, hi = obs_bounds(I)
         self.observation_space = spaces.Box(lo, hi, dtype=np.float32)

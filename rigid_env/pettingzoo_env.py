@@ -33,12 +33,25 @@ from pettingzoo import ParallelEnv
 from pettingzoo.utils import parallel_to_aec, wrappers
 
 from rigid_env.config import EstimatorConfig, RewardConfig, ScenarioConfig
-from rigid_env.gym_env import check_action
+from rigid_env.gym_env import check_action, check_flag
 from rigid_env.observation import obs_bounds
 from rigid_env.simulation import build_simulation
 from rigid_env.state import PlannerState
 
 __all__ = ["RSSLocalizationParallelEnv", "env", "parallel_env", "raw_env"]
+
+
+def _agent_action(value: Any, agent: str, kinds: str) -> np.ndarray:
+    """One agent's action as an array whose dtype kind is in ``kinds``, else ``TypeError``.
+
+    Booleans, strings and other objects are refused rather than converted: ``True`` is not
+    index 1 and ``"0.5"`` is not 0.5.
+    """
+    v = np.asarray(value)
+    if v.dtype.kind not in kinds:
+        want = "an integer candidate index" if kinds == "iu" else "a number (turn fraction)"
+        raise TypeError(f"the action of {agent} must be {want}, got {value!r} (dtype {v.dtype})")
+    return v
 
 
 class RSSLocalizationParallelEnv(ParallelEnv[str, np.ndarray, Any]):
@@ -71,14 +84,14 @@ class RSSLocalizationParallelEnv(ParallelEnv[str, np.ndarray, Any]):
             overrides,
             estimator=estimator,
             reward=reward,
-            terminate_on_success=terminate_on_success,
+            terminate_on_success=check_flag("terminate_on_success", terminate_on_success),
             render_mode=render_mode,
             render_modes=self.metadata["render_modes"],
         )
         self.config = scenario = self.sim.scenario
-        self.continuous_actions = bool(continuous_actions)
+        self.continuous_actions = check_flag("continuous_actions", continuous_actions)
         self.render_mode = render_mode
-        self.render_likelihood = bool(render_likelihood)
+        self.render_likelihood = check_flag("render_likelihood", render_likelihood)
         self.possible_agents = [f"uav_{i}" for i in range(scenario.num_uavs)]
         self.agents: list[str] = []
         self.max_cycles = scenario.horizon_epochs
@@ -157,13 +170,17 @@ class RSSLocalizationParallelEnv(ParallelEnv[str, np.ndarray, Any]):
             )
         I, l = self.config.num_uavs, self.config.num_headings
         if self.continuous_actions:
-            joint = [np.asarray(actions[a], dtype=np.float64).reshape(-1) for a in self.agents]
+            joint = [_agent_action(actions[a], a, "fiu").reshape(-1) for a in self.agents]
             if any(j.shape != (1,) for j in joint):
                 raise ValueError(f"each continuous action must have shape (1,), got {actions!r}")
             a = check_action(np.concatenate(joint), num_uavs=I, num_headings=l, continuous=True)
             headings = self.sim.headings_from_turns(a[None])
         else:
-            joint_d = np.array([np.asarray(actions[a]).reshape(()) for a in self.agents])
+            # one int per agent: np.array of mixed int64/uint64 scalars would be float64
+            joint_d = np.array(
+                [int(_agent_action(actions[a], a, "iu").reshape(())) for a in self.agents],
+                dtype=np.int64,
+            )
             a = check_action(joint_d, num_uavs=I, num_headings=l, continuous=False)
             headings = self.sim.headings_from_actions(a[None])
         res = self.sim.step(headings)

@@ -18,6 +18,7 @@ from baselines import (
 from rigid_env.bench_planners import synthetic_episode
 from rigid_env.config import ScenarioConfig
 from rigid_env.fim import fim_det_with_candidates, fisher_coefficient, fisher_information
+from rigid_env.gym_env import RSSLocalizationEnv
 
 pytestmark = pytest.mark.usefixtures("one_blas_thread")
 
@@ -271,3 +272,22 @@ def test_policies_drive_both_env_apis(name: str) -> None:
         steps += 1
         assert (term or trunc) == (not penv.agents)
     assert steps == 6
+
+
+@pytest.mark.parametrize("name", ["fim", "rigidity"])
+def test_joint_search_refuses_sizes_it_cannot_hold(name: str) -> None:
+    from baselines.fim import MAX_JOINT_COMBINATIONS, joint_combinations
+
+    policy = make_policy(name, search="joint")
+    policy.check_scenario(ScenarioConfig(num_uavs=3))  # 41^3 = 68,921 fits
+    with pytest.raises(ValueError, match=r"41\*\*5 = 115,856,201 joint actions.*sequential"):
+        policy.check_scenario(ScenarioConfig(num_uavs=5))
+    make_policy(name).check_scenario(ScenarioConfig(num_uavs=5))  # sequential: any size
+    # the guard also sits in front of the enumeration itself (policies used outside evaluate)
+    with pytest.raises(ValueError, match="search='joint'"):
+        joint_combinations(5, 41)
+    assert 41**3 <= MAX_JOINT_COMBINATIONS < 41**4
+    env = RSSLocalizationEnv(num_uavs=5, horizon_epochs=2)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="joint actions"):
+        policy.act(env.state)

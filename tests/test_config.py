@@ -6,7 +6,7 @@ import math
 import gymnasium as gym
 import pytest
 
-import rigid_env  # noqa: F401 - registers the env id
+import rigid_env
 from rigid_env.config import EstimatorConfig, RewardConfig, ScenarioConfig, check_compatible
 
 
@@ -130,3 +130,26 @@ def test_overrides_apply_on_top_of_a_passed_config() -> None:
     cfg = env.unwrapped.config  # type: ignore[attr-defined]
     assert cfg == dataclasses.replace(base, shadowing_std_db=8.0)
     assert env.action_space.shape == (3,)
+
+
+@pytest.mark.parametrize("s0", [500.0, 501.0, 2000.0])
+def test_reference_distance_must_lie_below_the_grid_half_width(s0: float) -> None:
+    # the observation's RSS feature divides by log10(L / s0): NaN at s0 = L, sign flip beyond
+    with pytest.raises(ValueError, match=r"reference_distance_m .*L=500 m.*got " + repr(s0)):
+        check_compatible(ScenarioConfig(reference_distance_m=s0), EstimatorConfig())
+    with pytest.raises(ValueError, match="reference_distance_m"):
+        rigid_env.RSSLocalizationEnv(reference_distance_m=s0)
+    check_compatible(ScenarioConfig(reference_distance_m=499.0), EstimatorConfig())
+
+
+def test_fixed_target_must_lie_on_the_grid() -> None:
+    with pytest.raises(ValueError, match=r"target_position_m.*\(2000.0, 0.0\)"):
+        check_compatible(ScenarioConfig(target_position_m=(2000.0, 0.0)), EstimatorConfig())
+    with pytest.raises(ValueError, match="target_position_m"):
+        rigid_env.RSSLocalizationEnv(target_position_m=(2000.0, 0.0))
+    # a uniform target ignores target_position_m
+    check_compatible(
+        ScenarioConfig(target_position_m=(2000.0, 0.0), target_sampling="uniform"),
+        EstimatorConfig(),
+    )
+    check_compatible(ScenarioConfig(target_position_m=(500.0, -500.0)), EstimatorConfig())

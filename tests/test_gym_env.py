@@ -130,13 +130,25 @@ def test_reward_kinds(kind: str) -> None:
 
 @pytest.mark.parametrize(
     "action",
-    [np.array([41, 0]), np.array([-1, 0]), np.array([20]), np.array([20.0, 20.0]), "left"],
-    ids=["too-large", "negative", "wrong-shape", "float", "string"],
+    [np.array([41, 0]), np.array([-1, 0]), np.array([20])],
+    ids=["too-large", "negative", "wrong-shape"],
 )
 def test_bad_action_is_a_clear_error(action: object) -> None:
     env = rigid_env.RSSLocalizationEnv()
     env.reset(seed=0)
     with pytest.raises(ValueError, match="action"):
+        env.step(action)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize(
+    "action",
+    [np.array([20.0, 20.0]), "left", np.array([True, False]), [True, 3]],
+    ids=["float", "string", "bool", "bool-in-list"],
+)
+def test_action_of_the_wrong_type_is_a_type_error(action: object) -> None:
+    env = rigid_env.RSSLocalizationEnv()
+    env.reset(seed=0)
+    with pytest.raises(TypeError, match=r"integer candidate indices|booleans"):
         env.step(action)  # type: ignore[arg-type]
 
 
@@ -146,6 +158,19 @@ def test_bad_continuous_action() -> None:
     for bad in (np.array([1.5, 0.0]), np.array([np.nan, 0.0])):
         with pytest.raises(ValueError, match="action"):
             env.step(bad)
+    # text is not a number: "0.5" is refused, not read as 0.5
+    with pytest.raises(TypeError, match=r"0\.5"):
+        env.step(np.array(["0.5", "0"]))  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize(
+    "name", ["continuous_actions", "terminate_on_success", "render_likelihood"]
+)
+def test_flags_must_be_bools(name: str) -> None:
+    # bool("no") is True: a string would silently switch the flag on
+    with pytest.raises(TypeError, match=f"{name} must be a bool, got 'no'"):
+        rigid_env.RSSLocalizationEnv(**{name: "no"})
+    rigid_env.RSSLocalizationEnv(**{name: np.bool_(False)})  # numpy bools are bools
 
 
 def test_step_and_state_before_reset() -> None:

@@ -95,6 +95,30 @@ def test_bad_actions() -> None:
         env.step({"uav_0": 3})
     with pytest.raises(ValueError, match="action"):
         env.step({"uav_0": 3, "uav_1": 41})
+    # True is not index 1, 2.0 is not index 2, "3" is not index 3
+    for bad in (True, np.bool_(True), 2.0, "3"):
+        with pytest.raises(TypeError, match=f"action of uav_1 must be an integer.*{bad!r}"):
+            env.step({"uav_0": 3, "uav_1": bad})
+
+
+def test_integer_actions_of_mixed_numpy_types() -> None:
+    env = rigid_env.parallel_env()
+    env.reset(seed=0)
+    # int64 and uint64 together make a float64 array in numpy; both are integers
+    env.step({"uav_0": np.int64(3), "uav_1": np.uint64(40)})
+    assert env.agents
+    env.step({"uav_0": np.array(3, dtype=np.uint8), "uav_1": 20})
+
+
+def test_continuous_action_of_the_wrong_type() -> None:
+    env = rigid_env.parallel_env(continuous_actions=True)
+    env.reset(seed=0)
+    for bad in ("0.5", True, np.array(["0.5"])):
+        with pytest.raises(TypeError, match="action of uav_0 must be a number"):
+            env.step({"uav_0": bad, "uav_1": 0.0})
+    env.step({"uav_0": np.float32(0.5), "uav_1": np.array([-1.0])})
+    with pytest.raises(TypeError, match="continuous_actions must be a bool, got 'no'"):
+        rigid_env.parallel_env(continuous_actions="no")
 
 
 def test_step_and_state_before_reset() -> None:
