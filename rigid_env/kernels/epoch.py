@@ -34,7 +34,7 @@ QUEUE_NONE, QUEUE_RSS, QUEUE_RECENT = 0, 1, 2
 """``queue`` of :func:`epoch_batch`: no queue, RSS priorities, most-recent priorities."""
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def queue_push(kept: np.ndarray, pri: np.ndarray, count: int, new: int, new_pri: float) -> int:
     """Push ``(new_pri, new)`` into a size-``K`` queue of the K largest (priority, sequence).
 
@@ -56,7 +56,7 @@ def queue_push(kept: np.ndarray, pri: np.ndarray, count: int, new: int, new_pri:
     return count
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _epoch_one(
     e: int,
     fly: bool,
@@ -161,7 +161,7 @@ def _epoch_one(
     frame_n[e] = count + 1
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, error_model="numpy")
 def epoch_batch(
     idx: np.ndarray,
     fly: bool,
@@ -255,7 +255,7 @@ def epoch_batch(
         )
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def epoch_serial(
     idx: np.ndarray,
     fly: bool,
@@ -322,7 +322,7 @@ def epoch_serial(
         )
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def observe_batch(
     positions: np.ndarray,
     headings: np.ndarray,

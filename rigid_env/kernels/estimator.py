@@ -24,6 +24,7 @@ __all__ = [
     "estimate_one",
     "grid_add_batch",
     "grid_add_one",
+    "log_positive",
     "refine_batch",
     "refine_one",
     "sse_batch",
@@ -31,7 +32,58 @@ __all__ = [
 ]
 
 
-@njit(cache=True)
+# fdlibm's log (e_log.c): x = 2^k (1 + f) with sqrt(2)/2 <= 1 + f < sqrt(2), s = f / (2 + f),
+# log(1 + f) = 2 s + s R(s^2) with a degree-14 minimax R; error below 1 ulp. Written with integer
+# bit operations and no calls, so LLVM vectorises the loops (SIMD), which it cannot do with
+# libm's scalar log: about 2.5x faster here. Only for positive, finite, normal x (distances
+# clamped to s0 > 0).
+_LG1 = 6.666666666666735130e-01
+_LG2 = 3.999999999940941908e-01
+_LG3 = 2.857142874366239149e-01
+_LG4 = 2.222219843214978396e-01
+_LG5 = 1.818357216161805012e-01
+_LG6 = 1.531383769920937332e-01
+_LG7 = 1.479819860511658591e-01
+_LN2_HI = 6.93147180369123816490e-01
+_LN2_LO = 1.90821492927058770002e-10
+_MANT = 0x000FFFFFFFFFFFFF
+_SQRT2_MANT = 0x6A09E667F3BCD  # mantissa bits of sqrt(2)
+_EXP_ONE = 1023 << 52  # exponent bits of [1, 2)
+_EXP_HALF = 1022 << 52  # exponent bits of [1/2, 1)
+_MAGIC = 0x4330000000000000  # 2^52: the integer e in the low bits of 2^52 + e
+_TWO52 = 4503599627370496.0
+
+
+@njit(cache=True, error_model="numpy")
+def log_positive(x: np.ndarray, n: int, work: np.ndarray, out: np.ndarray) -> None:
+    """``out[:n] = log(x[:n])`` for positive normal ``x`` (float64), within 1 ulp of libm.
+
+    ``work`` is an int64 scratch array of shape (2, >= n); ``out`` may not alias ``x``.
+    """
+    xb = x.view(np.int64)
+    mb = work[0]
+    kb = work[1]
+    for j in range(n):
+        b = xb[j]
+        mant = b & _MANT
+        up = mant >= _SQRT2_MANT
+        mb[j] = mant | (_EXP_HALF if up else _EXP_ONE)
+        kb[j] = _MAGIC | ((b >> 52) + (1 if up else 0))
+    m = mb.view(np.float64)
+    kf = kb.view(np.float64)
+    for j in range(n):
+        f = m[j] - 1.0
+        k = kf[j] - _TWO52 - 1023.0
+        s = f / (2.0 + f)
+        z = s * s
+        w = z * z
+        t1 = w * (_LG2 + w * (_LG4 + w * _LG6))
+        t2 = z * (_LG1 + w * (_LG3 + w * (_LG5 + w * _LG7)))
+        hfsq = 0.5 * f * f
+        out[j] = k * _LN2_HI - ((hfsq - (s * (hfsq + (t2 + t1)) + k * _LN2_LO)) - f)
+
+
+@njit(cache=True, error_model="numpy")
 def grid_add_one(
     sse: np.ndarray,
     grid_x: np.ndarray,
@@ -49,34 +101,37 @@ def grid_add_one(
     """
     ni = pos.shape[0]
     ny, nx = sse.shape
+    m = ny * nx
     s02 = s0 * s0
-    a = np.empty(ni)
-    dx2 = np.empty((ni, nx))
+    d2 = np.empty(m)
+    lg = np.empty(m)
+    acc = np.empty(m)
+    work = np.empty((2, m), dtype=np.int64)
     for i in range(ni):
-        a[i] = rss[i] - p0 - c * math.log(s02)
-        for ix in range(nx):
-            t = grid_x[ix] - pos[i, 0]
-            dx2[i, ix] = t * t
-    acc = np.empty(nx)
-    for iy in range(ny):
-        for i in range(ni):
-            t = grid_y[iy] - pos[i, 1]
+        ai = rss[i] - p0 - c * math.log(s02)
+        px, py = pos[i, 0], pos[i, 1]
+        for iy in range(ny):
+            t = grid_y[iy] - py
             dy2 = t * t
-            ai = a[i]
             for ix in range(nx):
-                d2 = dx2[i, ix] + dy2
-                if d2 < s02:  # the clamp s >= s0
-                    d2 = s02
-                r = c * math.log(d2) + ai
-                if i == 0:
-                    acc[ix] = r * r
-                else:
-                    acc[ix] += r * r
-        for ix in range(nx):
-            sse[iy, ix] += acc[ix]
+                u = grid_x[ix] - px
+                v = u * u + dy2
+                d2[iy * nx + ix] = v if v > s02 else s02  # the clamp s >= s0
+        log_positive(d2, m, work, lg)
+        if i == 0:
+            for q in range(m):
+                r = c * lg[q] + ai
+                acc[q] = r * r
+        else:
+            for q in range(m):
+                r = c * lg[q] + ai
+                acc[q] += r * r
+    flat = sse.reshape(m)
+    for q in range(m):
+        flat[q] += acc[q]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def sse_one(
     x: float,
     y: float,
@@ -85,31 +140,36 @@ def sse_one(
     n: int,
     c: float,
     s02: float,
-    r: np.ndarray,
-    dx: np.ndarray,
-    dy: np.ndarray,
-    s2: np.ndarray,
+    S: np.ndarray,
+    T: np.ndarray,
+    W: np.ndarray,
 ) -> float:
     """Sum of squared residuals at ``(x, y)`` over the first ``n`` measurements.
 
-    ``a`` holds the offsets ``a_k``; the residuals, offsets ``x - p_k`` and squared distances
-    are written to ``r``, ``dx``, ``dy``, ``s2`` (each of length >= ``n``) for the Jacobian.
+    ``a`` holds the offsets ``a_k``. Written for the Jacobian: ``S`` (4, >= n) gets the
+    residuals, the offsets ``x - p_k`` (two rows) and the squared distances; ``T`` (2, >= n)
+    float and ``W`` (2, >= n) int64 are scratch.
     """
-    cost = 0.0
+    r, dx, dy, s2 = S[0], S[1], S[2], S[3]
+    d2, lg = T[0], T[1]
     for k in range(n):
         ddx = x - pos[k, 0]
         ddy = y - pos[k, 1]
-        d2 = ddx * ddx + ddy * ddy
+        v = ddx * ddx + ddy * ddy
         dx[k] = ddx
         dy[k] = ddy
-        s2[k] = d2
-        rk = c * math.log(d2 if d2 > s02 else s02) + a[k]
+        s2[k] = v
+        d2[k] = v if v > s02 else s02
+    log_positive(d2, n, W, lg)
+    cost = 0.0
+    for k in range(n):
+        rk = c * lg[k] + a[k]
         r[k] = rk
         cost += rk * rk
     return cost
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def refine_one(
     x: float,
     y: float,
@@ -122,12 +182,9 @@ def refine_one(
     iterations: int,
     region: np.ndarray,
     tol_m: float,
-    r: np.ndarray,
-    dx: np.ndarray,
-    dy: np.ndarray,
-    s2: np.ndarray,
+    S: np.ndarray,
 ) -> tuple[float, float]:
-    """Levenberg-Marquardt from ``(x, y)``, whose cost and residual arrays are already set.
+    """Levenberg-Marquardt from ``(x, y)``, whose cost and ``S`` (:func:`sse_one`) are set.
 
     Newton's matrix (Gauss-Newton plus ``sum_k r_k Hess(r_k)``) where it is positive
     definite, else Gauss-Newton's; scale-aware damping ``mu tr(H)``; a step is kept only
@@ -137,11 +194,11 @@ def refine_one(
     """
     mu = 1e-6
     tol2 = tol_m * tol_m
-    rn = np.empty(n)
-    dxn = np.empty(n)
-    dyn = np.empty(n)
-    s2n = np.empty(n)
+    Sn = np.empty_like(S)
+    T = np.empty((2, n))
+    W = np.empty((2, n), dtype=np.int64)
     for _ in range(iterations):
+        r, dx, dy, s2 = S[0], S[1], S[2], S[3]
         h00 = h01 = h11 = 0.0  # J^T J
         g0 = g1 = 0.0  # J^T r
         sg = 0.0  # sum_k r_k g_k
@@ -180,20 +237,17 @@ def refine_one(
         yn = min(max(y + sy, region[2]), region[3])
         if sx * sx + sy * sy < tol2:
             return xn, yn
-        cn = sse_one(xn, yn, pos, a, n, c, s02, rn, dxn, dyn, s2n)
+        cn = sse_one(xn, yn, pos, a, n, c, s02, Sn, T, W)
         if cn < cost:
             x, y, cost = xn, yn, cn
-            r, rn = rn, r
-            dx, dxn = dxn, dx
-            dy, dyn = dyn, dy
-            s2, s2n = s2n, s2
+            S, Sn = Sn, S
             mu *= 0.3
         else:
             mu *= 10.0
     return x, y
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def estimate_one(
     sse: np.ndarray,
     grid_x: np.ndarray,
@@ -232,29 +286,33 @@ def estimate_one(
         out[0], out[1] = x, y
         return
     s02 = s0 * s0
-    a = np.empty(n)
-    la = p0 + c * math.log(s02)
-    for k in range(n):
-        a[k] = rss[k] - la
-    r = np.empty(n)
-    dx = np.empty(n)
-    dy = np.empty(n)
-    s2 = np.empty(n)
+    a = _offsets(rss, n, p0, c, s02)
+    S = np.empty((4, n))
+    T = np.empty((2, n))
+    W = np.empty((2, n), dtype=np.int64)
     cost = -1.0
     if use_prev:
-        cost = sse_one(prev[0], prev[1], pos, a, n, c, s02, r, dx, dy, s2)
+        cost = sse_one(prev[0], prev[1], pos, a, n, c, s02, S, T, W)
         if cost <= best:
             x, y = prev[0], prev[1]
         else:
             cost = -1.0
     if cost < 0.0:
-        cost = sse_one(x, y, pos, a, n, c, s02, r, dx, dy, s2)
-    out[0], out[1] = refine_one(
-        x, y, cost, pos, a, n, c, s02, iterations, region, 1e-2, r, dx, dy, s2
-    )
+        cost = sse_one(x, y, pos, a, n, c, s02, S, T, W)
+    out[0], out[1] = refine_one(x, y, cost, pos, a, n, c, s02, iterations, region, 1e-2, S)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
+def _offsets(rss: np.ndarray, n: int, p0: float, c: float, s02: float) -> np.ndarray:
+    """``a_k = P_k - P0 - c ln s0^2`` of the first ``n`` measurements."""
+    la = p0 + c * math.log(s02)
+    a = np.empty(n)
+    for k in range(n):
+        a[k] = rss[k] - la
+    return a
+
+
+@njit(cache=True, error_model="numpy")
 def crlb_one(
     x: np.ndarray,
     pos: np.ndarray,
@@ -295,7 +353,7 @@ def crlb_one(
 # ---------------------------------------------------------------- batches (one episode a row)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, error_model="numpy")
 def grid_add_batch(
     sse: np.ndarray,
     rows: np.ndarray,
@@ -312,7 +370,7 @@ def grid_add_batch(
         grid_add_one(sse[rows[j]], grid_x, grid_y, pos[j], rss[j], p0, c, s0)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, error_model="numpy")
 def estimate_batch(
     sse: np.ndarray,
     rows: np.ndarray,
@@ -352,7 +410,7 @@ def estimate_batch(
         )
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, error_model="numpy")
 def refine_batch(
     x0: np.ndarray,
     pos: np.ndarray,
@@ -368,38 +426,36 @@ def refine_batch(
 ) -> None:
     """:func:`refine_one` from the starts ``x0`` (b, 2); pos (b, N, 2), rss (b, N), n (b,)."""
     s02 = s0 * s0
-    la = p0 + c * math.log(s02)
     for j in prange(x0.shape[0]):
         m = n[j]
-        a = np.empty(m)
-        for k in range(m):
-            a[k] = rss[j, k] - la
-        r, dx, dy, s2 = np.empty(m), np.empty(m), np.empty(m), np.empty(m)
-        cost = sse_one(x0[j, 0], x0[j, 1], pos[j], a, m, c, s02, r, dx, dy, s2)
+        a = _offsets(rss[j], m, p0, c, s02)
+        S = np.empty((4, m))
+        T = np.empty((2, m))
+        W = np.empty((2, m), dtype=np.int64)
+        cost = sse_one(x0[j, 0], x0[j, 1], pos[j], a, m, c, s02, S, T, W)
         out[j, 0], out[j, 1] = refine_one(
-            x0[j, 0], x0[j, 1], cost, pos[j], a, m, c, s02, iterations, region, tol_m, r, dx, dy, s2
+            x0[j, 0], x0[j, 1], cost, pos[j], a, m, c, s02, iterations, region, tol_m, S
         )
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, error_model="numpy")
 def sse_batch(
     x: np.ndarray, pos: np.ndarray, rss: np.ndarray, n: np.ndarray, p0: float, c: float, s0: float
 ) -> np.ndarray:
     """Sum of squared residuals at ``x`` (b, 2); pos (b, N, 2), rss (b, N), n (b,)."""
     s02 = s0 * s0
-    la = p0 + c * math.log(s02)
     out = np.empty(x.shape[0])
     for j in prange(x.shape[0]):
         m = n[j]
-        a = np.empty(m)
-        for k in range(m):
-            a[k] = rss[j, k] - la
-        r, dx, dy, s2 = np.empty(m), np.empty(m), np.empty(m), np.empty(m)
-        out[j] = sse_one(x[j, 0], x[j, 1], pos[j], a, m, c, s02, r, dx, dy, s2)
+        a = _offsets(rss[j], m, p0, c, s02)
+        S = np.empty((4, m))
+        T = np.empty((2, m))
+        W = np.empty((2, m), dtype=np.int64)
+        out[j] = sse_one(x[j, 0], x[j, 1], pos[j], a, m, c, s02, S, T, W)
     return out
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, error_model="numpy")
 def crlb_batch(
     x: np.ndarray,
     pos: np.ndarray,
