@@ -30,6 +30,7 @@ from gymnasium.vector.utils import batch_space
 
 from rigid_env.config import EstimatorConfig, RewardConfig, ScenarioConfig
 from rigid_env.gym_env import check_action
+from rigid_env.kernels import check_num_threads, kernel_threads
 from rigid_env.observation import obs_bounds
 from rigid_env.simulation import build_simulation
 from rigid_env.state import PlannerState
@@ -48,6 +49,10 @@ class RSSLocalizationVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         As :class:`~rigid_env.gym_env.RSSLocalizationEnv`.
     render_mode : "rgb_array" or None
         ``render()`` returns one picture per sub-env.
+    num_threads : int, optional
+        Threads that the simulation kernels spread the sub-envs over (numba ``prange``;
+        default: numba's, one per core). Each sub-env is computed on one thread, so the
+        results do not depend on this number, only the speed.
     """
 
     metadata: dict[str, Any] = {
@@ -65,8 +70,10 @@ class RSSLocalizationVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         continuous_actions: bool = False,
         terminate_on_success: bool = False,
         render_mode: str | None = None,
+        num_threads: int | None = None,
         **overrides: Any,
     ) -> None:
+        self.num_threads = check_num_threads(num_threads)
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)):
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
         if num_envs < 1:
@@ -116,7 +123,8 @@ class RSSLocalizationVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
             if len(seeds) != n:
                 raise ValueError(f"seed must hold one seed per sub-env ({n}), got {len(seeds)}")
         rngs = [seeding.np_random(s)[0] for s in seeds]
-        self.sim.reset(np.arange(n), rngs)
+        with kernel_threads(self.num_threads):
+            self.sim.reset(np.arange(n), rngs)
         self._autoreset[:] = False
         return self.sim.central_observations(), self._infos(np.zeros(n, dtype=bool), None)
 
@@ -135,6 +143,22 @@ class RSSLocalizationVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         terminated = np.zeros(n, dtype=bool)
         truncated = np.zeros(n, dtype=bool)
         terms = {k: np.zeros(n) for k in ("shaping", "success", "time")}
+        with kernel_threads(self.num_threads):
+            self._step_sim(a, reset_now, run, rewards, terminated, truncated, terms)
+        self._autoreset = terminated | truncated
+        obs = self.sim.central_observations()
+        return obs, rewards, terminated, truncated, self._infos(reset_now, terms)
+
+    def _step_sim(
+        self,
+        a: np.ndarray,
+        reset_now: np.ndarray,
+        run: np.ndarray,
+        rewards: np.ndarray,
+        terminated: np.ndarray,
+        truncated: np.ndarray,
+        terms: dict[str, np.ndarray],
+    ) -> None:
         if reset_now.any():
             ridx = np.flatnonzero(reset_now)
             self.sim.reset(ridx, [self.sim.rngs[b] for b in ridx])
@@ -150,9 +174,6 @@ class RSSLocalizationVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
             truncated[run] = res.truncated
             for k, v in res.terms.items():
                 terms[k][run] = v
-        self._autoreset = terminated | truncated
-        obs = self.sim.central_observations()
-        return obs, rewards, terminated, truncated, self._infos(reset_now, terms)
 
     def _infos(self, was_reset: np.ndarray, terms: dict[str, np.ndarray] | None) -> dict[str, Any]:
         sim = self.sim
