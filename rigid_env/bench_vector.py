@@ -11,6 +11,7 @@ and, from the same run when installed (the optional ``bench`` extra), PettingZoo
 
 from __future__ import annotations
 
+import importlib
 import json
 import os
 import platform
@@ -19,6 +20,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+import numba
 import numpy as np
 
 __all__ = ["run_vector_bench", "step_breakdown"]
@@ -50,11 +52,15 @@ def _episode_calls() -> int:
     return ScenarioConfig().horizon_epochs + 1
 
 
-def _batched(n: int, kind: str, min_env_steps: int) -> float:
+def _batched(n: int, kind: str, min_env_steps: int, threads: int) -> float:
     from rigid_env.config import RewardConfig
     from rigid_env.vector_env import RSSLocalizationVectorEnv
 
-    env = RSSLocalizationVectorEnv(num_envs=n, reward=RewardConfig(kind=kind))  # type: ignore[arg-type]
+    env = RSSLocalizationVectorEnv(
+        num_envs=n,
+        reward=RewardConfig(kind=kind),  # type: ignore[arg-type]
+        num_threads=threads,
+    )
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     nvec = env.single_action_space.nvec  # type: ignore[attr-defined]
@@ -82,12 +88,27 @@ def _sync(n: int, min_env_steps: int) -> float:
     )
 
 
-def _mpe(min_env_steps: int) -> float | None:
+def mpe_simple_spread_rate(min_env_steps: int) -> float | dict[str, str]:
+    """Env steps/s of PettingZoo MPE ``simple_spread`` (3 agents, ``mpe2``), random actions.
+
+    ``mpe2`` 1.2 renamed ``simple_spread_v3`` to ``simple_spread_v4``: the newest present is
+    used. A missing reference is an ``{"error": ...}`` entry, never a silent null.
+    """
     try:
-        from mpe2 import simple_spread_v3
-    except ImportError:
-        return None
-    env = simple_spread_v3.parallel_env(N=3, max_cycles=25)
+        import mpe2
+    except ImportError as exc:
+        return {"error": f"mpe2 is not installed (pip install 'rigid-env[bench]'): {exc}"}
+    module = None
+    for name in ("simple_spread_v4", "simple_spread_v3"):
+        try:
+            module = importlib.import_module(f"mpe2.{name}")
+            break
+        except ImportError:
+            continue
+    if module is None:
+        version = getattr(mpe2, "__version__", "?")
+        return {"error": f"mpe2 {version} has neither simple_spread_v4 nor simple_spread_v3"}
+    env = module.parallel_env(N=3, max_cycles=25)
     env.reset(seed=0)
     rng = np.random.default_rng(0)
 
@@ -99,20 +120,34 @@ def _mpe(min_env_steps: int) -> float | None:
     return _rate(step, 1, min_env_steps)
 
 
-def _vmas(n: int, min_env_steps: int) -> float | None:
+def _vmas(n: int, min_env_steps: int, threads: int) -> float:
+    import torch
+    import vmas
+
+    old = torch.get_num_threads()
+    torch.set_num_threads(threads)
     try:
-        import torch
-        import vmas
-    except ImportError:
-        return None
-    torch.manual_seed(0)
-    env = vmas.make_env("simple_spread", num_envs=n, device="cpu", continuous_actions=False, seed=0)
-    env.reset()
+        torch.manual_seed(0)
+        env = vmas.make_env(
+            "simple_spread", num_envs=n, device="cpu", continuous_actions=False, seed=0
+        )
+        env.reset()
 
-    def step() -> None:
-        env.step([torch.randint(0, 5, (n,)) for _ in range(env.n_agents)])
+        def step() -> None:
+            env.step([torch.randint(0, 5, (n,)) for _ in range(env.n_agents)])
 
-    return _rate(step, n, min_env_steps)
+        return _rate(step, n, min_env_steps)
+    finally:
+        torch.set_num_threads(old)
+
+
+def _vmas_rates(sizes: Sequence[int], min_env_steps: int, threads: Sequence[int]) -> dict[str, Any]:
+    try:
+        import torch  # noqa: F401
+        import vmas  # noqa: F401
+    except ImportError as exc:
+        return {"error": f"vmas is not installed (pip install 'rigid-env[bench]'): {exc}"}
+    return {str(t): [_vmas(n, min_env_steps, t) for n in sizes] for t in threads}
 
 
 def step_breakdown(num_envs: int, *, warm_calls: int = 100, calls: int = 20) -> dict[str, Any]:
@@ -120,9 +155,9 @@ def step_breakdown(num_envs: int, *, warm_calls: int = 100, calls: int = 20) -> 
 
     The env is stepped ``warm_calls`` times (to mid-episode, where the estimator's refinement
     runs over ~200 measurements), then ``calls`` more with the simulation's parts wrapped in
-    timers. Returns milliseconds per step call: the likelihood-grid update, the estimate (best
-    cell plus Levenberg-Marquardt), the Cramer-Rao covariance, the reward's rigidity value,
-    and everything else (kinematics, channel, queue, observations, infos, the vector API).
+    timers. Returns milliseconds per step call: the epoch kernel (flight, measurement,
+    likelihood grid, estimate, Cramer-Rao covariance, reward queue), the reward's rigidity
+    value, the observations, and everything else (actions, rewards, infos, the vector API).
     """
     from rigid_env.vector_env import RSSLocalizationVectorEnv
 
@@ -132,8 +167,8 @@ def step_breakdown(num_envs: int, *, warm_calls: int = 100, calls: int = 20) -> 
     nvec = env.single_action_space.nvec  # type: ignore[attr-defined]
     for _ in range(warm_calls):
         env.step(rng.integers(0, nvec, size=(num_envs, len(nvec))))
-    spent = {"grid_update": 0.0, "estimate": 0.0, "covariance": 0.0, "rigidity_reward": 0.0}
-    sim, est = env.sim, env.sim.estimator
+    spent = {"epoch_kernel": 0.0, "rigidity_reward": 0.0, "observations": 0.0}
+    sim = env.sim
 
     def timed(key: str, fn: Callable[..., Any]) -> Callable[..., Any]:
         def run(*args: Any, **kwargs: Any) -> Any:
@@ -145,10 +180,11 @@ def step_breakdown(num_envs: int, *, warm_calls: int = 100, calls: int = 20) -> 
 
         return run
 
-    est.add = timed("grid_update", est.add)  # type: ignore[method-assign]
-    est.estimate = timed("estimate", est.estimate)  # type: ignore[method-assign]
-    est.covariance = timed("covariance", est.covariance)  # type: ignore[method-assign]
+    sim._epoch = timed("epoch_kernel", sim._epoch)  # type: ignore[method-assign]
     sim._potential = timed("rigidity_reward", sim._potential)  # type: ignore[method-assign]
+    sim.central_observations = timed(  # type: ignore[method-assign]
+        "observations", sim.central_observations
+    )
     t0 = time.perf_counter()
     for _ in range(calls):
         env.step(rng.integers(0, nvec, size=(num_envs, len(nvec))))
@@ -156,7 +192,17 @@ def step_breakdown(num_envs: int, *, warm_calls: int = 100, calls: int = 20) -> 
     out = {k: 1e3 * v / calls for k, v in spent.items()}
     out["other"] = 1e3 * total / calls - sum(out.values())
     out["total"] = 1e3 * total / calls
-    return {"num_envs": num_envs, "after_calls": warm_calls, "ms_per_step_call": out}
+    return {
+        "num_envs": num_envs,
+        "after_calls": warm_calls,
+        "threads": numba.get_num_threads(),
+        "ms_per_step_call": out,
+    }
+
+
+def _best(per_threads: dict[str, list[float]]) -> list[float]:
+    """Per size, the rate at the fastest thread count."""
+    return [max(v) for v in zip(*per_threads.values(), strict=True)]
 
 
 def run_vector_bench(
@@ -165,12 +211,21 @@ def run_vector_bench(
     sizes: Sequence[int] = DEFAULT_SIZES,
     sync_max: int = 64,
     min_env_steps: int = 4096,
+    threads: Sequence[int] | None = None,
 ) -> dict[str, Any]:
-    """Measure, write ``out_dir / "vector.json"`` and ``vector.png``; return the figures."""
+    """Measure, write ``out_dir / "vector.json"`` and ``vector.png``; return the figures.
+
+    ``threads``: the kernel (and VMAS torch) thread counts to measure, default 1 and every
+    count up to the cores numba sees (2 here).
+    """
     if not sizes or any(int(n) < 1 for n in sizes):
         raise ValueError(f"sizes must be integers >= 1, got {tuple(sizes)!r}")
     if min_env_steps < 1:
         raise ValueError(f"min_env_steps must be >= 1, got {min_env_steps}")
+    top = int(numba.config.NUMBA_NUM_THREADS)
+    threads = tuple(range(1, min(top, 2) + 1)) if threads is None else tuple(threads)
+    if not threads or any(isinstance(t, bool) or not 1 <= int(t) <= top for t in threads):
+        raise ValueError(f"threads must be integers in [1, {top}], got {threads!r}")
     out_dir.mkdir(parents=True, exist_ok=True)
     sizes = [int(n) for n in sizes]
     res: dict[str, Any] = {
@@ -178,31 +233,45 @@ def run_vector_bench(
         "machine": {
             "platform": platform.platform(),
             "cpu_count": os.cpu_count(),
+            "numba_threads": top,
             "openblas_num_threads": os.environ.get("OPENBLAS_NUM_THREADS"),
         },
         "num_envs": sizes,
+        "threads": list(threads),
         "min_env_steps": min_env_steps,
         "rigid_env_calls_per_rate": (
             f"at least {_episode_calls()} (a whole episode of every sub-env and its autoreset)"
         ),
-        "batched_rigidity": [_batched(n, "rigidity", min_env_steps) for n in sizes],
-        "batched_sparse": [_batched(n, "sparse", min_env_steps) for n in sizes],
-        "sync_num_envs": [n for n in sizes if n <= sync_max],
     }
+    for kind in ("rigidity", "sparse"):
+        per = {str(t): [_batched(n, kind, min_env_steps, t) for n in sizes] for t in threads}
+        res[f"batched_{kind}_by_threads"] = per
+        res[f"batched_{kind}"] = _best(per)
+    res["sync_num_envs"] = [n for n in sizes if n <= sync_max]
     res["sync"] = [_sync(n, min_env_steps) for n in res["sync_num_envs"]]
-    res["mpe_simple_spread_single"] = _mpe(min_env_steps)
-    vm = [_vmas(n, min_env_steps) for n in sizes]
-    res["vmas_simple_spread"] = vm if any(v is not None for v in vm) else None
+    res["mpe_simple_spread_single"] = mpe_simple_spread_rate(min_env_steps)
+    vm = _vmas_rates(sizes, min_env_steps, threads)
+    res["vmas_simple_spread_by_threads"] = vm
+    res["vmas_simple_spread"] = vm if "error" in vm else _best(vm)
     goal_n = 1024
     res["step_breakdown"] = step_breakdown(min(goal_n, max(sizes)))
     if goal_n in sizes:
         i = sizes.index(goal_n)
-        res["goal"] = {
+        ours = res["batched_rigidity"][i]
+        goal: dict[str, Any] = {
             "num_envs": goal_n,
-            "target_steps_per_s": 25_000,
-            "batched_rigidity": res["batched_rigidity"][i],
-            "met": bool(res["batched_rigidity"][i] >= 25_000),
+            "batched_rigidity": ours,
+            "measure": "batched env (rigidity reward, whole episodes) / VMAS simple_spread CPU, "
+            "each at its fastest thread count",
+            "target_ratio": 0.25,
         }
+        if "error" in vm:
+            goal["error"] = vm["error"]
+        else:
+            goal["vmas_simple_spread"] = res["vmas_simple_spread"][i]
+            goal["ratio"] = ours / res["vmas_simple_spread"][i]
+            goal["met"] = bool(goal["ratio"] >= 0.25)
+        res["goal"] = goal
     (out_dir / "vector.json").write_text(json.dumps(res, indent=2) + "\n")
     _plot(res, out_dir / "vector.png")
     return res
@@ -216,12 +285,17 @@ def _plot(res: dict[str, Any], path: Path) -> None:
     FigureCanvasAgg(fig)
     ax = fig.add_subplot(1, 1, 1)
     n = res["num_envs"]
-    ax.loglog(n, res["batched_rigidity"], "o-", label="rigid-env batched (rigidity reward)")
+    ax.loglog(
+        n,
+        res["batched_rigidity"],
+        "o-",
+        label="rigid-env batched (rigidity reward, fastest threads)",
+    )
     ax.loglog(n, res["batched_sparse"], "o-", label="rigid-env batched (sparse reward)")
     ax.loglog(res["sync_num_envs"], res["sync"], "s--", label="gym.make_vec sync (single env)")
-    if res["vmas_simple_spread"] is not None:
+    if "error" not in res["vmas_simple_spread_by_threads"]:
         ax.loglog(n, res["vmas_simple_spread"], "^-", label="VMAS simple_spread (CPU)")
-    if res["mpe_simple_spread_single"] is not None:
+    if not isinstance(res["mpe_simple_spread_single"], dict):
         ax.axhline(res["mpe_simple_spread_single"], ls=":", c="grey", label="MPE simple_spread")
     ax.set_xlabel("num_envs (episodes per step call)")
     ax.set_ylabel("env steps / s (one process)")
