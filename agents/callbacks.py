@@ -14,11 +14,13 @@
 
 from __future__ import annotations
 
+import os
 import re
 import time
+import zipfile
 from collections import deque
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
@@ -31,10 +33,13 @@ __all__ = [
     "EpisodeStatsCallback",
     "ProgressCallback",
     "checkpoint_path",
+    "complete_checkpoints",
     "latest_checkpoint",
 ]
 
 _CKPT_RE = re.compile(r"^model_(\d+)_steps\.zip$")
+_CKPT_FILE_RE = re.compile(r"^(model_\d+_steps\.zip(\.corrupt)?|\.tmp-.*\.zip)$")
+"""Files of a checkpoint folder that a run writes (``--force`` removes only these)."""
 
 
 def checkpoint_path(folder: Path, timesteps: int) -> Path:
@@ -53,6 +58,42 @@ def latest_checkpoint(folder: Path) -> tuple[Path, int] | None:
         if m and (best is None or int(m.group(1)) > best[1]):
             best = (p, int(m.group(1)))
     return best
+
+
+def _is_complete_zip(path: Path) -> bool:
+    """True when ``path`` is a readable zip whose members all pass their CRC check."""
+    try:
+        with zipfile.ZipFile(path) as z:
+            return z.testzip() is None and "data" in z.namelist()
+    except (zipfile.BadZipFile, OSError, EOFError, ValueError):
+        return False
+
+
+def complete_checkpoints(folder: Path, *, warn: TextIO | None = None) -> list[tuple[Path, int]]:
+    """The complete checkpoints of ``folder``, newest first.
+
+    A checkpoint that is not a complete zip (truncated: a full disk or a kill while an older
+    version wrote it in place) is renamed to ``<name>.corrupt`` (reported on ``warn``), so that
+    a resume falls back to the newest good one.
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        return []
+    found = sorted(
+        ((p, int(m.group(1))) for p in folder.iterdir() if (m := _CKPT_RE.match(p.name))),
+        key=lambda t: t[1],
+        reverse=True,
+    )
+    good: list[tuple[Path, int]] = []
+    for p, n in found:
+        if _is_complete_zip(p):
+            good.append((p, n))
+            continue
+        aside = p.with_name(p.name + ".corrupt")
+        os.replace(p, aside)
+        if warn is not None:
+            warn.write(f"rigid-env: checkpoint {p} is incomplete; moved to {aside.name}\n")
+    return good
 
 
 class EpisodeStatsCallback(BaseCallback):
@@ -199,8 +240,10 @@ class CheckpointCallback(BaseCallback):
     def save_now(self) -> Path:
         """Save a checkpoint at the current timestep count; return its path."""
         self.folder.mkdir(parents=True, exist_ok=True)
+        from agents.ppo import save_model
+
         path = checkpoint_path(self.folder, self.model.num_timesteps)
-        self.model.save(path)
+        save_model(self.model, path)  # atomic: a full disk leaves the older checkpoints intact
         self._last = self.model.num_timesteps
         if self.verbose:
             print(f"saved {path}")

@@ -89,17 +89,27 @@ def last_wall_time(path: str | Path | None) -> float:
 
 
 def truncate_curves(path: str | Path, timesteps: int) -> None:
-    """Drop the rows beyond ``timesteps`` (rows of a run killed after its last checkpoint)."""
+    """Drop the rows beyond ``timesteps`` (rows of a run killed after its last checkpoint),
+    and any row that does not parse (one cut short by the kill)."""
     path = Path(path)
     if not path.exists():
         return
-    rows = [r for r in _rows(path) if int(r["timesteps"]) <= timesteps]
-    tmp = path.with_suffix(".csv.tmp")
-    with tmp.open("w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=CURVE_COLUMNS)
-        w.writeheader()
-        w.writerows(rows)
-    tmp.replace(path)
+    import io
+
+    from rigid_env.fileio import atomic_write
+
+    rows = []
+    for r in _rows(path):
+        try:  # a row cut short by a kill mid-write does not parse: drop it too
+            if None not in r.values() and int(r["timesteps"]) <= timesteps:
+                rows.append({k: r[k] for k in CURVE_COLUMNS})
+        except (KeyError, TypeError, ValueError):
+            continue
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=CURVE_COLUMNS, lineterminator="\n")
+    w.writeheader()
+    w.writerows(rows)
+    atomic_write(path, buf.getvalue().encode())
 
 
 def timesteps_per_env_step(folder: str | Path) -> int:

@@ -32,6 +32,7 @@ Usage::
 from __future__ import annotations
 
 import dataclasses
+import io
 import json
 import math
 import platform
@@ -45,12 +46,15 @@ from typing import Any, Literal
 import numpy as np
 
 from rigid_env.config import EstimatorConfig, RewardConfig, ScenarioConfig, check_compatible
+from rigid_env.fileio import FolderLock, atomic_write
 
 __all__ = [
     "TrainConfig",
     "TrainResult",
+    "load_ppo",
     "load_run_config",
     "make_vec_env",
+    "save_model",
     "train",
 ]
 
@@ -275,9 +279,83 @@ def load_run_config(
 
 
 def _write_json(path: Path, data: dict[str, Any]) -> None:
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(data, indent=2) + "\n")
-    tmp.replace(path)
+    atomic_write(path, (json.dumps(data, indent=2) + "\n").encode())
+
+
+def save_model(model: Any, path: str | Path) -> Path:
+    """Save an SB3 model atomically: ``path`` is the old file or the new, complete one.
+
+    SB3 writes its zip in place, so a full disk or a kill mid-write left a truncated newest
+    checkpoint that ``--resume`` then failed on; here the zip is built in memory first.
+    """
+    buf = io.BytesIO()
+    model.save(buf)
+    atomic_write(path, buf.getvalue())
+    return Path(path)
+
+
+def _safe_objects(path: Path, cfg: TrainConfig, scenario: ScenarioConfig) -> dict[str, Any]:
+    """``custom_objects`` for ``PPO.load`` that leave nothing in the archive to unpickle.
+
+    SB3 stores some attributes (spaces, schedules, the policy class, buffers) cloudpickled in
+    the zip's ``data``; unpickling runs whatever code the file's author chose. Each such entry
+    is replaced by an object rebuilt from the run's config (spaces, schedules, the policy
+    class) or by None (the last observation and the episode buffers, which learning rebuilds).
+    The weights themselves are read by ``torch.load(weights_only=True)``.
+    """
+    import zipfile
+
+    from gymnasium import spaces
+    from stable_baselines3.common.policies import ActorCriticPolicy
+
+    try:
+        from stable_baselines3.common.utils import FloatSchedule as get_schedule_fn
+    except ImportError:  # stable-baselines3 < 2.6
+        from stable_baselines3.common.utils import get_schedule_fn  # type: ignore[assignment]
+
+    from rigid_env.observation import obs_bounds
+
+    try:
+        with zipfile.ZipFile(path) as z:
+            data = json.loads(z.read("data"))
+    except (zipfile.BadZipFile, KeyError, ValueError, OSError) as exc:
+        raise ValueError(f"{path} is not a stable-baselines3 model archive: {exc}") from exc
+    lo, hi = obs_bounds(scenario.num_uavs)
+    known: dict[str, Any] = {
+        "policy_class": ActorCriticPolicy,  # what PPO("MlpPolicy") uses
+        "observation_space": spaces.Box(lo, hi, dtype=np.float32),
+        "action_space": (
+            spaces.MultiDiscrete([scenario.num_headings] * scenario.num_uavs)
+            if cfg.mode == "central"
+            else spaces.Discrete(scenario.num_headings)
+        ),
+        "lr_schedule": get_schedule_fn(cfg.learning_rate),
+        "clip_range": get_schedule_fn(cfg.clip_range),
+    }
+    return {k: known.get(k) for k, v in data.items() if isinstance(v, dict) and ":serialized:" in v}
+
+
+def load_ppo(
+    path: str | Path,
+    cfg: TrainConfig,
+    scenario: ScenarioConfig,
+    *,
+    env: Any = None,
+    device: str = "cpu",
+    **kwargs: Any,
+) -> Any:
+    """``PPO.load`` of a ``rigid-env train`` model without unpickling anything in the file.
+
+    Security: a stable-baselines3 zip holds cloudpickled objects, and a plain ``PPO.load``
+    runs any code they carry. This loader gives ``custom_objects`` for every pickled entry
+    (:func:`_safe_objects`), so only JSON and tensors (``weights_only``) are read. Still load
+    only models you trust: the policy network computes whatever its weights say.
+    """
+    from stable_baselines3 import PPO
+
+    path = Path(path)
+    objects = _safe_objects(path, cfg, scenario)
+    return PPO.load(path, env=env, device=device, custom_objects=objects, **kwargs)
 
 
 def _derived_seed(seed: int, timesteps: int) -> int:
@@ -294,6 +372,7 @@ def train(
     reward: RewardConfig | None = None,
     *,
     resume: bool = False,
+    force: bool = False,
     progress: bool = True,
     verbose: int = 0,
     command: Sequence[str] | None = None,
@@ -309,8 +388,12 @@ def train(
         Defaults: the paper's scenario, the default estimator, the "rigidity" reward. Must be
         None with ``resume`` (the saved ones are used).
     resume : bool
-        Continue the run in ``cfg.out`` from its last checkpoint; the timestep count goes on
-        (``reset_num_timesteps=False``) up to ``cfg.timesteps``.
+        Continue the run in ``cfg.out`` from its last complete checkpoint (a truncated one is
+        renamed ``*.corrupt`` and skipped); the timestep count goes on
+        (``reset_num_timesteps=False``) up to ``cfg.timesteps``. A run killed before its first
+        checkpoint starts again from scratch with its saved configs.
+    force : bool
+        Replace an earlier run in ``cfg.out`` (only the files a run writes are removed).
     progress : bool
         Show a progress bar on stderr.
     verbose : int
@@ -321,10 +404,74 @@ def train(
     Raises
     ------
     FileExistsError
-        ``cfg.out`` already holds a run and ``resume`` is False.
+        ``cfg.out`` already holds a run and neither ``resume`` nor ``force`` is set;
+        :class:`rigid_env.fileio.FolderBusyError` when another ``train`` is writing to it.
     FileNotFoundError
-        ``resume`` without a run or a checkpoint in ``cfg.out``.
+        ``resume`` without a run (``config.json``) in ``cfg.out``.
+    ValueError
+        ``resume`` with ``cfg.timesteps`` below the timesteps the run has already done.
     """
+    if resume and force:
+        raise ValueError("--resume and --force exclude each other")
+    if cfg.out is None:
+        stamp = time.strftime("%Y%m%d-%H%M%S")
+        cfg = dataclasses.replace(cfg, out=f"out/train-{stamp}")
+    assert cfg.out is not None
+    out = Path(cfg.out)
+    if resume and not (out / "config.json").is_file():
+        raise FileNotFoundError(
+            f"nothing to resume: no config.json in {out} (not a rigid-env train folder)"
+        )
+    with FolderLock(out, ".train.lock", what="rigid-env train"):
+        return _train_locked(
+            cfg,
+            scenario,
+            estimator,
+            reward,
+            resume=resume,
+            force=force,
+            progress=progress,
+            verbose=verbose,
+            command=command,
+        )
+
+
+def _remove_run(out: Path) -> None:
+    """Delete what a training run writes in ``out`` (for ``force``), nothing else."""
+    import shutil
+
+    from agents.callbacks import _CKPT_FILE_RE
+
+    for name in ("config.json", "curves.csv", "model.zip"):
+        (out / name).unlink(missing_ok=True)
+    ckpt = out / "checkpoints"
+    if ckpt.is_dir():
+        for p in ckpt.iterdir():
+            if _CKPT_FILE_RE.match(p.name):
+                p.unlink()
+        if not any(ckpt.iterdir()):
+            ckpt.rmdir()
+    tb = out / "tb"
+    if tb.is_dir():
+        for p in tb.glob("PPO_*"):
+            if p.is_dir():
+                shutil.rmtree(p)
+        if not any(tb.iterdir()):
+            tb.rmdir()
+
+
+def _train_locked(
+    cfg: TrainConfig,
+    scenario: ScenarioConfig | None,
+    estimator: EstimatorConfig | None,
+    reward: RewardConfig | None,
+    *,
+    resume: bool,
+    force: bool,
+    progress: bool,
+    verbose: int,
+    command: Sequence[str] | None,
+) -> TrainResult:
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import CallbackList
@@ -333,16 +480,15 @@ def train(
         CheckpointCallback,
         EpisodeStatsCallback,
         ProgressCallback,
+        complete_checkpoints,
         latest_checkpoint,
     )
     from agents.curves import truncate_curves
 
-    if cfg.out is None:
-        stamp = time.strftime("%Y%m%d-%H%M%S")
-        cfg = dataclasses.replace(cfg, out=f"out/train-{stamp}")
     assert cfg.out is not None
     out = Path(cfg.out)
     ckpt_dir, tb_dir = out / "checkpoints", out / "tb"
+    last: tuple[Path, int] | None = None
     if resume:
         if scenario is not None or estimator is not None or reward is not None:
             raise ValueError(
@@ -350,20 +496,33 @@ def train(
             )
         saved, scenario, estimator, reward = load_run_config(out)
         cfg = dataclasses.replace(saved, timesteps=cfg.timesteps, out=str(out))
-        last = latest_checkpoint(ckpt_dir)
+        good = complete_checkpoints(ckpt_dir, warn=sys.stderr)
+        last = good[0] if good else None
+        if last is not None and cfg.timesteps < last[1]:
+            raise ValueError(
+                f"--timesteps {cfg.timesteps} is below the {last[1]} timesteps the run in {out} "
+                f"has done; give a larger total (the saved one is {saved.timesteps})"
+            )
         if last is None:
-            raise FileNotFoundError(f"no checkpoint to resume from in {ckpt_dir}")
+            print(
+                f"no checkpoint in {ckpt_dir} yet: starting the run from scratch with its "
+                "saved configs",
+                file=sys.stderr,
+            )
     else:
         scenario = scenario if scenario is not None else ScenarioConfig()
         estimator = estimator if estimator is not None else EstimatorConfig()
         reward = reward if reward is not None else RewardConfig()
         check_compatible(scenario, estimator)
         if (out / "config.json").exists() or latest_checkpoint(ckpt_dir) is not None:
-            raise FileExistsError(
-                f"{out} already holds a training run: pass --resume to continue it, or choose "
-                "another --out"
-            )
+            if not force:
+                raise FileExistsError(
+                    f"{out} already holds a training run: pass --resume to continue it, "
+                    "--force to replace it, or choose another --out"
+                )
+            _remove_run(out)
         out.mkdir(parents=True, exist_ok=True)
+    assert estimator is not None and reward is not None
     config_doc = {
         "train": _to_json(cfg),
         "scenario": _to_json(scenario),
@@ -383,13 +542,16 @@ def train(
         torch.set_num_threads(cfg.torch_threads)
     venv = make_vec_env(cfg, scenario, estimator, reward)
     group = scenario.num_uavs if cfg.mode == "shared" else 1
-    if resume:
-        assert last is not None
-        model = PPO.load(last[0], env=venv, device=cfg.device, tensorboard_log=str(tb_dir))
+    if last is not None:
+        model = load_ppo(
+            last[0], cfg, scenario, env=venv, device=cfg.device, tensorboard_log=str(tb_dir)
+        )
         truncate_curves(out / "curves.csv", int(model.num_timesteps))
         # load() re-seeds with the first run's seed; a fresh one avoids replaying its episodes
         model.set_random_seed(_derived_seed(cfg.seed, model.num_timesteps))
     else:
+        if resume:  # killed before its first checkpoint: the rows it wrote are stale
+            truncate_curves(out / "curves.csv", 0)
         model = PPO(
             "MlpPolicy",
             venv,
@@ -412,10 +574,10 @@ def train(
     start = int(model.num_timesteps)
     remaining = cfg.timesteps - start
     model_path = out / "model.zip"
-    if remaining <= 0:
+    if remaining <= 0:  # the run is complete (its last checkpoint is its end)
         venv.close()
         if not model_path.exists():
-            model.save(model_path)
+            save_model(model, model_path)
         return TrainResult(out, model_path, start, 0, 0.0, model)
     ckpt = CheckpointCallback(ckpt_dir, cfg.checkpoint_every)
     callbacks = CallbackList(
@@ -436,10 +598,11 @@ def train(
         )
     except KeyboardInterrupt:
         interrupted = True
-    wall = time.perf_counter() - t0
+    finally:
+        wall = time.perf_counter() - t0
     ckpt.save_now()  # the last checkpoint is always the latest state: --resume starts there
     if not interrupted:
-        model.save(model_path)
+        save_model(model, model_path)
     venv.close()
     steps = (int(model.num_timesteps) - start) // group
     if interrupted:

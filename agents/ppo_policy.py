@@ -45,11 +45,13 @@ def find_run_folder(model_path: str | Path) -> Path:
 
 
 @functools.lru_cache(maxsize=8)
-def _load_model(path: str, mtime_ns: int, device: str) -> Any:
+def _load_model(path: str, mtime_ns: int, device: str, folder: str) -> Any:
     # One load per process and file version: the harness builds a policy for every episode.
-    from stable_baselines3 import PPO
+    # load_ppo unpickles nothing from the archive (see its docstring: security).
+    from agents.ppo import load_ppo
 
-    return PPO.load(path, device=device)
+    cfg, scenario = load_run_config(folder)[:2]
+    return load_ppo(path, cfg, scenario, device=device)
 
 
 class PPOPolicy(BasePolicy):
@@ -72,10 +74,18 @@ class PPOPolicy(BasePolicy):
     Raises
     ------
     ValueError
-        At the first decision, when the state's scenario has another number of UAVs or of
-        candidate headings than the training scenario (the observation or action would not
-        fit). Other scenario differences (target sampling, horizon, channel) are allowed: the
-        evaluation may test a policy off its training distribution.
+        In :meth:`check_scenario` (the evaluation calls it before its first episode) and at
+        the first decision, when the scenario has another number of UAVs or of candidate
+        headings than the training scenario (the observation or action would not fit). Other
+        scenario differences (target sampling, horizon, channel) are allowed: the evaluation
+        may test a policy off its training distribution.
+
+    Notes
+    -----
+    Security: a stable-baselines3 archive may carry pickled objects that run code when
+    unpickled. The model is loaded with :func:`agents.ppo.load_ppo`, which replaces every
+    pickled entry by an object rebuilt from the run's ``config.json``; still, evaluate only
+    models (and run folders) from people you trust.
     """
 
     name = "ppo"
@@ -105,18 +115,24 @@ class PPOPolicy(BasePolicy):
 
             torch.set_num_threads(int(torch_threads))
         resolved = self.path.resolve()
-        self.model = _load_model(str(resolved), resolved.stat().st_mtime_ns, device)
+        self.model = _load_model(
+            str(resolved), resolved.stat().st_mtime_ns, device, str(self.run_folder)
+        )
+
+    def check_scenario(self, scenario: ScenarioConfig) -> None:
+        """``ValueError`` when ``scenario`` does not fit the model's observation or action."""
+        t = self.scenario
+        if scenario.num_uavs != t.num_uavs or scenario.num_headings != t.num_headings:
+            raise ValueError(
+                f"the PPO model at {self.path} was trained with num_uavs={t.num_uavs}, "
+                f"num_headings={t.num_headings}; the scenario has num_uavs="
+                f"{scenario.num_uavs}, num_headings={scenario.num_headings} (its observation "
+                "and action sizes depend on both): evaluate it with the training values"
+            )
 
     def observation(self, state: PlannerState) -> np.ndarray:
         """The model's input: ``(6 I + 7,)`` (central) or ``(I, 6 I + 7)`` (shared)."""
-        s = state.config
-        t = self.scenario
-        if s.num_uavs != t.num_uavs or s.num_headings != t.num_headings:
-            raise ValueError(
-                f"the PPO model at {self.path} was trained with num_uavs={t.num_uavs}, "
-                f"num_headings={t.num_headings}; the episode has num_uavs={s.num_uavs}, "
-                f"num_headings={s.num_headings}"
-            )
+        self.check_scenario(state.config)
         central, per_agent = observation_from_state(state, self.estimator)
         return central if self.mode == "central" else per_agent
 

@@ -1,5 +1,11 @@
 """The ``rigid-env`` command line: ``demo``, ``bench env``, ``bench planners``, ``evaluate``,
-``train``."""
+``train``.
+
+Exit codes (:data:`EXIT_CODES`, also in ``rigid-env --help``): 0 success, 1 an evaluation
+episode failed, 2 bad input (options, a config value, a folder that is taken, locked or holds
+nothing to resume), 3 an I/O error or a missing file (read-only or full disk, missing model),
+130 interrupted (Ctrl-C; ``--resume`` continues).
+"""
 
 from __future__ import annotations
 
@@ -12,7 +18,23 @@ from typing import Any
 from rigid_env.cliargs import add_dataclass_options, dataclass_from_options
 from rigid_env.config import EstimatorConfig, RewardConfig, ScenarioConfig
 
-__all__ = ["main"]
+__all__ = ["EXIT_CODES", "main"]
+
+EXIT_OK, EXIT_EPISODE_FAILED, EXIT_USAGE, EXIT_IO, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+EXIT_CODES: dict[int, str] = {
+    EXIT_OK: "success",
+    EXIT_EPISODE_FAILED: "evaluate: some episode failed (its seed in the message)",
+    EXIT_USAGE: "bad input: an option or config value, a taken or locked --out, nothing to resume",
+    EXIT_IO: "I/O error or missing file: read-only or full disk, a missing model or folder",
+    EXIT_INTERRUPTED: "interrupted (Ctrl-C); --resume continues",
+}
+
+_SECURITY_NOTE = """\
+security: a PPO model (ppo:<model.zip>) is a stable-baselines3 archive, whose format holds
+  pickled Python objects that can run code when loaded. rigid-env loads models without
+  unpickling them (every pickled entry is rebuilt from the run's config.json), but evaluate
+  only models and run folders from people you trust.
+"""
 
 
 def _demo(ns: argparse.Namespace) -> int:
@@ -100,7 +122,8 @@ def _bench(ns: argparse.Namespace) -> int:
     return 0
 
 
-_EVALUATE_EPILOG = """\
+_EVALUATE_EPILOG = (
+    """\
 policies (--policy, repeatable): [LABEL=]NAME[:KEY=VALUE,...]
   NAME      a planner of baselines (fim, full_svd, r, rs, rsv, rigidity, random, straight) or
             the dotted path of a factory (package.module.callable) returning a policy
@@ -115,7 +138,12 @@ policies (--policy, repeatable): [LABEL=]NAME[:KEY=VALUE,...]
 outputs (in --out): config.json, records.csv.gz (per episode and epoch), timing.csv.gz,
   episodes.csv, summary.json, summary.md, figures/*.png, evaluate.log (failures)
 exit status: 0 all episodes ran, 1 some episode failed (seed in the message), 2 bad options
+  or a taken, locked or empty (--resume) --out, 3 I/O error or missing file (e.g. a model),
+  130 interrupted
+one run per --out at a time: a second one is refused while the first holds out/.evaluate.lock
 """
+    + _SECURITY_NOTE
+)
 
 
 def _evaluate(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
@@ -173,14 +201,16 @@ def _evaluate(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
         print(
             f"rigid-env: {len(res.failures)} episode(s) failed: "
             + ", ".join(f"{f.policy} episode {f.episode} seed {f.seed}" for f in res.failures)
-            + f" (tracebacks in {res.out / 'evaluate.log'}; rerun with --resume to retry them)",
+            + f" (tracebacks in {res.out / 'evaluate.log'}; once the cause is fixed, "
+            "rerun with --resume to run only them)",
             file=sys.stderr,
         )
-        return 1
-    return 0
+        return EXIT_EPISODE_FAILED
+    return EXIT_OK
 
 
-_TRAIN_EPILOG = """\
+_TRAIN_EPILOG = (
+    """\
 modes: central  one policy steers every UAV (Gymnasium env, MultiDiscrete([41] * I))
        shared   one policy shared by every UAV, each on its own observation (PettingZoo env);
                 timesteps count UAV steps (I per epoch)
@@ -190,12 +220,16 @@ rewards (--reward, or --reward-kind): rigidity (sigma_k shaping), sparse, fim (l
 outputs (in --out): config.json, tb/ (TensorBoard: tensorboard --logdir <out>/tb),
   curves.csv (one row per rollout), checkpoints/model_<timesteps>_steps.zip, model.zip
 resume: rigid-env train --out <folder> --resume [--timesteps <new total>] continues from the
-  last checkpoint with the saved configs (no other option may be given)
+  last complete checkpoint with the saved configs (no other option may be given; a run killed
+  before its first checkpoint starts again from scratch); --force replaces a run in --out
 envs: --num-envs N episodes at once; the central mode steps them in one numpy-batched env
   (--vec auto/batched), or in SB3's DummyVecEnv / SubprocVecEnv (--vec dummy / subproc)
 curves: rigid-env curves --run LABEL=<folder> [LABEL=<folder> ...] --out curves.png
 evaluate a model: rigid-env evaluate --policy ppo:<folder>/model.zip
+exit status: 0 done, 2 bad options or a taken or locked --out, 3 I/O error, 130 interrupted
 """
+    + _SECURITY_NOTE
+)
 
 
 def _curves(ns: argparse.Namespace) -> int:
@@ -231,7 +265,7 @@ def _curves(ns: argparse.Namespace) -> int:
     return 0
 
 
-_TRAIN_RUN_OPTIONS = ("resume", "no_progress", "verbose")
+_TRAIN_RUN_OPTIONS = ("resume", "force", "no_progress", "verbose")
 
 
 def _train(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
@@ -253,9 +287,9 @@ def _train(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
             )
         try:
             saved = load_run_config(ns.out)[0]
-        except FileNotFoundError as exc:
+        except FileNotFoundError as exc:  # nothing to resume: a usage error
             print(f"rigid-env: error: {exc}", file=sys.stderr)
-            return 2
+            return EXIT_USAGE
         cfg = dataclasses.replace(
             saved, out=ns.out, timesteps=getattr(ns, "timesteps", saved.timesteps)
         )
@@ -272,27 +306,35 @@ def _train(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
             estimator,
             reward,
             resume=ns.resume,
+            force=ns.force,
             progress=not ns.no_progress,
             verbose=ns.verbose,
             command=command,
         )
-    except FileNotFoundError as exc:
+    except FileNotFoundError as exc:  # only --resume without a run folder
         print(f"rigid-env: error: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     print(f"mode              {cfg.mode}")
     print(f"timesteps         {res.num_timesteps}")
-    print(f"env steps/s       {res.env_steps_per_s:.1f}")
+    if res.env_steps:
+        print(f"env steps/s       {res.env_steps_per_s:.1f}")
+    else:
+        print("env steps/s       - (the run had already reached its timesteps)")
     if res.model_path is None:
         print(f"interrupted; continue with: rigid-env train --out {res.out} --resume")
-        return 130
+        return EXIT_INTERRUPTED
     print(f"wrote             {res.model_path}")
-    return 0
+    return EXIT_OK
 
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="rigid-env",
         description="UAV-team RSS target localization: environments, planners, benchmarks.",
+        epilog="exit codes:\n"
+        + "".join(f"  {code:<4d}{text}\n" for code, text in EXIT_CODES.items())
+        + _SECURITY_NOTE,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     sub = p.add_subparsers(dest="command", required=True)
 
@@ -308,7 +350,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     b = sub.add_parser("bench", help="benchmarks that write their figures to files")
     b.add_argument("what", choices=["env", "planners", "vector", "train"])
-    b.add_argument("--out", default="results/bench", help="output folder (default: results/bench)")
+    b.add_argument(
+        "--out",
+        default="out/bench",
+        help="output folder (default: out/bench; the committed numbers in results/bench are "
+        "written only when asked for with --out results/bench)",
+    )
     b.add_argument(
         "--steps",
         type=int,
@@ -398,6 +445,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="the reward's kind (short for --reward-kind; default: 'rigidity')",
     )
     t.add_argument("--resume", action="store_true", help="continue the run in --out")
+    t.add_argument(
+        "--force",
+        action="store_true",
+        help="replace the run in --out (removes only the files a run writes)",
+    )
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
     t.add_argument("--verbose", type=int, default=0, help="SB3 verbosity (1: its log table)")
     add_dataclass_options(t, TrainConfig, title="training (TrainConfig)")
@@ -442,12 +494,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         if ns.func is _train:
             return _train(ns, argv)
         return int(ns.func(ns))
-    except (
-        ValueError,
-        FileExistsError,
-    ) as exc:  # bad config values: one clear line, not a traceback
+    except (ValueError, FileExistsError) as exc:
+        # bad config values, a taken or locked folder: one clear line, not a traceback
         print(f"rigid-env: error: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
+    except OSError as exc:  # read-only or full disk, a missing file: not "an episode failed"
+        hint = ""
+        missing = isinstance(exc, FileNotFoundError)
+        if ns.func in (_evaluate, _train) and getattr(ns, "out", None) and not missing:
+            hint = f" (once fixed, continue with --resume --out {ns.out})"
+        print(f"rigid-env: error: {exc}{hint}", file=sys.stderr)
+        return EXIT_IO
+    except KeyboardInterrupt:
+        print("rigid-env: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":

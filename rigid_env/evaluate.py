@@ -37,9 +37,8 @@ import json
 import math
 import os
 import re
-import shutil
 import sys
-import tempfile
+import threading
 import time
 import traceback
 from collections.abc import Iterable, Iterator, Sequence
@@ -51,6 +50,7 @@ import numpy as np
 
 from rigid_env import metrics
 from rigid_env.config import EstimatorConfig, RewardConfig, ScenarioConfig, check_compatible
+from rigid_env.fileio import FolderLock, atomic_write
 from rigid_env.progress import ProgressBar
 
 __all__ = [
@@ -123,17 +123,20 @@ is ``n``, so the randomized SVD is exact up to rounding) at a small fraction of 
 their timing episodes use the literal solvers (``numpy.linalg.svd``, randomized SVD)."""
 
 _NAME_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_.]*$")
-_OUR_OUTPUTS = (
+_OUR_FILES = (
     "config.json",
-    "episodes",
     "records.csv.gz",
     "timing.csv.gz",
     "episodes.csv",
     "summary.json",
     "summary.md",
-    "figures",
     "evaluate.log",
 )
+"""The files an evaluation writes at the top of ``--out`` (``--force`` removes only these, the
+episode files and the figures)."""
+_OUR_FIGURES = ("success_rate.png", "rmse.png", "search_time.png", "decision_time.png")
+_EPISODE_FILE_RE = re.compile(r"^(e\d{6}\.json(\.corrupt)?|\.tmp-.*)$")
+_LOCK_NAME = ".evaluate.lock"
 
 
 def episode_seed(base_seed: int, episode: int) -> int:
@@ -494,31 +497,41 @@ def _episode_path(out: Path, task: _Task) -> Path:
     )
 
 
-def _fsync_dir(path: Path) -> None:
-    try:
-        fd = os.open(path, os.O_RDONLY)
-    except OSError:  # not supported everywhere (Windows): the rename is still atomic
-        return
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
+_atomic_write = atomic_write  # write to a temporary name, fsync, rename (rigid_env.fileio)
 
 
-def _atomic_write(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` so that ``path`` is either absent or complete."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=path.suffix)
+def _read_episode(path: Path, task: _Task) -> dict[str, Any] | None:
+    """The record in ``path`` if it is a complete record of ``task``, else None.
+
+    A file that does not parse (truncated by hand or by a broken disk; our own writes are
+    atomic) or that belongs to another task is renamed to ``<name>.corrupt`` and reported, so
+    that its episode is run again instead of blocking every later resume.
+    """
     try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    _fsync_dir(path.parent)
+        rec = json.loads(path.read_bytes())
+        ok = (
+            isinstance(rec, dict)
+            and rec.get("phase") == task.phase
+            and rec.get("policy") == task.spec.label
+            and rec.get("episode") == task.episode
+            and rec.get("seed") == task.seed
+            and isinstance(rec.get("rows"), list)
+            and isinstance(rec.get("episode_row"), list)
+        )
+        why = "" if ok else "it is not this episode's record"
+    except FileNotFoundError:
+        return None
+    except (ValueError, UnicodeDecodeError) as exc:  # json.JSONDecodeError is a ValueError
+        ok, why = False, f"{type(exc).__name__}: {exc}"
+    if ok:
+        return dict(rec)
+    aside = path.with_name(path.name + ".corrupt")
+    os.replace(path, aside)
+    sys.stderr.write(
+        f"rigid-env: episode file {path} is unreadable ({why}); moved to {aside.name}, the "
+        "episode runs again\n"
+    )
+    return None
 
 
 CSV_FLOAT_FORMAT = ".5g"
@@ -564,37 +577,68 @@ def read_csv(path: str | Path) -> tuple[list[str], list[list[str]]]:
         return header, [row for row in r]
 
 
-def _prepare_out(out: Path, *, resume: bool, force: bool) -> dict[str, Any] | None:
-    """Check and prepare the output folder; return the stored config when resuming."""
-    cfg_path = out / "config.json"
+def _check_out(out: Path, *, resume: bool) -> None:
+    """Refuse, before anything is created, an ``out`` that cannot be used."""
     if out.exists() and not out.is_dir():
         raise FileExistsError(f"output path {str(out)!r} exists and is not a folder")
-    if resume and cfg_path.exists():
-        stored: dict[str, Any] = json.loads(cfg_path.read_text())
-        return stored
-    if out.exists() and any(out.iterdir()):
-        if resume:
-            raise FileExistsError(
-                f"cannot resume in {str(out)!r}: it has no config.json of an earlier run"
-            )
+    if resume and not (out / "config.json").is_file():
+        what = "does not exist" if not out.exists() else "has no config.json of an earlier run"
+        raise ValueError(
+            f"--resume: nothing to resume in {str(out)!r}: it {what} (check --out, or drop "
+            "--resume to start a new run)"
+        )
+
+
+def _prepare_out(out: Path, *, resume: bool, force: bool) -> dict[str, Any] | None:
+    """Check and prepare the output folder; return the stored config when resuming."""
+    _check_out(out, resume=resume)
+    cfg_path = out / "config.json"
+    if resume:
+        try:
+            stored = json.loads(cfg_path.read_text())
+            EvaluationConfig.from_json(stored["experiment"])
+        except (ValueError, KeyError, TypeError) as exc:
+            raise ValueError(
+                f"--resume: {cfg_path} is not the config.json of an evaluation "
+                f"({type(exc).__name__}: {exc}); use --force to start over in {str(out)!r}"
+            ) from exc
+        return dict(stored)
+    if out.exists() and any(p.name != _LOCK_NAME for p in out.iterdir()):
         if not force:
             raise FileExistsError(
                 f"output folder {str(out)!r} already exists and is not empty; pass --force to "
                 "overwrite it, --resume to continue the run in it, or choose another --out"
             )
-        for name in _OUR_OUTPUTS:  # only what an evaluation writes, nothing else of the user's
-            p = out / name
-            if p.is_dir():
-                shutil.rmtree(p)
-            elif p.exists():
-                p.unlink()
+        _remove_our_outputs(out)
     out.mkdir(parents=True, exist_ok=True)
     return None
+
+
+def _remove_our_outputs(out: Path) -> None:
+    """Delete what an evaluation writes (and nothing else of the user's) for ``--force``."""
+    for name in _OUR_FILES:
+        p = out / name
+        if p.is_file() or p.is_symlink():
+            p.unlink()
+    for name in _OUR_FIGURES:
+        (out / "figures" / name).unlink(missing_ok=True)
+    episodes = out / "episodes"
+    if episodes.is_dir():
+        for p in episodes.glob("*/*/*"):
+            if p.parent.parent.name in ("mc", "timing") and _EPISODE_FILE_RE.match(p.name):
+                p.unlink()
+    # the folders we made, once empty (a user's file keeps its folder)
+    dirs = [*episodes.glob("*/*"), *episodes.glob("*"), episodes, out / "figures"]
+    for d in dirs:
+        if d.is_dir() and not d.is_symlink() and not any(d.iterdir()):
+            d.rmdir()
 
 
 def _remove_partial_writes(out: Path) -> None:
     """Delete the temporary files of writes that a killed run left unfinished."""
     for p in (out / "episodes").glob("*/*/.tmp-*"):
+        p.unlink(missing_ok=True)
+    for p in out.glob(".tmp-*"):
         p.unlink(missing_ok=True)
 
 
@@ -619,12 +663,37 @@ def _version() -> str:
         return __version__
 
 
+_WATCHDOG_PERIOD_S = 0.5
+
+
+def _exit_with_parent() -> None:
+    """Worker initializer: end this worker soon after the evaluation process is gone.
+
+    A ``kill -9`` of the evaluation gives its pool no chance to stop the workers; without this
+    they would run their episode to the end and linger. A thread polls the parent's pid: a
+    worker is re-parented once its parent dies (the evaluation with "fork" and "spawn"; the
+    fork server with "forkserver", which itself ends with the evaluation), and then leaves
+    with ``os._exit``.
+    """
+    parent = os.getppid()
+    if parent == 1:  # already orphaned
+        os._exit(1)
+
+    def watch() -> None:
+        while True:
+            time.sleep(_WATCHDOG_PERIOD_S)
+            if os.getppid() != parent:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
+
+
 def _local_results(tasks: list[_Task], workers: int) -> Iterator[tuple[_Task, dict[str, Any]]]:
     if workers <= 1:
         for t in tasks:
             yield t, _run_task(t)
         return
-    with cf.ProcessPoolExecutor(max_workers=workers) as pool:
+    with cf.ProcessPoolExecutor(max_workers=workers, initializer=_exit_with_parent) as pool:
         futs = {pool.submit(_run_task, t): t for t in tasks}
         try:
             for fut in cf.as_completed(futs):
@@ -746,9 +815,22 @@ def run_evaluation(
     Raises
     ------
     FileExistsError
-        ``out`` holds files and neither ``resume`` nor ``force`` is set.
+        ``out`` holds files and neither ``resume`` nor ``force`` is set;
+        :class:`rigid_env.fileio.FolderBusyError` (a subclass) when another evaluation is
+        writing to ``out`` (it holds ``out/.evaluate.lock``).
     ValueError
-        A bad option, or ``resume`` with a ``config`` that differs from the stored one.
+        A bad option; ``resume`` with nothing to resume in ``out`` or with a ``config`` that
+        differs from the stored one; a policy that cannot run the scenario (its
+        ``check_scenario`` refuses it, e.g. a PPO model trained for another team size).
+    OSError
+        ``out`` cannot be written (read-only, disk full); ``--resume`` continues once fixed.
+
+    Notes
+    -----
+    ``force`` removes only what an evaluation writes (its files, the episode files, the four
+    figures); other files in ``out`` stay. An episode file that does not parse is renamed to
+    ``*.corrupt`` and its episode runs again. Worker processes end with the evaluation, also
+    when it is killed (``kill -9``).
     """
     err = stream if stream is not None else sys.stderr
     out = Path(out)
@@ -757,6 +839,55 @@ def run_evaluation(
     n_workers = int(workers) if workers is not None else (os.cpu_count() or 1)
     if n_workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers!r}")
+    if resume and force:
+        raise ValueError("--resume and --force exclude each other")
+    _check_out(out, resume=resume)  # before the lock creates the folder
+    # One run per folder: a second one (another experiment, or the same one twice) would mix
+    # its episode files with the first's. The OS drops the lock when the process ends.
+    with FolderLock(out, _LOCK_NAME, what="rigid-env evaluate"):
+        return _run_locked(
+            config,
+            out,
+            n_workers=n_workers,
+            backend=backend,
+            ray_address=ray_address,
+            resume=resume,
+            force=force,
+            progress=progress,
+            command=command,
+            err=err,
+        )
+
+
+def _check_policies(config: EvaluationConfig) -> None:
+    """Build every policy once, and ask it whether it can run the scenario, before any work."""
+    for spec in config.policies:
+        for literal, phase in ((False, "mc"), (True, "timing")):
+            try:
+                policy = spec.make(literal=literal)
+            except (TypeError, ImportError, AttributeError) as exc:
+                raise ValueError(f"--policy {spec.label!r}: {exc}") from exc
+            check = getattr(policy, "check_scenario", None)
+            if callable(check):
+                try:
+                    check(config.phase_scenario(phase))
+                except ValueError as exc:
+                    raise ValueError(f"--policy {spec.label!r} cannot run: {exc}") from exc
+
+
+def _run_locked(
+    config: EvaluationConfig | None,
+    out: Path,
+    *,
+    n_workers: int,
+    backend: Backend,
+    ray_address: str | None,
+    resume: bool,
+    force: bool,
+    progress: bool,
+    command: Sequence[str] | None,
+    err: TextIO,
+) -> EvaluationResult:
     stored = _prepare_out(out, resume=resume, force=force)
     if stored is not None:
         old = EvaluationConfig.from_json(stored["experiment"])
@@ -770,12 +901,7 @@ def run_evaluation(
         _remove_partial_writes(out)
     if config is None:
         config = EvaluationConfig()
-    for spec in config.policies:  # fail before any work on a bad name or option
-        try:
-            spec.make()
-            spec.make(literal=True)
-        except (TypeError, ImportError, AttributeError) as exc:
-            raise ValueError(f"--policy {spec.label!r}: {exc}") from exc
+    _check_policies(config)  # fail before any work on a bad name, option or scenario
     run_info = {
         "command": list(command) if command is not None else list(sys.argv),
         "started_utc": _now(),
@@ -814,7 +940,7 @@ def run_evaluation(
     failures: list[Failure] = []
     for phase in ("mc", "timing"):
         ph: Phase = "mc" if phase == "mc" else "timing"
-        todo = [t for t in _tasks(config, ph) if not _episode_path(out, t).exists()]
+        todo = [t for t in _tasks(config, ph) if _read_episode(_episode_path(out, t), t) is None]
         if not todo:
             continue
         if ph == "mc":
@@ -863,9 +989,9 @@ def _load(out: Path, config: EvaluationConfig, phase: Phase) -> dict[str, list[d
     """The completed episodes of ``phase`` per policy label, in episode order."""
     by_policy: dict[str, list[dict[str, Any]]] = {p.label: [] for p in config.policies}
     for task in _tasks(config, phase):
-        p = _episode_path(out, task)
-        if p.exists():
-            by_policy[task.spec.label].append(json.loads(p.read_text()))
+        rec = _read_episode(_episode_path(out, task), task)
+        if rec is not None:
+            by_policy[task.spec.label].append(rec)
     return by_policy
 
 

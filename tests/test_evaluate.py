@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -272,3 +273,196 @@ def test_help_documents_the_policy_form(capsys: pytest.CaptureFixture[str]) -> N
         main(["evaluate", "--help"])
     text = capsys.readouterr().out
     assert "[LABEL=]NAME[:KEY=VALUE,...]" in text and "--horizon-epochs" in text
+
+
+# ------------------------------------------------------------------ reliability (issue 12)
+def _start_slow_run(out: Path, helpers: str, workers: int = 1) -> subprocess.Popen[bytes]:
+    """A ``rigid-env evaluate`` subprocess of slow episodes; returns once it has written one."""
+    args = ["evaluate", "--policy", f"{helpers}.Slow", "--episodes", "40", "--timing-episodes"]
+    args += ["0", "--horizon-epochs", "5", "--no-progress", "--workers", str(workers)]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "rigid_env.cli", *args, "--out", str(out)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and proc.poll() is None:
+        if list((out / "episodes").glob("mc/*/e*.json")):
+            return proc
+        time.sleep(0.02)
+    proc.kill()
+    raise AssertionError("the slow run wrote no episode")
+
+
+def test_second_run_into_a_busy_out_is_refused(
+    tmp_path: Path, helpers: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "busy"
+    proc = _start_slow_run(out, helpers)
+    try:
+        for extra in ([], ["--resume"], ["--force"]):  # another experiment, or the same one
+            args = ["evaluate", "--policy", "straight", "--num-uavs", "3", *SMALL, *extra]
+            if extra == ["--resume"]:
+                args = ["evaluate", "--resume", "--no-progress"]
+            assert main([*args, "--out", str(out)]) == 2
+            err = capsys.readouterr().err
+            assert "in use by another rigid-env evaluate" in err and str(out) in err
+    finally:
+        proc.kill()
+        proc.wait()
+    # the lock ends with its process: the folder can be resumed at once
+    assert main(["evaluate", "--resume", "--no-progress", "--workers", "1", "--out", str(out)]) == 0
+
+
+def _children(pid: int) -> set[int]:
+    kids: set[int] = set()
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        text = (task / "children").read_text().split()
+        kids |= {int(x) for x in text}
+    return kids
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="needs Linux /proc")
+def test_workers_end_with_a_killed_evaluation(tmp_path: Path, helpers: str) -> None:
+    proc = _start_slow_run(tmp_path / "orphans", helpers, workers=2)
+    workers = _children(proc.pid)
+    assert workers, "no worker processes"
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    deadline = time.monotonic() + 10  # the watchdog polls every 0.5 s; an episode is short
+    alive = workers
+    while alive and time.monotonic() < deadline:
+        alive = {w for w in alive if Path(f"/proc/{w}").exists() and not _zombie(w)}
+        time.sleep(0.05)
+    assert not alive, f"worker processes {sorted(alive)} outlived their evaluation"
+
+
+def _zombie(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().split(")")[-1].split()[0] == "Z"
+    except OSError:
+        return True
+
+
+def test_resume_of_a_mistyped_out_is_an_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    typo = tmp_path / "evaluaet-run"
+    assert main(["evaluate", "--resume", "--no-progress", "--out", str(typo)]) == 2
+    err = capsys.readouterr().err
+    assert "nothing to resume" in err and str(typo) in err
+    assert not typo.exists()  # and nothing was started
+    typo.mkdir()
+    (typo / "notes.txt").write_text("mine")
+    assert main(["evaluate", "--resume", "--no-progress", "--out", str(typo)]) == 2
+    assert "no config.json" in capsys.readouterr().err
+
+
+def test_truncated_episode_file_is_named_and_redone(
+    serial_run: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "copy"
+    shutil.copytree(serial_run, out)
+    (victim,) = list((out / "episodes/mc").glob("01-random/e000001.json"))
+    victim.write_bytes(victim.read_bytes()[:300])  # cut mid-record
+    other = out / "episodes/mc/00-straight/e000002.json"
+    other.write_text("")  # an empty file, too
+    assert main(["evaluate", "--resume", "--no-progress", "--workers", "1", "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert str(victim) in err and str(other) in err and "runs again" in err
+    assert _records(out) == _records(serial_run)
+    assert json.loads(victim.read_text())["episode"] == 1
+    assert (out / "episodes/mc/01-random/e000001.json.corrupt").is_file()
+
+
+def test_force_removes_only_our_files(
+    serial_run: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "forced"
+    shutil.copytree(serial_run, out)
+    mine = [out / "figures/my_plot.png", out / "episodes/notes.txt", out / "README"]
+    mine.append(out / "episodes/mc/00-straight/analysis.py")
+    for p in mine:
+        p.write_text("mine")
+    args = ["evaluate", "--policy", "straight", *SMALL, "--timing-episodes", "0", "--force"]
+    assert main([*args, "--out", str(out)]) == 0
+    for p in mine:
+        assert p.read_text() == "mine", p
+    assert (out / "figures/success_rate.png").is_file()
+    # the old run's episodes of other policies are gone, the new run's are there
+    assert not (out / "episodes/mc/02-fim").exists()
+    assert not list((out / "episodes").glob("timing/*/e*.json"))
+    assert len(list((out / "episodes/mc/00-straight").glob("e*.json"))) == 3
+
+
+def test_joint_search_too_large_is_refused_before_the_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "joint"
+    t0 = time.perf_counter()
+    rc = main(
+        ["evaluate", "--policy", "fim:search=joint", "--num-uavs", "5", *SMALL, "--out", str(out)]
+    )
+    assert rc == 2 and time.perf_counter() - t0 < 5
+    err = capsys.readouterr().err
+    assert "fim:search=joint" in err and "joint actions" in err
+    assert not (out / "episodes").exists()
+
+
+@pytest.mark.parametrize(
+    "error",
+    [OSError(28, "No space left on device"), PermissionError(13, "Permission denied")],
+    ids=["disk-full", "read-only"],
+)
+def test_unwritable_out_is_a_one_line_error_with_its_own_code(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+    error: OSError,
+) -> None:
+    import rigid_env.evaluate as ev
+
+    def fail(path: Path, data: bytes) -> None:
+        raise type(error)(error.errno, error.strerror, str(path))
+
+    monkeypatch.setattr(ev, "_atomic_write", fail)
+    out = tmp_path / "full"
+    rc = main(["evaluate", "--policy", "straight", *SMALL, "--workers", "1", "--out", str(out)])
+    assert rc == 3
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("rigid-env: error:")
+    assert str(error.strerror) in err and "--resume" in err
+
+
+@pytest.mark.skipif(os.name != "posix" or os.geteuid() == 0, reason="root ignores permissions")
+def test_read_only_out_folder(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o500)
+    try:
+        rc = main(["evaluate", "--policy", "straight", *SMALL, "--out", str(ro / "run")])
+    finally:
+        ro.chmod(0o700)
+    assert rc == 3 and "Permission denied" in capsys.readouterr().err
+
+
+def test_missing_ppo_model_is_a_one_line_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    missing = tmp_path / "nope" / "model.zip"
+    rc = main(["evaluate", "--policy", f"ppo:{missing}", *SMALL, "--out", str(tmp_path / "o")])
+    assert rc == 3
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and str(missing) in err and "Traceback" not in err
+
+
+def test_help_documents_exit_codes_and_security(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    text = capsys.readouterr().out
+    for code in ("0", "1", "2", "3", "130"):
+        assert f"\n  {code} " in text
+    assert "pickled" in text
+    with pytest.raises(SystemExit):
+        main(["evaluate", "--help"])
+    assert "pickled" in capsys.readouterr().out

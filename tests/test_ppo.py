@@ -225,3 +225,130 @@ def test_ppo_policy_in_the_harness(tmp_path: Path) -> None:
         run_episode(spec, dataclasses.replace(SCENARIO, num_uavs=3), ESTIMATOR, episode=0, seed=0)
     with pytest.raises(FileNotFoundError):
         PPOPolicy(tmp_path / "missing.zip")
+
+
+# ------------------------------------------------------------------ reliability (issue 12)
+def test_truncated_newest_checkpoint_falls_back_to_the_last_good_one(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    run = tmp_path / "run"
+    train(_tiny(run, checkpoint_every=64), SCENARIO, progress=False)
+    newest = run / "checkpoints" / "model_256_steps.zip"
+    newest.write_bytes(newest.read_bytes()[:1000])  # what a full disk left before the fix
+    (run / "model.zip").unlink()
+    res = train(_tiny(run, timesteps=320), resume=True, progress=False)
+    assert res.num_timesteps == 320
+    assert "model_256_steps.zip is incomplete" in capsys.readouterr().err
+    assert (run / "checkpoints" / "model_256_steps.zip.corrupt").is_file()
+    assert latest_checkpoint(run / "checkpoints") == (
+        run / "checkpoints" / "model_320_steps.zip",
+        320,
+    )
+
+
+def test_checkpoint_save_is_atomic_on_a_full_disk(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import agents.ppo as ppo_mod
+
+    run = tmp_path / "run"
+    real = ppo_mod.atomic_write
+    calls = {"n": 0}
+
+    def flaky(path: Path, data: bytes) -> None:
+        if Path(path).name.startswith("model_"):
+            calls["n"] += 1
+            if calls["n"] == 2:  # the second checkpoint hits a full disk half-way
+                Path(path).with_name(".tmp-partial.zip").write_bytes(data[: len(data) // 2])
+                Path(path).with_name(".tmp-partial.zip").unlink()
+                raise OSError(28, "No space left on device", str(path))
+        real(path, data)
+
+    monkeypatch.setattr(ppo_mod, "atomic_write", flaky)
+    with pytest.raises(OSError, match="No space"):
+        train(_tiny(run, checkpoint_every=64), SCENARIO, progress=False)
+    monkeypatch.setattr(ppo_mod, "atomic_write", real)
+    assert [p.name for p in (run / "checkpoints").iterdir()] == ["model_64_steps.zip"]
+    res = train(_tiny(run, timesteps=192), resume=True, progress=False)
+    assert res.num_timesteps == 192
+
+
+def test_run_killed_before_its_first_checkpoint_can_resume_or_be_forced(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    run = tmp_path / "run"
+    train(_tiny(run, timesteps=128), SCENARIO, progress=False)
+    # what a kill before the first checkpoint leaves: config.json, curves, tb, no checkpoint
+    import shutil
+
+    shutil.rmtree(run / "checkpoints")
+    (run / "model.zip").unlink()
+    base = ["train", "--out", str(run), "--no-progress"]
+    assert main([*base, "--resume"]) == 0
+    out = capsys.readouterr()
+    assert "from scratch" in out.err
+    assert PPO.load(run / "model.zip", device="cpu").num_timesteps == 128
+    # --force replaces the run, and keeps what is not ours
+    (run / "notes.txt").write_text("mine")
+    (run / "checkpoints" / "keep.txt").write_text("mine")
+    opts = ["--timesteps", "64", "--n-steps", "64", "--batch-size", "64", "--n-epochs", "1"]
+    assert main([*base, "--force", *opts, "--net-arch", "[8]", "--n-envs", "1"]) == 0
+    assert PPO.load(run / "model.zip", device="cpu").num_timesteps == 64
+    assert (run / "notes.txt").read_text() == "mine"
+    assert (run / "checkpoints" / "keep.txt").read_text() == "mine"
+    assert load_run_config(run)[0].timesteps == 64
+    assert main([*base, "--resume", "--force"]) == 2
+
+
+def test_resume_below_the_timesteps_done_is_an_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    run = tmp_path / "run"
+    train(_tiny(run), SCENARIO, progress=False)
+    (run / "model.zip").unlink()
+    before = (run / "config.json").read_text()
+    assert main(["train", "--out", str(run), "--resume", "--timesteps", "100"]) == 2
+    err = capsys.readouterr().err
+    assert "--timesteps 100 is below the 256 timesteps" in err
+    assert (run / "config.json").read_text() == before  # the target is not overwritten
+    assert not (run / "model.zip").exists()
+    # the same total: nothing to train, the final model is written, no "nan"
+    assert main(["train", "--out", str(run), "--resume", "--no-progress"]) == 0
+    out = capsys.readouterr().out
+    assert "nan" not in out and (run / "model.zip").is_file()
+
+
+def test_model_for_another_team_size_is_refused_before_the_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    run = tmp_path / "run"
+    train(_tiny(run, timesteps=64), SCENARIO, ESTIMATOR, progress=False)
+    out = tmp_path / "eval"
+    args = ["evaluate", "--policy", f"ppo:{run / 'model.zip'}", "--num-uavs", "3"]
+    args += ["--episodes", "2", "--timing-episodes", "0", "--no-progress", "--out", str(out)]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert "trained with num_uavs=2" in err and "num_uavs=3" in err and "--resume" not in err
+    assert not (out / "episodes").exists()
+
+
+def test_models_load_without_unpickling(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import cloudpickle
+
+    import agents.ppo_policy as pp
+
+    run = tmp_path / "run"
+    train(_tiny(run, timesteps=64), SCENARIO, ESTIMATOR, progress=False)
+
+    def refuse(*args: object, **kwargs: object) -> None:
+        raise AssertionError("the model file was unpickled")
+
+    monkeypatch.setattr(cloudpickle, "loads", refuse)
+    pp._load_model.cache_clear()
+    policy = PPOPolicy(run / "model.zip")
+    env = RSSLocalizationEnv(SCENARIO, estimator=ESTIMATOR)
+    env.reset(seed=0)
+    policy.reset(seed=0)
+    assert policy.act(env.state).shape == (2,)
+    # resuming loads its checkpoint the same way
+    assert train(_tiny(run, timesteps=128), resume=True, progress=False).num_timesteps == 128
