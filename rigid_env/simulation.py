@@ -177,6 +177,30 @@ class Simulation:
         self._est = np.array(
             [1.0 if estimator.refine != "none" else 0.0, float(estimator.refine_iterations)]
         )
+        # the kernel computes the potential, except for the fisher priority and sparse edges
+        # (rare options, computed here in _potential)
+        if reward.kind == "sparse":
+            self._reward_kind = kernels.REWARD_SPARSE
+        elif reward.kind == "fim":
+            self._reward_kind = kernels.REWARD_FIM
+        elif self._queue != kernels.QUEUE_NONE and reward.rigidity_edges == "complete":
+            self._reward_kind = kernels.REWARD_RIGIDITY
+        else:
+            self._reward_kind = kernels.REWARD_OUTSIDE
+        self._rew = np.array(
+            [
+                float(self._reward_kind),
+                reward.w_shaping,
+                reward.gamma,
+                reward.w_success,
+                reward.w_time,
+                reward.fim_scale if reward.kind == "fim" else reward.rigidity_scale,
+                1.0 if reward.rigidity_unit_rows else 0.0,
+                1.0 if terminate_on_success else 0.0,
+                float(scenario.horizon_epochs),
+            ]
+        )
+        self._no_out = np.zeros((5, B))
 
     # ------------------------------------------------------------------ episodes
     def reset(self, idx: Sequence[int] | IntArray, rngs: Sequence[np.random.Generator]) -> None:
@@ -205,8 +229,9 @@ class Simulation:
         self.done[idx] = False
         self.started[idx] = True
         self.estimator.reset(idx)
-        self._epoch(idx, None)
-        self.potential[idx] = self._potential(idx)
+        self._epoch(idx, None, self._no_out)
+        if self._reward_kind == kernels.REWARD_OUTSIDE:
+            self.potential[idx] = self._potential(idx)
 
     def step(self, headings: FloatArray, idx: IntArray | None = None) -> StepResult:
         """Advance episodes one epoch.
@@ -225,27 +250,22 @@ class Simulation:
         if self.done[idx].any():
             ended = idx[self.done[idx]].tolist()
             raise RuntimeError(f"step() called on ended episodes {ended}: reset them")
-        cfg, rc = self.scenario, self.reward_config
-        self._epoch(idx, np.ascontiguousarray(headings, dtype=np.float64))
-        ep = self.epoch[idx]
-        success = self.error[idx] <= cfg.success_radius_m
-        terminated = success & self.terminate_on_success
-        truncated = (ep >= cfg.horizon_epochs) & ~terminated
-        phi_new = self._potential(idx)
-        if rc.kind == "sparse":
-            shaping = np.zeros(idx.size)
-        else:
-            phi_next = np.where(terminated, 0.0, phi_new)  # Phi(terminal) = 0 keeps shaping exact
-            shaping = rc.w_shaping * (rc.gamma * phi_next - self.potential[idx])
+        rc = self.reward_config
+        out = np.zeros((5, idx.size))
+        self._epoch(idx, np.ascontiguousarray(headings, dtype=np.float64), out)
+        success, terminated, truncated = out[2] > 0.0, out[3] > 0.0, out[4] > 0.0
+        if self._reward_kind == kernels.REWARD_OUTSIDE:
+            phi_new = self._potential(idx)
+            phi_next = np.where(terminated, 0.0, phi_new)  # Phi(terminal) = 0: exact shaping
+            out[1] = rc.w_shaping * (rc.gamma * phi_next - self.potential[idx])
+            self.potential[idx] = phi_new
+            out[0] = out[1] + rc.w_success * out[2] - rc.w_time
         terms = {
-            "shaping": shaping,
-            "success": rc.w_success * success.astype(np.float64),
+            "shaping": out[1],
+            "success": rc.w_success * out[2],
             "time": np.full(idx.size, -rc.w_time),
         }
-        self.potential[idx] = phi_new
-        self.done[idx] = terminated | truncated
-        reward = terms["shaping"] + terms["success"] + terms["time"]
-        return StepResult(reward, terms, terminated, truncated)
+        return StepResult(out[0], terms, terminated, truncated)
 
     def headings_from_actions(self, actions: IntArray, idx: IntArray | None = None) -> FloatArray:
         """New headings (b, I) for candidate indices ``actions`` (b, I) of episodes ``idx``."""
@@ -259,8 +279,11 @@ class Simulation:
         return np.asarray(h + limit * np.clip(turns, -1.0, 1.0))
 
     # ------------------------------------------------------------------ internals
-    def _epoch(self, idx: IntArray, headings: FloatArray | None) -> None:
-        """One epoch of ``idx`` in the kernel: fly (unless a reset), measure, estimate, queue."""
+    def _epoch(self, idx: IntArray, headings: FloatArray | None, out: FloatArray) -> None:
+        """One epoch of ``idx`` in the kernel: fly (unless a reset), measure, estimate, reward.
+
+        ``out`` (5, b) receives the reward, shaping, success, terminated and truncated.
+        """
         est = self.estimator
         fly = headings is not None
         # one thread below a few episodes: starting the thread pool costs more than it saves
@@ -295,6 +318,11 @@ class Simulation:
             self._chan,
             self._est,
             est.region,
+            self._rew,
+            self.potential,
+            self.sigma_k,
+            self.done,
+            out,
         )
 
     def _kept_slots(self, b: int) -> IntArray:

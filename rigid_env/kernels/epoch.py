@@ -19,11 +19,16 @@ import numpy as np
 from numba import njit, prange
 
 from rigid_env.kernels.estimator import crlb_one, estimate_one, grid_add_one
+from rigid_env.kernels.rigidity import sigma_k_one
 
 __all__ = [
     "QUEUE_NONE",
     "QUEUE_RECENT",
     "QUEUE_RSS",
+    "REWARD_FIM",
+    "REWARD_OUTSIDE",
+    "REWARD_RIGIDITY",
+    "REWARD_SPARSE",
     "epoch_batch",
     "epoch_serial",
     "observe_batch",
@@ -32,6 +37,8 @@ __all__ = [
 
 QUEUE_NONE, QUEUE_RSS, QUEUE_RECENT = 0, 1, 2
 """``queue`` of :func:`epoch_batch`: no queue, RSS priorities, most-recent priorities."""
+REWARD_SPARSE, REWARD_FIM, REWARD_RIGIDITY, REWARD_OUTSIDE = 0, 1, 2, 3
+"""``rew[0]`` of :func:`epoch_batch`: which potential the kernel computes."""
 
 
 @njit(cache=True, error_model="numpy")
@@ -87,6 +94,12 @@ def _epoch_one(
     chan: np.ndarray,
     est: np.ndarray,
     region: np.ndarray,
+    rew: np.ndarray,
+    potential: np.ndarray,
+    sigma_k: np.ndarray,
+    done: np.ndarray,
+    j: int,
+    out: np.ndarray,
 ) -> None:
     p0, c, s0, sigma, b, prior_std, radius = (
         chan[0],
@@ -144,8 +157,29 @@ def _epoch_one(
     error[e] = err
     if search_epoch[e] < 0 and err <= radius:
         search_epoch[e] = ep
-    if queue == QUEUE_NONE:
-        return
+    if queue != QUEUE_NONE:
+        _push_and_gather(e, ni, base, queue, hist_pos, hist_rss, estimate, kept_idx, kept_pri,
+                         kept_n, frame, frame_n)  # fmt: skip
+    _reward(e, fly, err <= radius, ep, information, frame, frame_n, rew, potential, sigma_k,
+            done, j, out)  # fmt: skip
+
+
+@njit(cache=True, error_model="numpy")
+def _push_and_gather(
+    e: int,
+    ni: int,
+    base: int,
+    queue: int,
+    hist_pos: np.ndarray,
+    hist_rss: np.ndarray,
+    estimate: np.ndarray,
+    kept_idx: np.ndarray,
+    kept_pri: np.ndarray,
+    kept_n: np.ndarray,
+    frame: np.ndarray,
+    frame_n: np.ndarray,
+) -> None:
+    """Push this epoch's measurements into the reward's queue; gather the reward's framework."""
     count = kept_n[e]
     for i in range(ni):
         pri = hist_rss[e, base + i] if queue == QUEUE_RSS else float(base + i)
@@ -159,6 +193,62 @@ def _epoch_one(
     frame[e, count, 0] = estimate[e, 0]
     frame[e, count, 1] = estimate[e, 1]
     frame_n[e] = count + 1
+
+
+@njit(cache=True, error_model="numpy")
+def _reward(
+    e: int,
+    fly: bool,
+    success: bool,
+    ep: int,
+    information: np.ndarray,
+    frame: np.ndarray,
+    frame_n: np.ndarray,
+    rew: np.ndarray,
+    potential: np.ndarray,
+    sigma_k: np.ndarray,
+    done: np.ndarray,
+    j: int,
+    out: np.ndarray,
+) -> None:
+    """The potential ``Phi`` of episode ``e`` and, after a step, its reward into ``out[:, j]``.
+
+    ``rew`` = (kind, w_shaping, gamma, w_success, w_time, scale, unit_rows,
+    terminate_on_success, horizon); kind: :data:`REWARD_SPARSE`, :data:`REWARD_FIM`,
+    :data:`REWARD_RIGIDITY` (``sigma_k`` of ``frame`` here) or :data:`REWARD_OUTSIDE` (the
+    caller computes ``Phi``, here only the flags). ``out`` rows: reward, shaping, success,
+    terminated, truncated (1.0 / 0.0). Terminal states have ``Phi = 0``, so the shaping stays
+    potential-based (method.md section 6).
+    """
+    kind = int(rew[0])
+    if kind == REWARD_FIM:
+        J = information[e]
+        det = J[0, 0] * J[1, 1] - J[0, 1] * J[1, 0]
+        phi = math.log(det if det > 1e-300 else 1e-300) / rew[5]
+    elif kind == REWARD_RIGIDITY:
+        sk = sigma_k_one(frame[e, : frame_n[e]], rew[6] > 0.0)
+        sigma_k[e] = sk
+        phi = sk / rew[5]
+    else:
+        phi = 0.0
+    if not fly:
+        if kind != REWARD_OUTSIDE:
+            potential[e] = phi
+        return
+    terminated = success and rew[7] > 0.0
+    truncated = ep >= rew[8] and not terminated
+    done[e] = terminated or truncated
+    out[2, j] = 1.0 if success else 0.0
+    out[3, j] = 1.0 if terminated else 0.0
+    out[4, j] = 1.0 if truncated else 0.0
+    if kind == REWARD_OUTSIDE:
+        return
+    shaping = 0.0
+    if kind != REWARD_SPARSE:
+        shaping = rew[1] * (rew[2] * (0.0 if terminated else phi) - potential[e])
+    potential[e] = phi
+    out[1, j] = shaping
+    out[0, j] = shaping + rew[3] * out[2, j] - rew[4]
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
@@ -192,6 +282,11 @@ def epoch_batch(
     chan: np.ndarray,
     est: np.ndarray,
     region: np.ndarray,
+    rew: np.ndarray,
+    potential: np.ndarray,
+    sigma_k: np.ndarray,
+    done: np.ndarray,
+    out: np.ndarray,
 ) -> None:
     """One epoch of the episodes ``idx`` (b,), in place on the batch arrays.
 
@@ -220,6 +315,13 @@ def epoch_batch(
         ``refine (1 or 0), refine_iterations``.
     region : ndarray of shape (4,)
         The estimator's region (x_min, x_max, y_min, y_max).
+    rew : ndarray of shape (9,)
+        The reward's parameters (see :func:`_reward`).
+    potential, sigma_k, done : (B,), (B,), (B,)
+        The potential ``Phi`` (updated), the reward framework's ``sigma_k`` (written with
+        :data:`REWARD_RIGIDITY`) and whether the episode ended (written after a step).
+    out : ndarray of shape (5, b)
+        Written after a step: reward, shaping term, success, terminated, truncated.
     """
     for j in prange(idx.shape[0]):
         _epoch_one(
@@ -252,6 +354,12 @@ def epoch_batch(
             chan,
             est,
             region,
+            rew,
+            potential,
+            sigma_k,
+            done,
+            j,
+            out,
         )
 
 
@@ -286,6 +394,11 @@ def epoch_serial(
     chan: np.ndarray,
     est: np.ndarray,
     region: np.ndarray,
+    rew: np.ndarray,
+    potential: np.ndarray,
+    sigma_k: np.ndarray,
+    done: np.ndarray,
+    out: np.ndarray,
 ) -> None:
     """:func:`epoch_batch` on the calling thread (small batches: no thread start-up)."""
     for j in range(idx.shape[0]):
@@ -319,6 +432,12 @@ def epoch_serial(
             chan,
             est,
             region,
+            rew,
+            potential,
+            sigma_k,
+            done,
+            j,
+            out,
         )
 
 
