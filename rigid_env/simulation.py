@@ -253,7 +253,7 @@ class Simulation:
         rc = self.reward_config
         out = np.zeros((5, idx.size))
         self._epoch(idx, np.ascontiguousarray(headings, dtype=np.float64), out)
-        success, terminated, truncated = out[2] > 0.0, out[3] > 0.0, out[4] > 0.0
+        terminated, truncated = out[3] > 0.0, out[4] > 0.0
         if self._reward_kind == kernels.REWARD_OUTSIDE:
             phi_new = self._potential(idx)
             phi_next = np.where(terminated, 0.0, phi_new)  # Phi(terminal) = 0: exact shaping
