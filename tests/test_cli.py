@@ -61,3 +61,23 @@ def test_bench_env_writes_its_figures(tmp_path: Path) -> None:
         assert data[key] > 0
     acc = data["estimator_accuracy"]
     assert acc["epochs"] == 8 and np.isfinite(acc["estimate_difference_m"]["max"])
+
+
+def test_bench_writes_to_out_not_to_the_committed_results(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from rigid_env.cli import build_parser
+
+    for what in ("env", "planners", "vector", "train"):
+        out = Path(build_parser().parse_args(["bench", what]).out)
+        assert "results" not in out.parts, what
+    monkeypatch.chdir(tmp_path)  # as if run from the repository root
+    (tmp_path / "results" / "bench").mkdir(parents=True)
+    committed = tmp_path / "results" / "bench" / "env.json"
+    committed.write_text("{}")
+    assert main(["bench", "env", "--steps", "5", "--accuracy-episodes", "0"]) == 0
+    assert committed.read_text() == "{}"
+    assert json.loads((tmp_path / "out" / "bench" / "env.json").read_text())["goal_met"] in (
+        True,
+        False,
+    )

@@ -43,7 +43,22 @@ def test_closed_form_matches_numerical_jacobian(seed: int, n: int) -> None:
     J_num = H.T @ H / SIGMA**2
     b = fisher_coefficient(BETA, SIGMA)
     J = fisher_information(p, x, b, s0=S0)
-    np.testing.assert_allclose(J, J_num, rtol=1e-6, atol=1e-12 * np.abs(J_num).max())
+    # The tolerance is the central difference's own error bound, not a constant tuned to a
+    # seed. Per entry of H: truncation h^2 / 6 |f'''| with |f'''| <= 2 c / s^3 for
+    # f = P0 - c ln s, c = 10 beta / ln 10; rounding eps |f| / h of the two evaluations; and
+    # the step itself, (x + h) - (x - h) = 2 h only to eps |x| / h relative. A J entry sums
+    # H_ka H_kb, so its error is at most sum |H_ka| d_kb + d_ka |H_kb| + d_ka d_kb: a relative
+    # tolerance per entry fails where that sum cancels (the off-diagonal entry near 0, 1.6e-6
+    # relative error in about 1 of 5 draws).
+    eps = np.finfo(np.float64).eps
+    s = np.linalg.norm(p - x, axis=1)
+    c = 10.0 * BETA / math.log(10.0)
+    d_f = (h**2 / 6.0) * 2.0 * c / s**3 + 2.0 * eps * np.abs(mean_rss(x, p)) / h
+    d = d_f[:, None] + np.abs(H) * eps * (np.abs(x).max() + h) / h  # (n, 2): bound on |dH|
+    bound = (np.abs(H).T @ d + d.T @ np.abs(H) + d.T @ d) / SIGMA**2
+    err = np.abs(J - J_num)
+    # factor 4: slack for the rounding of the closed form and of H^T H themselves
+    assert np.all(err <= 4.0 * bound + 4.0 * eps * np.abs(J)), (err, bound)
 
 
 def test_coefficient_default() -> None:
