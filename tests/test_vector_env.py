@@ -133,3 +133,60 @@ def test_reward_queue_keeps_the_heap_set_alone_and_batched(priority: str) -> Non
         want = sorted(sims[b].kept_idx[0, : sims[b].kept_n[0]].tolist())
         assert sorted(batch.kept_idx[b, : batch.kept_n[b]].tolist()) == want
         assert len(want) == K
+
+
+@pytest.mark.parametrize(
+    "reward",
+    [
+        {},
+        {"kind": "fim"},
+        {"kind": "sparse"},
+        {"rigidity_priority": "recent", "rigidity_unit_rows": True},
+        {"rigidity_priority": "fisher"},
+        {"rigidity_edges": "sparse"},
+    ],
+    ids=["rigidity", "fim", "sparse", "recent-unit", "fisher", "sparse-edges"],
+)
+def test_episodes_are_bit_identical_alone_batched_and_on_any_thread_count(
+    reward: dict[str, object],
+) -> None:
+    """Decision 2 of the compiled-core issue: every episode is the same alone, in a batch (with
+    autoresets at different epochs), and with 1 or 2 kernel threads, bit for bit."""
+    import numba
+
+    from rigid_env.config import RewardConfig
+
+    n, steps = 6, 60
+    rc = RewardConfig(**reward)  # type: ignore[arg-type]
+    kw: dict[str, object] = {"horizon_epochs": 23, "terminate_on_success": True, "reward": rc}
+    rng = np.random.default_rng(11)
+    actions = rng.integers(0, 41, size=(steps, n, 2))
+    runs = []
+    for threads in sorted({1, min(2, numba.config.NUMBA_NUM_THREADS)}):
+        envs = RSSLocalizationVectorEnv(num_envs=n, num_threads=threads, **kw)  # type: ignore[arg-type]
+        out = [envs.reset(seed=5)[0]]
+        for t in range(steps):
+            o, r, te, tr, info = envs.step(actions[t])
+            out += [o, r, te, tr, info["estimate"], info["sigma_k"]]
+        runs.append(out)
+    for a, b in zip(runs[0], runs[-1], strict=True):
+        np.testing.assert_array_equal(a, b)
+    vec = runs[0]
+    for i in range(n):
+        env = rigid_env.RSSLocalizationEnv(**kw)  # type: ignore[arg-type]
+        o, _ = env.reset(seed=5 + i)
+        np.testing.assert_array_equal(vec[0][i], o)
+        pending = False
+        for t in range(steps):
+            if pending:
+                o, info = env.reset()
+                r, te, tr = 0.0, False, False
+            else:
+                o, r, te, tr, info = env.step(actions[t, i])
+            k = 1 + 6 * t
+            np.testing.assert_array_equal(vec[k][i], o)
+            assert vec[k + 1][i] == r
+            assert (bool(vec[k + 2][i]), bool(vec[k + 3][i])) == (te, tr)
+            np.testing.assert_array_equal(vec[k + 4][i], info["estimate"])
+            assert vec[k + 5][i] == info["sigma_k"]
+            pending = te or tr
