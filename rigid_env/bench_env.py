@@ -102,6 +102,49 @@ def estimator_accuracy(
     }
 
 
+_FIRST_STEP = """
+import time
+t0 = time.perf_counter()
+import gymnasium as gym
+import rigid_env
+env = gym.make("rigid_env/RSSLocalization-v0")
+env.reset(seed=0)
+env.step(env.action_space.sample())
+print(time.perf_counter() - t0)
+"""
+
+
+def startup_times() -> dict[str, Any]:
+    """Seconds from a fresh interpreter to the first ``gym.make`` + ``reset`` + ``step``.
+
+    Run twice in new processes that share a new, empty ``NUMBA_CACHE_DIR``: the first compiles
+    every kernel the step needs and writes the cache (what a user's first run after install
+    costs), the second loads it (every later run).
+    """
+    import subprocess
+    import sys
+    import tempfile
+
+    with tempfile.TemporaryDirectory(prefix="rigid-env-numba-cache-") as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        times = []
+        for _ in range(2):
+            done = subprocess.run(
+                [sys.executable, "-c", _FIRST_STEP],
+                env=env,
+                capture_output=True,
+                text=True,
+                check=True,
+            )
+            times.append(float(done.stdout.strip().splitlines()[-1]))
+    return {
+        "first_step_cold_cache_s": times[0],
+        "first_step_warm_cache_s": times[1],
+        "what": "python -c 'import gymnasium, rigid_env; gym.make(...); reset(); step()' in a "
+        "new process, with an empty numba cache, then with the cache it wrote",
+    }
+
+
 def run_env_bench(
     out_dir: Path,
     *,
@@ -109,8 +152,14 @@ def run_env_bench(
     accuracy_episodes: int = 5,
     seed: int = 0,
     accuracy_scenario: ScenarioConfig | None = None,
+    startup: bool = False,
 ) -> dict[str, Any]:
-    """Run the benchmark and write ``out_dir / "env.json"``; returns the figures."""
+    """Run the benchmark and write ``out_dir / "env.json"``; returns the figures.
+
+    ``startup``: also time a fresh process's first ``gym.make`` + ``reset`` + ``step``, with an
+    empty numba cache (every kernel compiled) and then with that cache warm
+    (:func:`startup_times`).
+    """
     import rigid_env  # noqa: F401 - registers the env id
 
     if steps < 1:
@@ -129,8 +178,11 @@ def run_env_bench(
         },
         "steps": steps,
     }
+    from rigid_env.bench_vector import mpe_simple_spread_rate
+
     cart = gym.make("CartPole-v1")
     results["cartpole_v1_steps_per_s"] = _steps_per_s(cart, steps, seed)
+    results["mpe_simple_spread_steps_per_s"] = mpe_simple_spread_rate(steps)
     from rigid_env.gym_env import RSSLocalizationEnv
     from rigid_env.pettingzoo_env import parallel_env
 
@@ -140,14 +192,29 @@ def run_env_bench(
     )
     results["parallel_env_steps_per_s"] = _steps_per_s(parallel_env(), steps, seed, parallel=True)
     results["cartpole_v1_steps_per_s_after"] = _steps_per_s(cart, steps, seed)
+    results["mpe_simple_spread_steps_per_s_after"] = mpe_simple_spread_rate(steps)
     results["ratio_gym_raw_to_cartpole"] = (
         results["gym_raw_steps_per_s"] / results["cartpole_v1_steps_per_s"]
     )
-    goal = 4000.0
-    results["goal_steps_per_s"] = goal
-    results["goal_met"] = bool(
-        min(results["gym_raw_steps_per_s"], results["parallel_env_steps_per_s"]) >= goal
-    )
+    mpe = [results["mpe_simple_spread_steps_per_s"], results["mpe_simple_spread_steps_per_s_after"]]
+    goal: dict[str, Any] = {
+        "measure": "gym.make env steps/s (paper defaults, rigidity reward) / MPE2 simple_spread "
+        "(3 agents) steps/s, the mean of the MPE runs before and after, same process",
+        "target_ratio": 5.0,
+        "stretch_ratio": 10.0,
+    }
+    if any(isinstance(m, dict) for m in mpe):
+        goal["error"] = next(m["error"] for m in mpe if isinstance(m, dict))
+    else:
+        ref = 0.5 * (float(mpe[0]) + float(mpe[1]))  # type: ignore[arg-type]
+        goal["ratio_gym_make"] = results["gym_make_steps_per_s"] / ref
+        goal["ratio_parallel_env"] = results["parallel_env_steps_per_s"] / ref
+        goal["met"] = bool(goal["ratio_gym_make"] >= goal["target_ratio"])
+        goal["stretch_met"] = bool(goal["ratio_gym_make"] >= goal["stretch_ratio"])
+    results["goal"] = goal
+    results["goal_met"] = bool(goal.get("met", False))
+    if startup:
+        results["startup"] = startup_times()
     if accuracy_episodes > 0:
         results["estimator_accuracy"] = estimator_accuracy(
             accuracy_episodes, seed=seed, scenario=accuracy_scenario

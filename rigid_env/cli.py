@@ -92,14 +92,17 @@ def _bench(ns: argparse.Namespace) -> int:
         from rigid_env.bench_env import run_env_bench
 
         steps = {} if ns.steps is None else {"steps": ns.steps}
-        res = run_env_bench(out, accuracy_episodes=ns.accuracy_episodes, **steps)
+        res = run_env_bench(
+            out, accuracy_episodes=ns.accuracy_episodes, startup=ns.startup, **steps
+        )
         keys = [
             "gym_raw_steps_per_s",
             "gym_make_steps_per_s",
             "parallel_env_steps_per_s",
             "cartpole_v1_steps_per_s",
             "goal_met",
-        ]
+            "goal",
+        ] + (["startup"] if "startup" in res else [])
     elif ns.what == "train":
         from agents.bench_train import run_train_bench
 
@@ -366,6 +369,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--accuracy-episodes", type=int, default=5, help="episodes for the estimator check (env)"
     )
     b.add_argument("--quick", action="store_true", help="a small, fast run (planners)")
+    b.add_argument(
+        "--no-startup",
+        dest="startup",
+        action="store_false",
+        help="skip timing a new process's first step with a cold and a warm numba cache (env)",
+    )
     b.set_defaults(func=_bench)
 
     e = sub.add_parser(
