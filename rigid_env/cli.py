@@ -85,6 +85,13 @@ def _demo(ns: argparse.Namespace) -> int:
     return 0
 
 
+def _warmup(ns: argparse.Namespace) -> int:
+    from rigid_env.warmup import warm_up
+
+    print(f"kernels compiled or loaded in {warm_up():.1f} s")
+    return 0
+
+
 def _bench(ns: argparse.Namespace) -> int:
     out = Path(ns.out)
     res: dict[str, Any]
@@ -350,6 +357,14 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--likelihood", action="store_true", help="draw the likelihood surface")
     add_dataclass_options(d, ScenarioConfig, title="scenario")
     d.set_defaults(func=_demo)
+
+    w = sub.add_parser(
+        "warmup",
+        help="compile every numba kernel into numba's cache (once after install; ~30 s)",
+        description="Run every kernel of the envs and planners once, so that numba compiles "
+        "them and writes its cache; later processes load them in well under a second.",
+    )
+    w.set_defaults(func=_warmup)
 
     b = sub.add_parser("bench", help="benchmarks that write their figures to files")
     b.add_argument("what", choices=["env", "planners", "vector", "train"])
