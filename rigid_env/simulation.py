@@ -245,10 +245,14 @@ class Simulation:
             not yet ended). The result's arrays follow the order of ``idx``.
         """
         idx = self._all if idx is None else np.ascontiguousarray(idx, dtype=np.int64)
-        if not self.started[idx].all():
+        if idx.size == 1:  # one episode (the single envs): scalar checks
+            b = int(idx[0])
+            started, ended = bool(self.started[b]), [b] if self.done[b] else []
+        else:
+            started, ended = bool(self.started[idx].all()), idx[self.done[idx]].tolist()
+        if not started:
             raise RuntimeError("step() called before reset(): reset every episode first")
-        if self.done[idx].any():
-            ended = idx[self.done[idx]].tolist()
+        if ended:
             raise RuntimeError(f"step() called on ended episodes {ended}: reset them")
         rc = self.reward_config
         out = np.zeros((5, idx.size))
