@@ -13,7 +13,8 @@ import numpy as np
 
 from baselines.base import BasePolicy
 from rigid_env._types import FloatArray, IntArray
-from rigid_env.fim import fim_det_with_candidates, fisher_information, planner_fisher_coefficient
+from rigid_env.fim import planner_fisher_coefficient
+from rigid_env.kernels import fim as kfim
 from rigid_env.state import PlannerState
 
 if TYPE_CHECKING:
@@ -66,7 +67,8 @@ class FIMPolicy(BasePolicy):
     Notes
     -----
     Ties go to the lowest candidate index (``numpy.argmax``). A noise-free channel uses
-    ``b = 1`` (ranking is unchanged by ``b``).
+    ``b = 1`` (ranking is unchanged by ``b``). Scoring is the numba kernel
+    :mod:`rigid_env.kernels.fim` (its oracle: :func:`rigid_env.fim.fim_det_with_candidates`).
     """
 
     name = "fim"
@@ -85,19 +87,17 @@ class FIMPolicy(BasePolicy):
         cfg = state.config
         b = planner_fisher_coefficient(cfg.path_loss_exponent, cfg.shadowing_std_db)
         s0 = cfg.reference_distance_m
-        x = state.estimate
-        J = fisher_information(state.measurement_positions, x, b, s0=s0)
+        x = np.ascontiguousarray(state.estimate, dtype=np.float64)
+        meas = np.ascontiguousarray(state.measurement_positions, dtype=np.float64)
         self._last_framework = state.num_measurements
-        cand = all_candidates(state)  # (I, l, 2)
+        cand = np.ascontiguousarray(all_candidates(state), dtype=np.float64)  # (I, l, 2)
         I, l = cand.shape[:2]
         if self.search == "joint":
+            J = np.zeros((2, 2))
+            kfim.fim_add(J, meas, x, b, s0)
             combos = joint_combinations(I, l)
-            pts = cand[np.arange(I), combos]  # (l^I, I, 2)
-            det = fim_det_with_candidates(J, pts, x, b, s0=s0)
+            pts = np.ascontiguousarray(cand[np.arange(I), combos])  # (l^I, I, 2)
+            det = kfim.fim_det_candidates(J, pts, x, b, s0)
             return combos[int(np.argmax(det))]
-        out = np.empty(I, dtype=np.int64)
-        for i in range(I):
-            det = fim_det_with_candidates(J, cand[i][:, None, :], x, b, s0=s0)
-            out[i] = int(np.argmax(det))
-            J = J + fisher_information(cand[i, out[i]][None], x, b, s0=s0)
-        return out
+        # one numba call: J accumulated once, then O(1) per candidate, UAVs in order
+        return np.asarray(kfim.fim_decide_sequential(meas, cand, x, b, s0))

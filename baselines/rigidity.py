@@ -17,7 +17,11 @@ rsv        randomized  smooth       K = 20, RSS
 ========== =========== ============ ==========
 
 Any option can be overridden, e.g. ``make_policy("full_svd", solver="exact")`` decides as the
-literal Full SVD does (same ``sigma_k`` up to rounding) at ``O(|V|)`` per candidate.
+literal Full SVD does (same ``sigma_k`` up to rounding) at ``O(|V|)`` per candidate. With
+``solver="exact"`` a sequential decision is one numba call for complete edges
+(:func:`rigid_env.kernels.rigidity.decide_sequential`: every UAV's 41 candidates, exact or
+smooth scoring), one per UAV for sparse edges; the literal solvers ("svd", "randomized") stay
+numpy/LAPACK, since their cost is what the paper's decision-time figure measures.
 """
 
 from __future__ import annotations
@@ -34,6 +38,7 @@ from baselines.fim import all_candidates, check_joint_size, joint_combinations
 from rigid_env._types import FloatArray, IntArray
 from rigid_env.config import ScenarioConfig
 from rigid_env.fim import fisher_weights, planner_fisher_coefficient
+from rigid_env.kernels import rigidity as kr
 from rigid_env.rigidity import (
     PruningQueue,
     complete_edges,
@@ -78,7 +83,8 @@ class RigidityConfig:
 
     solver: Solver = "exact"
     """how ``sigma_k`` is computed: "svd" (numpy.linalg.svd of R), "randomized" (Halko et al.
-    2011), "exact" (secular solver for complete raw rows, deflated eigvalsh otherwise)"""
+    2011), "exact" (the numba solver of rigid_env.kernels.rigidity: certified Laguerre for
+    complete raw rows, deflated eigvalsh otherwise; all candidates of a UAV in one call)"""
     scoring: Scoring = "exact"
     """"exact": ``sigma_k`` of every candidate by ``solver``; "smooth": one decomposition at the
     reference candidate (keep heading) by ``solver``, first-order update for the others"""
@@ -343,6 +349,8 @@ class RigidityPolicy(BasePolicy):
             ref_index = int(np.ravel_multi_index((mid,) * I, (l,) * I))
             scores = self._score(pts, ref_index, list(range(nr, nr + I)), uav, epoch)
             return combos[int(np.argmax(scores))]
+        if self.config.solver == "exact":
+            return self._decide_exact_sequential(P, m_uav, m_epoch, cand, state)
         out = np.empty(I, dtype=np.int64)
         for i in range(I):
             V = nr + i + 2
@@ -356,5 +364,58 @@ class RigidityPolicy(BasePolicy):
             uav = np.concatenate((m_uav, np.arange(i + 1), [-1]))
             epoch = np.concatenate((m_epoch, np.full(i + 1, new_epoch), [new_epoch]))
             scores = self._score(pts, mid, [nr + i], uav, epoch)
+            out[i] = int(np.argmax(scores))
+        return out
+
+    def _decide_exact_sequential(
+        self,
+        P: FloatArray,
+        m_uav: IntArray,
+        m_epoch: IntArray,
+        cand: FloatArray,
+        state: PlannerState,
+    ) -> IntArray:
+        """Sequential search with the exact solver: one numba call per UAV (or per decision).
+
+        Complete edges: :func:`~rigid_env.kernels.rigidity.decide_sequential` scores every
+        UAV's candidates in one call; sparse edges: one
+        :func:`~rigid_env.kernels.rigidity.score_candidates` call per UAV on its edge list.
+        Same objective and ties (lowest index) as the generic path.
+        """
+        cfg = self.config
+        smooth = cfg.scoring == "smooth"
+        est = np.ascontiguousarray(state.estimate, dtype=np.float64)
+        P = np.ascontiguousarray(P, dtype=np.float64)
+        cand = np.ascontiguousarray(cand, dtype=np.float64)
+        if cfg.edges == "complete":
+            return np.asarray(
+                kr.decide_sequential(P, cand, est, cfg.unit_rows, smooth, _SMOOTH_MIN_REL_SIGMA)
+            )
+        I, l = cand.shape[:2]
+        mid = l // 2
+        nr = P.shape[0]
+        new_epoch = state.epoch + 1
+        out = np.empty(I, dtype=np.int64)
+        for i in range(I):
+            V = nr + i + 2
+            base = np.empty((V, 2))
+            base[:nr] = P
+            base[nr : nr + i] = cand[np.arange(i), out[:i]]
+            base[nr + i] = cand[i, mid]
+            base[-1] = est
+            uav = np.concatenate((m_uav, np.arange(i + 1), [-1]))
+            epoch = np.concatenate((m_epoch, np.full(i + 1, new_epoch), [new_epoch]))
+            edges = np.ascontiguousarray(sparse_edges(uav, epoch), dtype=np.int64)
+            scores = kr.score_candidates(
+                base,
+                nr + i,
+                cand[i],
+                mid,
+                edges,
+                False,
+                cfg.unit_rows,
+                smooth,
+                _SMOOTH_MIN_REL_SIGMA,
+            )
             out[i] = int(np.argmax(scores))
         return out

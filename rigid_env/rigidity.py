@@ -52,18 +52,16 @@ References
 from __future__ import annotations
 
 import heapq
-from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
 
-from rigid_env._types import BoolArray, FloatArray, IntArray
+from rigid_env._types import FloatArray, IntArray
+from rigid_env.kernels import rigidity as _kr
 
 __all__ = [
-    "ComplexGramFactors",
     "PruningQueue",
     "complete_edges",
-    "complete_gram_factors",
     "edge_rows",
     "exact_triplet",
     "gram",
@@ -73,8 +71,10 @@ __all__ = [
     "num_trivial_and_k",
     "randomized_svd",
     "rigidity_matrix",
+    "sigma_k_batch",
     "sigma_k_exact",
     "sigma_k_randomized",
+    "sigma_k_sizes",
     "sigma_k_sparse_batch",
     "sigma_k_svd",
     "smooth_update",
@@ -84,20 +84,6 @@ __all__ = [
     "trivial_dof",
     "trivial_motions",
 ]
-
-# Frameworks with at most this many vertices go to the dense eigvalsh route of sigma_k_exact
-# (the interlacing bracket of the secular solver also needs n >= t + 1 + n_-(C) eigenvalues of
-# D, 9 in 2-D). Measured crossover on the 2-core dev machine: about 35 vertices for a batch of
-# 41 candidates, about 80 for a single framework; the pruned frameworks (K = 20) stay dense.
-_DENSE_MAX_VERTICES = 32
-# Relative width of the final bisection bracket: a few ulps of lambda, below which the
-# eigenvalue count itself is no longer reliable.
-_BISECT_RTOL = 4e-15
-_BISECT_MAXITER = 200
-# A centred point cloud whose scatter has a relative eigenvalue below this spans fewer than d
-# dimensions (collinear in 2-D): its complete framework is flexible and sigma_k = 0.
-_FLAT_RTOL = 1e-14
-_EPS = float(np.finfo(np.float64).eps)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -460,273 +446,32 @@ def sigma_k_randomized(
 
 
 # ---------------------------------------------------------------------------------------------
-# Exact fast solver: complete edges, raw rows
+# The exact solver (numba kernels, rigid_env/kernels/rigidity.py)
 # ---------------------------------------------------------------------------------------------
 
-
-@lru_cache(maxsize=8)
-def _coupling(d: int) -> tuple[FloatArray, FloatArray, int, int]:
-    """``C``, ``C^-1`` and the inertia ``(n_+, n_-)`` of the rank-``2d + d^2`` coupling.
-
-    With the linear functionals of a displacement field ``x`` (``x_i`` at vertex ``i``)
-    ``S = sum_i x_i``, ``w = sum_i p_i (p_i . x_i)``, ``W = sum_i p_i x_i^T`` (ordered
-    ``[S_a, w_a, W_ab]``) the off-diagonal part of the complete Gram matrix is
-    ``x^T F x = -(2 S.w - tr(W)^2 - tr(W^2))`` (expand ``(p_i - p_j)(p_i - p_j)^T`` over all
-    pairs ``i, j``), i.e. ``F = -U C U^T`` with the constant symmetric ``C`` built here.
-    """
-    r = 2 * d + d * d
-    C = np.zeros((r, r))
-    for a in range(d):
-        C[a, d + a] = C[d + a, a] = 1.0  # 2 S.w
-    w = 2 * d
-    for a in range(d):
-        for b in range(d):
-            C[w + a * d + a, w + b * d + b] -= 1.0  # -tr(W)^2
-            C[w + a * d + b, w + b * d + a] -= 1.0  # -tr(W^2) = -sum_ab W_ab W_ba
-    ev = np.linalg.eigvalsh(C)
-    Cinv = np.linalg.inv(C)
-    Cinv = 0.5 * (Cinv + Cinv.T)
-    C.setflags(write=False)
-    Cinv.setflags(write=False)
-    return C, Cinv, int((ev > 0).sum()), int((ev < 0).sum())
+_NO_EDGES = np.zeros((0, 2), dtype=np.int64)
 
 
-@dataclass(frozen=True)
-class ComplexGramFactors:
-    """``R^T R = blockdiag(D_i) - U C U^T`` of a complete framework in ``D``'s eigenbasis.
-
-    Coordinates are centred and divided by ``scale`` (``sigma_k`` of raw rows scales linearly).
-
-    Attributes
-    ----------
-    points : ndarray of shape (B, V, d)
-        Centred, scaled points in principal axes.
-    scale : ndarray of shape (B,)
-        The length unit (RMS distance from the centroid).
-    dvals : ndarray of shape (B, V, d)
-        Eigenvalues of each block ``D_i`` (ascending).
-    dvecs : ndarray of shape (B, V, d, d)
-        Their eigenvectors (columns).
-    Ut : ndarray of shape (B, V, d, r)
-        ``Q_i^T U_i``: row ``a`` of vertex ``i`` is the weight vector of eigenvalue
-        ``dvals[:, i, a]`` in the secular matrix.
-    flat : ndarray of shape (B,)
-        The points span fewer than ``d`` dimensions (sigma_k = 0).
-    axes : ndarray of shape (B, d, d)
-        Principal axes (columns): original coordinates are ``points @ axes.T * scale`` plus
-        the centroid.
-    """
-
-    points: FloatArray
-    scale: FloatArray
-    dvals: FloatArray
-    dvecs: FloatArray
-    Ut: FloatArray
-    flat: BoolArray
-    axes: FloatArray
-
-
-def complete_gram_factors(points: FloatArray) -> ComplexGramFactors:
-    """Factor ``R^T R`` of the complete framework (raw rows), batched, in ``O(|V|)`` each.
-
-    With centred points (``sum_i p_i = 0``) and ``T = sum_j p_j p_j^T``,
-
-    ``D_i = sum_j (p_i - p_j)(p_i - p_j)^T = |V| p_i p_i^T + T``,
-
-    ``U`` (``n x (2d + d^2)``) holds the functionals ``S``, ``w``, ``W`` of :func:`_coupling`:
-    vertex ``i``'s ``d x r`` block is ``[I_d, p_i p_i^T, (p_i[a] e_b)_{ab}]``.
-
-    Parameters
-    ----------
-    points : ndarray of shape (B, V, d)
-    """
-    p = np.asarray(points, dtype=np.float64)
-    bsz, v, d = p.shape
-    p = p - p.mean(axis=1, keepdims=True)
-    scale = np.sqrt(np.einsum("bvk,bvk->b", p, p) / v)
-    p = p / np.where(scale > 0.0, scale, 1.0)[:, None, None]
-    T = np.einsum("bva,bvc->bac", p, p)
-    tev, tvec = np.linalg.eigh(T)
-    flat = tev[:, 0] <= _FLAT_RTOL * np.maximum(tev[:, -1], 1e-300)
-    # Rotate to principal axes (sigma_k is rotation invariant): T becomes diagonal, and for an
-    # elongated framework the small scale sits in one coordinate, so the grading of the secular
-    # matrix is diagonal and the equilibration in _secular_lambda can remove it.
-    p = np.einsum("bvc,bca->bva", p, tvec)
-    T = np.zeros_like(T)
-    T[:, np.arange(d), np.arange(d)] = tev
-    D = v * p[..., :, None] * p[..., None, :] + T[:, None]
-    if d == 2:
-        # closed-form eigen-decomposition of the symmetric 2 x 2 blocks
-        a, b, c = D[..., 0, 0], D[..., 0, 1], D[..., 1, 1]
-        mean = 0.5 * (a + c)
-        rad = np.hypot(0.5 * (a - c), b)
-        dvals = np.stack((mean - rad, mean + rad), axis=-1)
-        th = 0.5 * np.arctan2(2.0 * b, a - c)
-        cs, sn = np.cos(th), np.sin(th)
-        # columns: eigenvector of the smaller eigenvalue, then of the larger
-        dvecs = np.stack((np.stack((-sn, cs), axis=-1), np.stack((cs, sn), axis=-1)), axis=-1)
-    else:
-        dvals, dvecs = np.linalg.eigh(D)
-    r = 2 * d + d * d
-    Ublk = np.zeros((bsz, v, d, r))
-    Ublk[..., :, :d] = np.eye(d)
-    Ublk[..., :, d : 2 * d] = p[..., :, None] * p[..., None, :]  # column a: p_i[a] p_i
-    for a in range(d):
-        for bb in range(d):
-            Ublk[..., bb, 2 * d + a * d + bb] = p[..., a]  # W_ab: p_i[a] e_b
-    Ut = np.einsum("bvca,bvcr->bvar", dvecs, Ublk)
-    return ComplexGramFactors(p, scale, dvals, dvecs, Ut, flat, tvec)
-
-
-def _secular_matrix(
-    lam: FloatArray, dflat: FloatArray, UtT: FloatArray, Cinv: FloatArray
-) -> tuple[FloatArray, FloatArray]:
-    """``M(lam) = C^-1 - U^T (D - lam I)^-1 U`` in D's eigenbasis, and ``w = 1 / (d - lam)``."""
-    w = 1.0 / (dflat - lam[:, None])  # (B, n)
-    return Cinv - (UtT * w[:, None, :]) @ np.swapaxes(UtT, 1, 2), w
-
-
-def _secular_lambda(f: ComplexGramFactors, j: int) -> FloatArray:
-    """``lambda_j`` (1-based) of the scaled complete Gram matrix ``G = D - U C U^T``.
-
-    The count of eigenvalues of ``G`` below ``lam`` follows from Haynsworth's inertia
-    additivity applied to ``[[D - lam I, U], [U^T, C^-1]]``:
-    ``n_-(G - lam I) = n_-(D - lam I) + n_-(M(lam)) - n_-(C)``,
-    ``M(lam) = C^-1 - U^T (D - lam I)^-1 U`` (``r x r``, ``O(|V| r^2)`` to form). Bisection on
-    the count starts from the interlacing bracket; once the bracket holds no pole and exactly
-    one eigenvalue, safeguarded Newton steps on the eigenvalue of ``M`` that crosses zero
-    (decreasing between poles, since ``M' = -U^T (D - lam I)^-2 U <= 0``; derivative by
-    Hellmann-Feynman) finish in a few iterations.
-    """
-    bsz, v, d = f.points.shape
-    _, Cinv, pos_c, neg_c = _coupling(d)
-    r = Cinv.shape[0]
-    n = v * d
-    dflat = f.dvals.reshape(bsz, n)
-    UtT = np.ascontiguousarray(np.swapaxes(f.Ut.reshape(bsz, n, r), 1, 2))  # (B, r, n)
-    ds = np.sort(dflat, axis=1)
-    # Interlacing (Weyl): G = D + U(-C)U^T adds n_-(C) positive and n_+(C) negative directions,
-    # so lambda_{j - n_+(C)}(D) <= lambda_j(G) <= lambda_{j + n_-(C)}(D).
-    lo = ds[:, j - pos_c - 1] * (1.0 - 1e-13) if j - pos_c >= 1 else np.zeros(bsz)
-    hi = (ds[:, j + neg_c - 1] if j + neg_c <= n else ds.sum(axis=1)) * (1.0 + 1e-13) + 1e-300
-    unknown = np.full(bsz, -1, dtype=np.int64)
-    cnt_lo, cnt_hi, nd_lo, nd_hi = unknown.copy(), unknown.copy(), unknown.copy(), unknown.copy()
-    prop = np.full(bsz, np.nan)
-    result = np.full(bsz, np.nan)
-    active = ~f.flat & (hi > lo)
-    x = np.zeros(0)
-    for _ in range(_BISECT_MAXITER):
-        width_ok = (hi - lo) <= _BISECT_RTOL * hi
-        done_now = active & width_ok
-        result[done_now] = 0.5 * (lo[done_now] + hi[done_now])
-        active &= ~width_ok
-        if not active.any():
-            break
-        ia = np.flatnonzero(active)
-        full = ia.size == bsz
-        lo_a, hi_a = lo[ia], hi[ia]
-        mid = 0.5 * (lo_a + hi_a)
-        isolated = (cnt_lo[ia] == j - 1) & (cnt_hi[ia] == j) & (nd_lo[ia] == nd_hi[ia])
-        pa = prop[ia]
-        use_newton = isolated & (pa > lo_a) & (pa < hi_a)
-        x = np.where(use_newton, pa, mid)
-        dA = dflat if full else dflat[ia]
-        # Stay clear of the poles (eigenvalues of D): the count is exact anywhere in (lo, hi),
-        # so move the probe off a pole when it lands within a few ulps of one.
-        gap = np.abs(dA - x[:, None]).min(axis=1)
-        near = gap < 1e-11 * x
-        if near.any():
-            x = np.where(near, lo_a + 0.381966 * (hi_a - lo_a), x)
-        UA = UtT if full else UtT[ia]
-        M, w = _secular_matrix(x, dA, UA, Cinv)
-        # Inertia is invariant under congruence: equilibrate M by its diagonal so that a huge
-        # pole term does not swamp the small eigenvalues whose signs make the count.
-        dm = np.sqrt(np.abs(np.einsum("bii->bi", M)))
-        dm = np.where(dm > 0.0, 1.0 / np.where(dm > 0.0, dm, 1.0), 1.0)
-        mu, Y = np.linalg.eigh(M * dm[:, :, None] * dm[:, None, :])
-        Y = Y * dm[:, :, None]  # eigenvectors of the congruent pencil, for the Newton slope
-        nd = (dA < x[:, None]).sum(axis=1)
-        nm = (mu < 0.0).sum(axis=1)
-        cnt = nd + nm - neg_c
-        up = cnt >= j
-        hi[ia] = np.where(up, x, hi_a)
-        lo[ia] = np.where(up, lo_a, x)
-        cnt_hi[ia] = np.where(up, cnt, cnt_hi[ia])
-        cnt_lo[ia] = np.where(up, cnt_lo[ia], cnt)
-        nd_hi[ia] = np.where(up, nd, nd_hi[ia])
-        nd_lo[ia] = np.where(up, nd_lo[ia], nd)
-        # Newton proposal on the order statistic mu_(c) that crosses zero, c = j-1-nD+n_-(C)
-        c = j - 1 - nd + neg_c
-        okc = (c >= 0) & (c < r)
-        cc = np.clip(c, 0, r - 1)
-        rows = np.arange(ia.size)
-        mu_c = mu[rows, cc]
-        y = Y[rows, :, cc]  # (b, r)
-        z = np.einsum("brn,br->bn", UA, y) * w
-        # mu_c of the equilibrated matrix and its slope: y^T M' y with y scaled back
-        dmu = -np.einsum("bn,bn->b", z, z)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            step = np.where(okc & (dmu < 0.0), -mu_c / dmu, np.nan)
-        # A Newton iterate converges from one side; once its step is small against the bracket,
-        # overshoot by one more step so that the next probe lands across the root and closes
-        # the bracket (termination is by bracket width only, so the count certifies the root).
-        small = np.abs(step) < 1e-3 * (hi[ia] - lo[ia])
-        prop[ia] = x + np.where(small, 2.0, 1.0) * step
-    left = np.isnan(result)
-    result[left] = 0.5 * (lo[left] + hi[left])
-    return np.asarray(np.where(f.flat, 0.0, result))
-
-
-def _dense_sigma_k(
-    points: FloatArray, edges: IntArray | None, unit_rows: bool, chunk: int = 64
-) -> FloatArray:
-    """``sigma_k`` from ``eigvalsh`` of ``R^T R`` with the trivial motions deflated (batched)."""
-    p = np.asarray(points, dtype=np.float64)
-    bsz, v, d = p.shape
-    k = num_trivial_and_k(v, d)[1]
-    n = v * d
-    out = np.zeros(bsz)
-    if v < 2:
-        return out
-    p = p - p.mean(axis=1, keepdims=True)
-    for s in range(0, bsz, chunk):
-        pc = p[s : s + chunk]
-        G = gram(pc, edges, unit_rows=unit_rows)
-        Z = trivial_motions(pc)
-        rz = (np.abs(Z).sum(axis=1) > 0).sum(axis=1)  # independent trivial motions
-        # Deflation: move the trivial eigenvalues above the spectrum (shift = trace >= lambda_max)
-        # so that sigma_k^2 is the smallest eigenvalue of what is left.
-        mu = np.trace(G, axis1=1, axis2=2)[:, None, None]
-        lam = np.linalg.eigvalsh(G + mu * (Z @ np.swapaxes(Z, 1, 2)))
-        # sigma_k^2 is the k-th largest eigenvalue of G, ascending index n - k; the rz zero
-        # eigenvalues moved to the top lower it to n - k - rz (0 for a generic framework).
-        idx = np.clip(n - k - rz, 0, n - 1)
-        out[s : s + chunk] = np.sqrt(np.maximum(np.take_along_axis(lam, idx[:, None], 1)[:, 0], 0))
-    # Points in a hyperplane (collinear in 2-D) with more than d vertices are flexible for every
-    # edge set; return the exact 0 rather than sqrt of rounding (~ sqrt(eps) sigma_1).
-    if v > d:
-        out[_is_flat(p)] = 0.0
-    return out
-
-
-def _is_flat(p: FloatArray) -> BoolArray:
-    """Centred point sets ``(B, V, d)`` whose scatter has rank < d (to relative rounding)."""
-    ev = np.linalg.eigvalsh(np.einsum("bva,bvc->bac", p, p))
-    return np.asarray(ev[:, 0] <= _FLAT_RTOL * np.maximum(ev[:, -1], 1e-300))
+def _points_2d(points: FloatArray) -> tuple[FloatArray, list[int], int]:
+    p = np.ascontiguousarray(points, dtype=np.float64)
+    *batch, v, d = p.shape
+    if d != 2:
+        raise ValueError(f"the exact solver is 2-D: points must be (..., V, 2), got {p.shape}")
+    return p.reshape(-1, v, 2), batch, v
 
 
 def sigma_k_exact(
     points: FloatArray, edges: IntArray | None = None, *, unit_rows: bool = False
 ) -> FloatArray:
-    """Exact ``sigma_k``, batched over the leading axes; the fast route where it applies.
+    """Exact ``sigma_k`` of 2-D frameworks, batched over the leading axes.
 
-    Complete edges (``edges=None``) with raw rows and more than 32 vertices use the
-    ``O(|V|)``-per-iteration secular bisection of :func:`complete_gram_factors`; everything else
-    a dense ``eigvalsh`` of ``R^T R`` with the trivial motions deflated (``O(|V|^3)``).
+    The one exact solver (:mod:`rigid_env.kernels.rigidity`): complete edges (``edges=None``)
+    with raw rows and at least 11 vertices by Laguerre's iteration certified by inertia counts
+    (``O(|V|)`` per iteration), everything else by a dense deflated ``eigvalsh`` of ``R^T R``.
 
     Parameters
     ----------
-    points : ndarray of shape (..., V, d)
+    points : ndarray of shape (..., V, 2)
     edges : ndarray of shape (m, 2), optional
         Default: every pair.
     unit_rows : bool
@@ -735,27 +480,68 @@ def sigma_k_exact(
     -------
     sigma_k : ndarray of shape (...)
     """
-    p = np.asarray(points, dtype=np.float64)
-    *batch, v, d = p.shape
-    flatp = p.reshape(-1, v, d)
-    if edges is None and not unit_rows and v > _DENSE_MAX_VERTICES:
-        f = complete_gram_factors(flatp)
-        lam = _secular_lambda(f, trivial_dof(d) + 1)
-        out = f.scale * np.sqrt(np.maximum(lam, 0.0))
-    else:
-        out = _dense_sigma_k(flatp, edges, unit_rows)
+    if edges is None:
+        return sigma_k_batch(points, unit_rows=unit_rows)
+    flatp, batch, _ = _points_2d(points)
+    e = np.ascontiguousarray(edges, dtype=np.int64).reshape(-1, 2)
+    out = np.array([_kr.sigma_k_dense(q, e, False, bool(unit_rows)) for q in flatp])
     return np.asarray(out.reshape(batch))
 
 
-def _structured_gram_apply(f: ComplexGramFactors, x: FloatArray) -> FloatArray:
-    """``G x`` for the scaled complete Gram matrix in ``O(|V|)``; ``x`` of shape (B, V, d)."""
-    d = f.points.shape[2]
-    C = _coupling(d)[0]
-    xe = np.einsum("bvca,bvc->bva", f.dvecs, x)  # x in D's eigenbasis
-    Dx_e = f.dvals * xe
-    Utx = np.einsum("bvar,bva->br", f.Ut, xe)  # U^T x
-    y = Dx_e - np.einsum("bvar,rs,bs->bva", f.Ut, C, Utx)
-    return np.asarray(np.einsum("bvca,bva->bvc", f.dvecs, y))
+def sigma_k_batch(points: FloatArray, *, unit_rows: bool = False) -> FloatArray:
+    """Exact ``sigma_k`` of the complete framework on ``points``, batched over leading axes.
+
+    ``k = 2N - 3``; zero when the framework is not infinitesimally rigid (collinear points)
+    and for fewer than two vertices. The env's reward (:func:`sigma_k_exact` with complete
+    edges). Threads over frameworks (``numba.prange``); every framework's value is bit-identical
+    alone, in any batch and for any thread count.
+
+    Parameters
+    ----------
+    points : ndarray of shape (..., N, 2)
+    unit_rows : bool
+
+    Returns
+    -------
+    sigma_k : ndarray of shape (...)
+
+    Examples
+    --------
+    >>> tri = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
+    >>> bool(sigma_k_batch(tri) > 0), float(sigma_k_batch(tri[:, :1] * [[1.0, 0.0]]))
+    (True, 0.0)
+    """
+    flatp, batch, _ = _points_2d(points)
+    if flatp.shape[0] == 1:  # one framework: skip the thread pool
+        out = np.array([_kr.sigma_k_one(flatp[0], bool(unit_rows))])
+    else:
+        out = _kr.sigma_k_batch_kernel(flatp, bool(unit_rows))
+    return np.asarray(out.reshape(batch))
+
+
+def sigma_k_sizes(points: FloatArray, sizes: IntArray, *, unit_rows: bool = False) -> FloatArray:
+    """Exact ``sigma_k`` of complete frameworks of different sizes in one call.
+
+    Parameters
+    ----------
+    points : ndarray of shape (B, Vmax, 2)
+        Framework ``b`` is ``points[b, :sizes[b]]``.
+    sizes : ndarray of shape (B,)
+        Valid vertices of each framework.
+    unit_rows : bool
+
+    Returns
+    -------
+    sigma_k : ndarray of shape (B,)
+        Bit-identical to :func:`sigma_k_batch` of each framework alone.
+    """
+    p = np.ascontiguousarray(points, dtype=np.float64)
+    s = np.ascontiguousarray(sizes, dtype=np.int64)
+    if p.ndim != 3 or p.shape[2] != 2 or s.shape != (p.shape[0],):
+        raise ValueError(f"need points (B, Vmax, 2) and sizes (B,), got {p.shape}, {s.shape}")
+    if s.size and (s.min() < 0 or s.max() > p.shape[1]):
+        raise ValueError(f"sizes must lie in [0, {p.shape[1]}]")
+    return np.asarray(_kr.sigma_k_sizes(p, s, bool(unit_rows)))
 
 
 def exact_triplet(
@@ -764,57 +550,24 @@ def exact_triplet(
     """``(sigma_k, v_k)``: the exact objective and its right singular vector.
 
     ``v_k`` is the eigenvector of ``R^T R`` for ``sigma_k^2`` (orthogonal to the trivial
-    motions). For complete edges with raw rows it comes from the secular equation,
-    ``v = (D - lambda I)^-1 U y`` with ``y`` spanning the null space of
-    ``C^-1 - U^T (D - lambda I)^-1 U``, checked by its residual (``O(|V|)``); otherwise, or if
-    the residual is poor (an eigenvalue of ``G`` on a pole), from a dense ``eigh``.
+    motions). Complete edges with raw rows: from the Laguerre route's secular elimination at
+    the root, checked by its residual (``O(|V|)``); otherwise, or if the residual is poor, a
+    dense ``eigh`` (:func:`rigid_env.kernels.rigidity.sigma_triplet`).
 
     Parameters
     ----------
-    points : ndarray of shape (V, d)
+    points : ndarray of shape (V, 2)
 
     Returns
     -------
     sigma : float
-    v : ndarray of shape (V d,)
+    v : ndarray of shape (2V,)
         Unit norm; the matching left vector is ``u = R v / sigma`` (:func:`left_vector_rows`).
     """
-    p = np.asarray(points, dtype=np.float64)
-    v, d = p.shape
-    if edges is None and not unit_rows and v > _DENSE_MAX_VERTICES:
-        f = complete_gram_factors(p[None])
-        if not f.flat[0]:
-            lam = float(_secular_lambda(f, trivial_dof(d) + 1)[0])
-            _, Cinv, _, _ = _coupling(d)
-            r = Cinv.shape[0]
-            Ut = f.Ut[0].reshape(v * d, r)
-            dflat = f.dvals[0].reshape(v * d)
-            Msec = Cinv - (Ut.T / (dflat - lam)) @ Ut
-            w, Y = np.linalg.eigh(Msec)
-            y = Y[:, np.argmin(np.abs(w))]
-            xe = (Ut @ y) / (dflat - lam)
-            x = np.einsum("vca,va->vc", f.dvecs[0], xe.reshape(v, d))
-            nx = np.linalg.norm(x)
-            if nx > 0.0 and np.isfinite(nx):
-                x = x / nx
-                res = _structured_gram_apply(f, x[None])[0] - lam * x
-                # residual relative to ||G|| <= trace(D) / ... ; sum of D eigenvalues bounds it
-                if np.linalg.norm(res) <= 1e-8 * float(dflat.max()):
-                    x = x @ f.axes[0].T  # back from principal axes
-                    return float(f.scale[0] * np.sqrt(max(lam, 0.0))), x.reshape(v * d)
-    # dense route
-    c = p - p.mean(axis=0)
-    if v > d and bool(_is_flat(c[None])[0]):
-        return 0.0, np.zeros(v * d)
-    k = num_trivial_and_k(v, d)[1]
-    n = v * d
-    G = gram(c, edges, unit_rows=unit_rows)
-    Z = trivial_motions(c)
-    rz = int((np.abs(Z).sum(axis=0) > 0).sum())
-    mu = float(np.trace(G))
-    lam_all, V = np.linalg.eigh(G + mu * (Z @ Z.T))
-    idx = int(np.clip(n - k - rz, 0, n - 1))  # as in _dense_sigma_k
-    return float(np.sqrt(max(lam_all[idx], 0.0))), V[:, idx].copy()
+    p = np.ascontiguousarray(points, dtype=np.float64)
+    e = _NO_EDGES if edges is None else np.ascontiguousarray(edges, dtype=np.int64)
+    sigma, vec = _kr.sigma_triplet(p, e, edges is None, bool(unit_rows))
+    return float(sigma), vec
 
 
 def left_vector_rows(
@@ -844,24 +597,25 @@ def sigma_k_sparse_batch(
 
     Parameters
     ----------
-    points : ndarray of shape (..., V, d)
+    points : ndarray of shape (..., V, 2)
     meta : ndarray of shape (..., V, 2)
         ``(uav, epoch)`` of every vertex; ``uav = -1`` marks the target vertex.
 
     Returns
     -------
     sigma_k : ndarray of shape (...)
-        Dense deflated ``eigvalsh`` per framework (the edge set differs between frameworks).
+        The dense route of the exact solver per framework (the edge set differs between
+        frameworks).
     """
     p = np.asarray(points, dtype=np.float64)
     mt = np.asarray(meta, dtype=np.int64)
-    *batch, v, d = p.shape
+    *batch, v, _ = p.shape
     if mt.shape != (*batch, v, 2):
         raise ValueError(f"meta must have shape {(*batch, v, 2)}, got {mt.shape}")
-    fp, fm = p.reshape(-1, v, d), mt.reshape(-1, v, 2)
+    fp, fm = _points_2d(p)[0], mt.reshape(-1, v, 2)
     out = np.array(
         [
-            _dense_sigma_k(fp[b : b + 1], sparse_edges(fm[b, :, 0], fm[b, :, 1]), unit_rows)[0]
+            _kr.sigma_k_dense(fp[b], sparse_edges(fm[b, :, 0], fm[b, :, 1]), False, bool(unit_rows))
             for b in range(fp.shape[0])
         ]
     )

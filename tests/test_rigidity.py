@@ -6,12 +6,19 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from oracle_rigidity import (
+    _coupling,
+    _laguerre_sigma,
+    _sigma_k_complete_polished,
+    complete_gram_factors,
+    exact_triplet_np,
+    sigma_k_batch_np,
+    sigma_k_exact_np,
+)
 
 from rigid_env.rigidity import (
     PruningQueue,
-    _coupling,
     complete_edges,
-    complete_gram_factors,
     exact_triplet,
     gram,
     gram_complete,
@@ -20,8 +27,10 @@ from rigid_env.rigidity import (
     num_trivial_and_k,
     randomized_svd,
     rigidity_matrix,
+    sigma_k_batch,
     sigma_k_exact,
     sigma_k_randomized,
+    sigma_k_sizes,
     sigma_k_sparse_batch,
     sigma_k_svd,
     smooth_update,
@@ -29,11 +38,6 @@ from rigid_env.rigidity import (
     svd_triplet,
     top_k,
     trivial_motions,
-)
-from rigid_env.rigidity_batch import (
-    _laguerre_sigma,
-    _sigma_k_complete_polished,
-    sigma_k_batch,
 )
 
 pytestmark = pytest.mark.usefixtures("one_blas_thread")
@@ -494,3 +498,129 @@ def test_edge_builders_validation() -> None:
     with pytest.raises(ValueError, match="points must have shape"):
         rigidity_matrix(np.zeros(4))
     assert complete_edges(4).shape == (6, 2)
+
+
+# ------------------------------------------- the numba kernel: oracles, batches, thread counts
+
+FAMILIES = ["random", "uav", "flat3", "flat4", "duplicated", "tiny", "huge"]
+
+
+def kernel_tolerance(q: np.ndarray) -> tuple[float, float]:
+    """(rtol, atol) of the kernel against np.linalg.svd of R: 1e-10 relative to sigma_k, plus
+    1e-13 sigma_1 for values near zero (both are backward stable to a few eps sigma_1)."""
+    s1 = np.linalg.svd(rigidity_matrix(q), compute_uv=False)[0]
+    return 1e-10, 1e-13 * s1
+
+
+@pytest.mark.parametrize("v", [6, 11, 23, 60], ids=lambda v: f"V{v}")
+@pytest.mark.parametrize("family", FAMILIES)
+def test_kernel_matches_svd_and_numpy_oracles(family: str, v: int) -> None:
+    if family == "duplicated" and v < 11:
+        pytest.skip("the duplicated family needs 11 vertices")
+    rng = np.random.default_rng(800 + v)
+    p = framework_family(family, rng, 12, v)
+    got = sigma_k_exact(p)
+    np.testing.assert_array_equal(got, sigma_k_batch(p))
+    for q, g in zip(p, got, strict=True):
+        rtol, atol = kernel_tolerance(q)
+        assert g == pytest.approx(svd_ref(q), rel=rtol, abs=atol)
+    # the two numpy solvers it replaced, each within its own accuracy (the Gram route loses
+    # eps lambda_max / lambda_k: gram_tolerance)
+    for q, g, a, b in zip(p, got, sigma_k_exact_np(p), sigma_k_batch_np(p), strict=True):
+        tol = gram_tolerance(q, False) + kernel_tolerance(q)[1]
+        assert g == pytest.approx(a, rel=1e-10, abs=tol)
+        assert g == pytest.approx(b, rel=1e-10, abs=tol)
+
+
+def test_kernel_triplet_against_svd_and_oracle() -> None:
+    rng = np.random.default_rng(801)
+    for family in ("uav", "random", "flat3"):
+        for q in framework_family(family, rng, 4, 23):
+            k = 2 * 23 - 3
+            s_ref, _, v_ref = svd_triplet(rigidity_matrix(q), k)
+            sigma, vec = exact_triplet(q)
+            assert sigma == pytest.approx(s_ref, rel=1e-10)
+            assert abs(float(vec @ v_ref)) == pytest.approx(1.0, abs=1e-7)
+            _, v_np = exact_triplet_np(q)
+            assert abs(float(vec @ v_np)) == pytest.approx(1.0, abs=1e-7)
+
+
+@pytest.mark.parametrize("family", ["uav", "random", "flat4", "duplicated"])
+def test_kernel_bit_identical_alone_in_batch_and_threads(family: str) -> None:
+    import numba
+
+    rng = np.random.default_rng(802)
+    p = framework_family(family, rng, 64, 21)
+    batch = sigma_k_batch(p)
+    alone = np.array([float(sigma_k_batch(q)) for q in p])
+    np.testing.assert_array_equal(alone, batch)
+    order = rng.permutation(64)
+    np.testing.assert_array_equal(sigma_k_batch(p[order]), batch[order])
+    np.testing.assert_array_equal(sigma_k_batch(p[:7]), batch[:7])
+    old = numba.get_num_threads()
+    most = int(numba.config.NUMBA_NUM_THREADS)  # type: ignore[attr-defined]
+    try:
+        for n in (1, min(2, most)):
+            numba.set_num_threads(n)
+            np.testing.assert_array_equal(sigma_k_batch(p), batch)
+    finally:
+        numba.set_num_threads(old)
+
+
+def test_variable_size_entry_equals_fixed_size() -> None:
+    rng = np.random.default_rng(803)
+    sizes = rng.integers(0, 24, 40)
+    sizes[:4] = [0, 1, 2, 23]
+    pts = np.full((40, 23, 2), np.nan)  # padding must not matter
+    for b, s in enumerate(sizes):
+        pts[b, :s] = framework_family("uav" if s > 1 else "random", rng, 1, max(s, 1))[0, :s]
+    got = sigma_k_sizes(pts, sizes)
+    want = np.array([float(sigma_k_batch(pts[b, :s])) if s else 0.0 for b, s in enumerate(sizes)])
+    np.testing.assert_array_equal(got, want)
+    for unit_rows in (False, True):
+        q = pts[sizes == 23]
+        np.testing.assert_array_equal(
+            sigma_k_sizes(q, np.full(len(q), 23), unit_rows=unit_rows),
+            sigma_k_batch(q, unit_rows=unit_rows),
+        )
+    with pytest.raises(ValueError, match="sizes"):
+        sigma_k_sizes(pts, np.full(40, 24))
+
+
+@pytest.mark.parametrize("family", ["random", "uav", "flat3"])
+def test_randomized_svd_exact_from_sketch_k(family: str) -> None:
+    """rank(R) = k = 2|V| - 3: a Gaussian sketch of p >= k columns spans the range of R, so the
+    randomized SVD is exact up to rounding (eps cond(Y) with Y = R Omega); p < k misses
+    sigma_k, and sigma_k_randomized then returns 0 (documented)."""
+    rng = np.random.default_rng(804)
+    for v in (6, 15, 23):
+        q = framework_family(family, rng, 1, v)[0]
+        R = rigidity_matrix(q)
+        k = 2 * v - 3
+        ref = sigma_k_svd(R, k)
+        s = np.linalg.svd(R, compute_uv=False)
+        # rounding enters through cond(Y) ~ (sigma_1 / sigma_k) cond(Omega)
+        tol = 1e-9 * (s[0] / ref) ** 2
+        for p in (k, k + 1, k + 2):
+            got = sigma_k_randomized(R, k, rng=np.random.default_rng(v + p), sketch_size=p)
+            assert got == pytest.approx(ref, rel=max(tol, 1e-9)), (v, p)
+        assert sigma_k_randomized(R, k, rng=rng, sketch_size=k - 1) == 0.0
+
+
+def test_fim_kernel_matches_numpy() -> None:
+    from rigid_env.fim import fim_det_with_candidates, fisher_information
+    from rigid_env.kernels import fim as kfim
+
+    rng = np.random.default_rng(805)
+    meas = rng.uniform(-200, 200, (50, 2))
+    x = rng.uniform(-20, 20, 2)
+    meas[3] = x  # a measurement on the estimate contributes 0
+    J = np.zeros((2, 2))
+    kfim.fim_add(J, meas, x, 3.0, 1.0)
+    np.testing.assert_allclose(J, fisher_information(meas, x, 3.0), rtol=1e-13)
+    cand = rng.uniform(-200, 200, (41, 2, 2))
+    np.testing.assert_allclose(
+        kfim.fim_det_candidates(J, cand, x, 3.0, 1.0),
+        fim_det_with_candidates(J, cand, x, 3.0),
+        rtol=1e-12,
+    )

@@ -1,0 +1,79 @@
+"""The FIM-determinant planner's candidate scoring (numba).
+
+``J(x) = b sum_k d_k d_k^T / (s_k^2 max(s_k, s0)^2)``, ``d_k = x - p_k``, ``s_k = ||d_k||`` (as
+:func:`rigid_env.fim.fisher_information`, its numpy oracle); a measurement closer than 1e-50 m to
+``x`` has no direction and contributes 0. Plain arrays in and out, serial (one decision).
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+__all__ = ["fim_add", "fim_decide_sequential", "fim_det_candidates"]
+
+
+@numba.njit(cache=True, error_model="numpy")
+def fim_add(J: np.ndarray, pos: np.ndarray, x: np.ndarray, b: float, s0: float) -> None:
+    """Add the information of the measurement positions ``pos`` (N, 2) to ``J`` (2, 2) at ``x``."""
+    for k in range(pos.shape[0]):
+        dx = x[0] - pos[k, 0]
+        dy = x[1] - pos[k, 1]
+        s2 = dx * dx + dy * dy
+        if s2 > 1e-100:
+            w = b / (max(s2, s0 * s0) * s2)
+            J[0, 0] += w * dx * dx
+            J[0, 1] += w * dx * dy
+            J[1, 0] += w * dx * dy
+            J[1, 1] += w * dy * dy
+
+
+@numba.njit(cache=True, error_model="numpy")
+def fim_det_candidates(
+    J0: np.ndarray, cand: np.ndarray, x: np.ndarray, b: float, s0: float
+) -> np.ndarray:
+    """``det(J0 + J_c)`` for every candidate set, ``cand`` (C, M, 2) -> (C,)."""
+    out = np.empty(cand.shape[0])
+    J = np.empty((2, 2))
+    for c in range(cand.shape[0]):
+        J[:] = J0
+        fim_add(J, cand[c], x, b, s0)
+        out[c] = J[0, 0] * J[1, 1] - J[0, 1] * J[1, 0]
+    return out
+
+
+@numba.njit(cache=True, error_model="numpy")
+def fim_decide_sequential(
+    measurements: np.ndarray, cand: np.ndarray, x: np.ndarray, b: float, s0: float
+) -> np.ndarray:
+    """One greedy decision: UAV ``i`` maximises ``det J`` with UAVs ``< i`` placed.
+
+    Parameters
+    ----------
+    measurements : ndarray of shape (N, 2)
+    cand : ndarray of shape (I, l, 2)
+    x : ndarray of shape (2,)
+        The estimate.
+
+    Returns
+    -------
+    action : ndarray of shape (I,), int64
+        Ties to the lowest index.
+    """
+    J = np.zeros((2, 2))
+    fim_add(J, measurements, x, b, s0)
+    n_uav = cand.shape[0]
+    out = np.empty(n_uav, dtype=np.int64)
+    for i in range(n_uav):
+        best = 0
+        best_det = -np.inf
+        for c in range(cand.shape[1]):
+            Jc = J.copy()
+            fim_add(Jc, cand[i, c : c + 1], x, b, s0)
+            det = Jc[0, 0] * Jc[1, 1] - Jc[0, 1] * Jc[1, 0]
+            if det > best_det:  # strict: ties to the lowest index
+                best = c
+                best_det = det
+        out[i] = best
+        fim_add(J, cand[i, best : best + 1], x, b, s0)
+    return out
