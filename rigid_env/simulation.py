@@ -32,8 +32,7 @@ from rigid_env.fim import fim_logdet, fisher_weights
 from rigid_env.kernels import epoch as kernels
 from rigid_env.kinematics import turn_offsets
 from rigid_env.observation import ObservationBuilder
-from rigid_env.rigidity import sigma_k_sparse_batch
-from rigid_env.rigidity_batch import sigma_k_batch
+from rigid_env.rigidity import sigma_k_batch, sigma_k_sparse_batch
 from rigid_env.state import PlannerState, _frozen
 
 __all__ = ["Simulation", "StepResult", "build_simulation"]
