@@ -441,9 +441,9 @@ def _laguerre_setup(p: np.ndarray, nj: int):
         dlo = det / dhi if dhi > 0.0 else det
         # eigenvector of d_hi: (cos phi, sin phi), cos 2 phi = half / h, sin 2 phi = b / h; the
         # smaller of cos^2, sin^2 from cos sin = b / 2h keeps its relative accuracy
-        hs = h if h > 0.0 else 1.0
-        c2 = half / hs if h > 0.0 else 1.0
-        csn = 0.5 * b / hs
+        ih = 1.0 / h if h > 0.0 else 1.0
+        c2 = half * ih if h > 0.0 else 1.0
+        csn = 0.5 * b * ih
         big = 0.5 * (1.0 + abs(c2))
         small = csn * csn / big
         if c2 >= 0.0:
@@ -514,25 +514,51 @@ def _secular_sums(
     over both poles of every vertex. ``O(|V|)``: 18 products per vertex and power.
     """
     v = aff.shape[0]
-    Rs[:] = 0.0
-    for i in range(v):
-        wl = 1.0 / (poles[i] - x)
-        wh = 1.0 / (poles[v + i] - x)
-        a0, a1, a2, a3, a4, a5 = aff[i, 0], aff[i, 1], aff[i, 2], aff[i, 3], aff[i, 4], aff[i, 5]
-        wlm = wl
-        whm = wh
-        for m in range(powers):
-            for pp in range(3):
-                f = qq[i, pp] * wlm + qq[v + i, pp] * whm
-                o = (pp * 3 + m) * 6
-                Rs[o] += f * a0
-                Rs[o + 1] += f * a1
-                Rs[o + 2] += f * a2
-                Rs[o + 3] += f * a3
-                Rs[o + 4] += f * a4
-                Rs[o + 5] += f * a5
-            wlm *= wl
-            whm *= wh
+    w = np.empty(2 * v)  # the divisions once (they dominate a pass otherwise)
+    for k in range(2 * v):
+        w[k] = 1.0 / (poles[k] - x)
+    # one pass per power with 18 scalar accumulators (registers): an accumulator array in
+    # memory makes the loop store-bound
+    for m in range(powers):
+        r00 = r01 = r02 = r03 = r04 = r05 = 0.0
+        r10 = r11 = r12 = r13 = r14 = r15 = 0.0
+        r20 = r21 = r22 = r23 = r24 = r25 = 0.0
+        for i in range(v):
+            wl = w[i]
+            wh = w[v + i]
+            wlm = wl
+            whm = wh
+            for _ in range(m):
+                wlm *= wl
+                whm *= wh
+            f0 = qq[i, 0] * wlm + qq[v + i, 0] * whm
+            f1 = qq[i, 1] * wlm + qq[v + i, 1] * whm
+            f2 = qq[i, 2] * wlm + qq[v + i, 2] * whm
+            a1, a2, a3, a4, a5 = aff[i, 1], aff[i, 2], aff[i, 3], aff[i, 4], aff[i, 5]
+            r00 += f0
+            r01 += f0 * a1
+            r02 += f0 * a2
+            r03 += f0 * a3
+            r04 += f0 * a4
+            r05 += f0 * a5
+            r10 += f1
+            r11 += f1 * a1
+            r12 += f1 * a2
+            r13 += f1 * a3
+            r14 += f1 * a4
+            r15 += f1 * a5
+            r20 += f2
+            r21 += f2 * a1
+            r22 += f2 * a2
+            r23 += f2 * a3
+            r24 += f2 * a4
+            r25 += f2 * a5
+        o = m * 6
+        Rs[o], Rs[o + 1], Rs[o + 2], Rs[o + 3], Rs[o + 4], Rs[o + 5] = r00, r01, r02, r03, r04, r05
+        o = (3 + m) * 6
+        Rs[o], Rs[o + 1], Rs[o + 2], Rs[o + 3], Rs[o + 4], Rs[o + 5] = r10, r11, r12, r13, r14, r15
+        o = (6 + m) * 6
+        Rs[o], Rs[o + 1], Rs[o + 2], Rs[o + 3], Rs[o + 4], Rs[o + 5] = r20, r21, r22, r23, r24, r25
 
 
 @numba.njit(cache=True, error_model="numpy")
