@@ -2,9 +2,10 @@
 
 :class:`EpisodeStatsCallback`
     at every rollout's end, logs to TensorBoard (SB3's logger) the mean over the last
-    ``window`` finished episodes of each reward term of ``info["reward_terms"]`` (summed over
-    the episode, so the terms add up to the episode return), the success rate and the mean
-    search time of the successful episodes (``info["search_time_s"]``).
+    ``window`` finished episodes of each reward term (``info["reward_<term>"]``, summed over
+    the episode, so the terms add up to the episode return), the success rate
+    (``info["is_success"]``) and the mean search time of the successful episodes
+    (``info["search_time_s"]``).
 :class:`CheckpointCallback`
     saves ``checkpoints/model_<timesteps>_steps.zip`` whenever the timestep count crosses a
     multiple of the interval (counted from 0, so a resumed run keeps the same grid).
@@ -26,6 +27,7 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
 from agents.curves import append_curve_row, last_wall_time
+from rigid_env.info import REWARD_TERMS, search_time
 from rigid_env.progress import ProgressBar
 
 __all__ = [
@@ -159,8 +161,10 @@ class EpisodeStatsCallback(BaseCallback):
         for k in range(0, len(infos), self.group_size):
             info = infos[k]
             sums = self._sums[k]
-            for name, v in info.get("reward_terms", {}).items():
-                sums[name] = sums.get(name, 0.0) + float(v)
+            for name in REWARD_TERMS:
+                key = f"reward_{name}"
+                if key in info:
+                    sums[name] = sums.get(name, 0.0) + float(info[key])
             self._len[k] += 1
             if dones[k]:
                 self._end_episode(k, info)
@@ -169,7 +173,7 @@ class EpisodeStatsCallback(BaseCallback):
     def _end_episode(self, k: int, info: dict[str, Any]) -> None:
         for name, total in self._sums[k].items():
             self.terms.setdefault(name, deque(maxlen=self.window)).append(total)
-        st = info.get("search_time_s")
+        st = search_time(info) if "search_time_s" in info else None
         self.success.append(float(st is not None))
         if st is not None:
             self.search_time.append(float(st))

@@ -297,8 +297,8 @@ def _split_infos(info: dict[str, Any], n: int) -> list[dict[str, Any]]:
 
 
 def _item(value: Any, i: int) -> Any:
-    if isinstance(value, dict):  # a nested info dict (reward_terms): one float per term
-        return {k: _item(v, i) for k, v in value.items()}
+    if isinstance(value, dict):  # a nested vector info (SAME_STEP's final_info)
+        return {k: _item(v, i) for k, v in value.items() if not k.startswith("_")}
     v = value[i]
     if isinstance(v, np.ndarray):
         return v.copy()

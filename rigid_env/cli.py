@@ -17,6 +17,7 @@ from typing import Any
 
 from rigid_env.cliargs import add_dataclass_options, dataclass_from_options
 from rigid_env.config import EstimatorConfig, RewardConfig, ScenarioConfig
+from rigid_env.info import search_time
 
 __all__ = ["EXIT_CODES", "main"]
 
@@ -70,7 +71,7 @@ def _demo(ns: argparse.Namespace) -> int:
     print(f"seed              {ns.seed}")
     print(f"epochs            {info['epoch']}")
     print(f"final error       {info['error_m']:.1f} m")
-    st = info.get("search_time_s")
+    st = search_time(info)
     print(f"search time       {'not reached' if st is None else f'{st:.0f} s'}")
     print(f"return            {total:.3f}")
     print(f"wrote             {png}")

@@ -14,9 +14,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields
-from typing import Any, Literal, NoReturn
+from typing import Any, Literal, NoReturn, TypeVar
 
 __all__ = [
     "EstimatorConfig",
@@ -24,6 +24,8 @@ __all__ = [
     "RewardConfig",
     "ScenarioConfig",
     "check_compatible",
+    "coerce_config",
+    "resolve_env_configs",
     "split_overrides",
 ]
 
@@ -326,3 +328,56 @@ def split_overrides(
     mine = {k: v for k, v in overrides.items() if k in _SCENARIO_FIELDS}
     rest = {k: v for k, v in overrides.items() if k not in _SCENARIO_FIELDS}
     return (dataclasses.replace(base, **mine) if mine else base), rest
+
+
+_C = TypeVar("_C", ScenarioConfig, EstimatorConfig, RewardConfig)
+
+
+def coerce_config(cls: type[_C], value: _C | Mapping[str, Any] | None, name: str) -> _C:
+    """``value`` as a ``cls``: the instance itself, a dict of its fields, or None (defaults).
+
+    A dict is validated as the dataclass's own constructor does (the same ``ValueError`` for a
+    bad value, a ``TypeError`` for an unknown field); JSON's lists stand for the tuples. This is
+    what lets ``gym.make(EnvSpec.from_json(spec.to_json()))`` rebuild an env: Gymnasium's
+    ``to_json`` writes a config as a dict of its fields.
+
+    >>> coerce_config(RewardConfig, {"w_time": 0.1}, "reward").w_time
+    0.1
+    """
+    if value is None:
+        return cls()
+    if isinstance(value, cls):
+        return value
+    if isinstance(value, Mapping):
+        known = {f.name for f in fields(cls)}
+        for key in value:
+            if key not in known:
+                raise TypeError(
+                    f"{cls.__name__}.__init__() got an unexpected keyword argument {key!r}"
+                )
+        return cls(**value)
+    raise TypeError(f"{name} must be a {cls.__name__} or a dict of its fields, got {value!r}")
+
+
+def resolve_env_configs(
+    owner: str,
+    config: ScenarioConfig | Mapping[str, Any] | None,
+    estimator: EstimatorConfig | Mapping[str, Any] | None,
+    reward: RewardConfig | Mapping[str, Any] | None,
+    overrides: dict[str, Any],
+) -> tuple[ScenarioConfig, EstimatorConfig, RewardConfig]:
+    """An env view's three configs from its constructor arguments.
+
+    ``overrides`` are keywords naming :class:`ScenarioConfig` fields, applied on top of
+    ``config``; any other keyword is Python's own ``TypeError`` (``owner() got an unexpected
+    keyword argument 'x'``), which libraries such as TorchRL probe for (``frameskip``).
+    """
+    for key in overrides:
+        if key not in _SCENARIO_FIELDS:
+            raise TypeError(f"{owner}() got an unexpected keyword argument {key!r}")
+    scenario, _ = split_overrides(coerce_config(ScenarioConfig, config, "config"), overrides)
+    return (
+        scenario,
+        coerce_config(EstimatorConfig, estimator, "estimator"),
+        coerce_config(RewardConfig, reward, "reward"),
+    )

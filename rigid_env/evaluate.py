@@ -51,6 +51,7 @@ import numpy as np
 from rigid_env import metrics
 from rigid_env.config import EstimatorConfig, RewardConfig, ScenarioConfig, check_compatible
 from rigid_env.fileio import FolderLock, atomic_write
+from rigid_env.info import search_time
 from rigid_env.progress import ProgressBar
 
 __all__ = [
@@ -414,8 +415,7 @@ def run_episode(
             break
     wall = time.perf_counter() - t0
     env.close()
-    st = info.get("search_time_s")
-    search = None if st is None else float(st)
+    search = search_time(info)
     rows: list[list[Any]] = []
     for t, inf in enumerate(infos):
         fw, dt = decisions[t] if t < len(decisions) else (None, None)

@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any, SupportsFloat
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from rigid_env.config import EstimatorConfig, RewardConfig, ScenarioConfig
+from rigid_env.config import EstimatorConfig, RewardConfig, ScenarioConfig, resolve_env_configs
 from rigid_env.observation import obs_bounds
 from rigid_env.simulation import build_simulation
 from rigid_env.state import PlannerState
@@ -100,8 +101,8 @@ class RSSLocalizationEnv(gym.Env[np.ndarray, np.ndarray]):
     (:class:`~rigid_env.config.RewardConfig`). ``Phi = sigma_k / rigidity_scale`` of the
     pruned rigidity framework (the ``rigidity_prune_k`` highest-RSS measurement positions plus
     a target vertex at the estimate), ``log det J / fim_scale`` for ``kind="fim"``, or 0 for
-    ``kind="sparse"``; ``Phi`` of a terminal state is 0. Each weighted term is in
-    ``info["reward_terms"]``.
+    ``kind="sparse"``; ``Phi`` of a terminal state is 0. Each weighted term is in the info as
+    ``reward_shaping``, ``reward_success`` and ``reward_time``.
 
     ## Starting State
     UAV ``i`` at ``start_positions_m[i]`` (default (-125, -125 + 2.5 i)) with heading
@@ -119,34 +120,59 @@ class RSSLocalizationEnv(gym.Env[np.ndarray, np.ndarray]):
     ``terminate_on_success``, ``render_mode`` ("rgb_array" or "human") and
     ``render_likelihood`` (draw the likelihood surface).
 
-    ``info`` holds ``epoch``, ``error_m``, ``success``, ``estimate``, ``num_measurements``,
-    ``sigma_k`` (of the reward's framework), ``reward_terms`` (after a step) and, once reached,
-    ``search_time_s``. Heuristic planners read :attr:`state` (a
-    :class:`~rigid_env.state.PlannerState`), which never holds the true target.
+    ``config``, ``estimator`` and ``reward`` also accept a dict of the dataclass's fields
+    (validated alike), so that ``gym.make(EnvSpec.from_json(env.spec.to_json()))`` rebuilds the
+    env. Any other keyword is a ``TypeError`` ("got an unexpected keyword argument").
+
+    ## Info
+    The same flat keys at ``reset`` and at every ``step`` (:data:`rigid_env.info.INFO_KEYS`),
+    each a number or a fixed-shape array:
+
+    | Key | Type | Meaning |
+    |---|---|---|
+    | ``epoch`` | int | epochs elapsed, ``t`` |
+    | ``error_m`` | float | distance of the estimate from the target [m] |
+    | ``success`` | bool | the estimate is within ``success_radius_m`` now |
+    | ``is_success`` | bool | the search has succeeded at some epoch so far (SB3 reads it) |
+    | ``estimate`` | float64 (2,) | the estimate [m] |
+    | ``num_measurements`` | int | measurements so far, ``(t + 1) I`` |
+    | ``sigma_k`` | float | ``sigma_k`` of the reward's framework [m] |
+    | ``search_time_s`` | float | time of the first success [s]; +inf until reached |
+    | ``reward_shaping`` | float | the step's weighted shaping term (0 at reset) |
+    | ``reward_success`` | float | the step's weighted success term (0 at reset) |
+    | ``reward_time`` | float | the step's time cost ``-w_time`` (0 at reset); the three sum to r |
+
+    Heuristic planners read :attr:`state` (a :class:`~rigid_env.state.PlannerState`), which
+    never holds the true target.
 
     ## Version History
-    * v0: initial release.
+    * v0: initial release. Later, without changing any result: flat, fixed info keys
+      (``reward_<term>`` for the former nested ``reward_terms``, ``search_time_s`` +inf until
+      reached, ``is_success``); configs accepted as dicts.
     """
 
     metadata: dict[str, Any] = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
 
     def __init__(
         self,
-        config: ScenarioConfig | None = None,
+        config: ScenarioConfig | Mapping[str, Any] | None = None,
         *,
-        estimator: EstimatorConfig | None = None,
-        reward: RewardConfig | None = None,
+        estimator: EstimatorConfig | Mapping[str, Any] | None = None,
+        reward: RewardConfig | Mapping[str, Any] | None = None,
         continuous_actions: bool = False,
         terminate_on_success: bool = False,
         render_mode: str | None = None,
         render_likelihood: bool = False,
         **overrides: Any,
     ) -> None:
+        scenario_cfg, estimator_cfg, reward_cfg = resolve_env_configs(
+            "RSSLocalizationEnv.__init__", config, estimator, reward, overrides
+        )
         self.sim = build_simulation(
-            config,
-            overrides,
-            estimator=estimator,
-            reward=reward,
+            scenario_cfg,
+            {},
+            estimator=estimator_cfg,
+            reward=reward_cfg,
             terminate_on_success=check_flag("terminate_on_success", terminate_on_success),
             render_mode=render_mode,
             render_modes=self.metadata["render_modes"],

@@ -16,14 +16,17 @@
 Each UAV observes the same features as the Gymnasium observation, with its own block first and
 the other UAVs in cyclic order after it, so a policy shared by all UAVs sees "itself" in the
 same place. Every agent gets the team reward (the Gymnasium env's reward), the same
-``terminations`` / ``truncations``, and an info with the same keys as the Gymnasium info.
+``terminations`` / ``truncations``, and the Gymnasium env's info: the same flat keys at
+``reset`` and every ``step`` (:data:`rigid_env.info.INFO_KEYS`, each a number or a ``(2,)``
+array), so TorchRL's and BenchMARL's ``PettingZooWrapper`` can give them specs.
+``observation_spaces`` / ``action_spaces`` dicts sit beside the methods.
 ``max_cycles`` is the horizon in epochs (``horizon_epochs``). The simulation is the Gymnasium
 env's (:class:`rigid_env.simulation.Simulation`): there is one implementation of the physics.
 """
 
 from __future__ import annotations
 
-import functools
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -32,7 +35,7 @@ from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 from pettingzoo.utils import parallel_to_aec, wrappers
 
-from rigid_env.config import EstimatorConfig, RewardConfig, ScenarioConfig
+from rigid_env.config import EstimatorConfig, RewardConfig, ScenarioConfig, resolve_env_configs
 from rigid_env.gym_env import check_action, check_flag
 from rigid_env.observation import obs_bounds
 from rigid_env.simulation import build_simulation
@@ -66,10 +69,10 @@ class RSSLocalizationParallelEnv(ParallelEnv[str, np.ndarray, Any]):
 
     def __init__(
         self,
-        config: ScenarioConfig | None = None,
+        config: ScenarioConfig | Mapping[str, Any] | None = None,
         *,
-        estimator: EstimatorConfig | None = None,
-        reward: RewardConfig | None = None,
+        estimator: EstimatorConfig | Mapping[str, Any] | None = None,
+        reward: RewardConfig | Mapping[str, Any] | None = None,
         continuous_actions: bool = False,
         terminate_on_success: bool = False,
         max_cycles: int | None = None,
@@ -79,11 +82,14 @@ class RSSLocalizationParallelEnv(ParallelEnv[str, np.ndarray, Any]):
     ) -> None:
         if max_cycles is not None:
             overrides = {**overrides, "horizon_epochs": max_cycles}
+        scenario_cfg, estimator_cfg, reward_cfg = resolve_env_configs(
+            "RSSLocalizationParallelEnv.__init__", config, estimator, reward, overrides
+        )
         self.sim = build_simulation(
-            config,
-            overrides,
-            estimator=estimator,
-            reward=reward,
+            scenario_cfg,
+            {},
+            estimator=estimator_cfg,
+            reward=reward_cfg,
             terminate_on_success=check_flag("terminate_on_success", terminate_on_success),
             render_mode=render_mode,
             render_modes=self.metadata["render_modes"],
@@ -103,19 +109,24 @@ class RSSLocalizationParallelEnv(ParallelEnv[str, np.ndarray, Any]):
             if self.continuous_actions
             else spaces.Discrete(scenario.num_headings)
         )
+        # PettingZoo's convention: the dicts beside the methods (skrl and others read the
+        # dicts); both give the same object on every call, as PettingZoo asks.
+        self.observation_spaces: dict[str, spaces.Space[Any]] = {
+            a: self._obs_space for a in self.possible_agents
+        }
+        self.action_spaces: dict[str, spaces.Space[Any]] = {
+            a: self._act_space for a in self.possible_agents
+        }
         self._np_random: np.random.Generator | None = None
         self._renderer: Any = None
 
-    # PettingZoo asks that these return the same object on every call.
-    @functools.cache  # noqa: B019 - one cache entry per agent name, env-lifetime
     def observation_space(self, agent: str) -> spaces.Space[Any]:
         self._check_agent(agent)
-        return self._obs_space
+        return self.observation_spaces[agent]
 
-    @functools.cache  # noqa: B019 - as above
     def action_space(self, agent: str) -> spaces.Space[Any]:
         self._check_agent(agent)
-        return self._act_space
+        return self.action_spaces[agent]
 
     def _check_agent(self, agent: str) -> None:
         if agent not in self.possible_agents:

@@ -13,6 +13,7 @@ success and search time are updated, and the reward is computed (method.md secti
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -29,6 +30,7 @@ from rigid_env.config import (
 )
 from rigid_env.estimator import GridEstimator
 from rigid_env.fim import fim_logdet, fisher_weights
+from rigid_env.info import REWARD_TERMS
 from rigid_env.kernels import epoch as kernels
 from rigid_env.kinematics import turn_offsets
 from rigid_env.observation import ObservationBuilder
@@ -394,19 +396,50 @@ class Simulation:
         return self.obs.per_agent(self.central_observations() if central is None else central)
 
     def info(self, b: int, terms: dict[str, FloatArray] | None = None) -> dict[str, object]:
-        """The info dict of episode ``b`` (plain Python floats, bools and small arrays)."""
+        """The info dict of episode ``b``: the keys of :data:`rigid_env.info.INFO_KEYS`.
+
+        Plain Python numbers and bools and a ``(2,)`` estimate; the same keys at reset and
+        after a step (``terms``: the step's weighted reward terms, ``(B,)`` each; None at
+        reset, when every term is 0). ``search_time_s`` is +inf until the search succeeds.
+        """
+        st = self.search_epoch[b]
         out: dict[str, object] = {
             "epoch": int(self.epoch[b]),
             "error_m": float(self.error[b]),
             "success": bool(self.error[b] <= self.scenario.success_radius_m),
+            "is_success": bool(st >= 0),
             "estimate": self.estimate[b].copy(),
             "num_measurements": int(self.epoch[b] + 1) * self.num_uavs,
             "sigma_k": float(self.sigma_k[b]),
+            "search_time_s": float(st) * self.scenario.epoch_s if st >= 0 else math.inf,
         }
-        if self.search_epoch[b] >= 0:
-            out["search_time_s"] = float(self.search_epoch[b]) * self.scenario.epoch_s
-        if terms is not None:
-            out["reward_terms"] = {k: float(v[b]) for k, v in terms.items()}
+        for t in REWARD_TERMS:
+            out[f"reward_{t}"] = 0.0 if terms is None else float(terms[t][b])
+        return out
+
+    def info_arrays(
+        self, terms: dict[str, FloatArray] | None = None, idx: IntArray | None = None
+    ) -> dict[str, np.ndarray]:
+        """:meth:`info` of episodes ``idx`` (default all) as arrays with a leading episode axis.
+
+        ``terms`` as in :meth:`info`, one entry per episode of ``idx``; None gives zeros.
+        """
+        sel = self._all if idx is None else np.asarray(idx, dtype=np.int64)
+        st = self.search_epoch[sel]
+        out: dict[str, np.ndarray] = {
+            "epoch": self.epoch[sel].copy(),
+            "error_m": self.error[sel].copy(),
+            "success": self.error[sel] <= self.scenario.success_radius_m,
+            "is_success": st >= 0,
+            "estimate": self.estimate[sel].copy(),
+            "num_measurements": (self.epoch[sel] + 1) * self.num_uavs,
+            "sigma_k": self.sigma_k[sel].copy(),
+            "search_time_s": np.where(st >= 0, st * self.scenario.epoch_s, np.inf),
+        }
+        for t in REWARD_TERMS:
+            out[f"reward_{t}"] = (
+                np.zeros(sel.size) if terms is None else np.asarray(terms[t], dtype=np.float64)
+            )
         return out
 
     def planner_state(self, b: int = 0) -> PlannerState:

@@ -6,19 +6,31 @@ steps every episode in one call of the shared :class:`~rigid_env.simulation.Simu
 same code behind the single envs, so sub-env ``i`` equals a single env with the same seed and
 actions).
 
-Autoreset: ``AutoresetMode.NEXT_STEP`` (Gymnasium's default). When a sub-env ends
-(terminated or truncated), the step that reports it returns its final observation and info;
-the *next* call of :meth:`step` ignores that sub-env's action, resets it (continuing its own
-random generator, as ``env.reset()`` without a seed does) and returns the reset observation
-with reward 0 and both flags False.
+Autoreset (``autoreset_mode``, declared in ``metadata["autoreset_mode"]`` and as an attribute,
+as Gymnasium's own vector envs do; Gymnasium 1.x semantics, https://farama.org/Vector-Autoreset-Mode):
 
-Infos follow the Gymnasium vector convention: a dict of arrays with one entry per sub-env, and
-for keys that not every sub-env has a boolean mask under ``"_" + key`` (``search_time_s``;
-``reward_terms``, absent for sub-envs that were just reset).
+``NEXT_STEP`` (default)
+    The step that ends a sub-env returns its final observation and info; the *next* call of
+    :meth:`step` ignores that sub-env's action, resets it (continuing its own random
+    generator, as ``env.reset()`` without a seed does) and returns the reset observation with
+    reward 0 and both flags False.
+``SAME_STEP``
+    The step that ends a sub-env resets it at once and returns the reset observation; the
+    final observation is in ``info["final_obs"]`` (an object array, None for the others) and
+    the final info in ``info["final_info"]``, each with its ``"_"`` mask.
+``DISABLED``
+    Nothing is reset by :meth:`step`; stepping an ended sub-env is an error. Reset the ended
+    ones with ``reset(options={"reset_mask": mask})`` (the others keep their episode).
+
+Infos follow the Gymnasium vector convention: a dict of arrays with one entry per sub-env and
+a boolean mask under ``"_" + key``. Every key of :data:`rigid_env.info.INFO_KEYS` is there at
+reset and at every step for every sub-env (masks all True), ``estimate`` of shape
+``(num_envs, 2)``; a sub-env just autoreset reports its reset info (reward terms 0).
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 import gymnasium as gym
@@ -28,8 +40,9 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from rigid_env.config import EstimatorConfig, RewardConfig, ScenarioConfig
+from rigid_env.config import EstimatorConfig, RewardConfig, ScenarioConfig, resolve_env_configs
 from rigid_env.gym_env import check_action
+from rigid_env.info import REWARD_TERMS
 from rigid_env.kernels import check_num_threads, kernel_threads
 from rigid_env.observation import obs_bounds
 from rigid_env.simulation import build_simulation
@@ -53,24 +66,28 @@ class RSSLocalizationVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         Threads that the simulation kernels spread the sub-envs over (numba ``prange``;
         default: numba's, one per core). Each sub-env is computed on one thread, so the
         results do not depend on this number, only the speed.
+    autoreset_mode : AutoresetMode or str
+        ``"NextStep"`` (default), ``"SameStep"`` or ``"Disabled"`` (see the module docstring).
     """
 
     metadata: dict[str, Any] = {
         "autoreset_mode": AutoresetMode.NEXT_STEP,
         "render_modes": ["rgb_array"],
+        "render_fps": 10,
     }
 
     def __init__(
         self,
         num_envs: int = 1,
-        config: ScenarioConfig | None = None,
+        config: ScenarioConfig | Mapping[str, Any] | None = None,
         *,
-        estimator: EstimatorConfig | None = None,
-        reward: RewardConfig | None = None,
+        estimator: EstimatorConfig | Mapping[str, Any] | None = None,
+        reward: RewardConfig | Mapping[str, Any] | None = None,
         continuous_actions: bool = False,
         terminate_on_success: bool = False,
         render_mode: str | None = None,
         num_threads: int | None = None,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
         **overrides: Any,
     ) -> None:
         self.num_threads = check_num_threads(num_threads)
@@ -78,11 +95,23 @@ class RSSLocalizationVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
         if num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        try:
+            self.autoreset_mode = AutoresetMode(autoreset_mode)
+        except ValueError:
+            modes = [m.value for m in AutoresetMode]
+            raise ValueError(
+                f"autoreset_mode must be one of {modes}, got {autoreset_mode!r}"
+            ) from None
+        # per instance: the class's metadata is Gymnasium's default for every instance
+        self.metadata = {**self.metadata, "autoreset_mode": self.autoreset_mode}
+        scenario_cfg, estimator_cfg, reward_cfg = resolve_env_configs(
+            "RSSLocalizationVectorEnv.__init__", config, estimator, reward, overrides
+        )
         self.sim = build_simulation(
-            config,
-            overrides,
-            estimator=estimator,
-            reward=reward,
+            scenario_cfg,
+            {},
+            estimator=estimator_cfg,
+            reward=reward_cfg,
             terminate_on_success=terminate_on_success,
             render_mode=render_mode,
             render_modes=self.metadata["render_modes"],
@@ -104,13 +133,23 @@ class RSSLocalizationVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
+        self._last_terms = np.zeros((len(REWARD_TERMS), self.num_envs))
         self._renderer: Any = None
 
     # ------------------------------------------------------------------ API
     def reset(
         self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
-        """Reset every sub-env; ``seed`` int ``s`` seeds sub-env ``i`` with ``s + i``."""
+        """Reset every sub-env, or those of ``options["reset_mask"]``.
+
+        ``seed`` int ``s`` seeds sub-env ``i`` with ``s + i``; a list gives one seed (or None)
+        per sub-env. Without a seed a sub-env continues its own generator (fresh entropy
+        before its first episode), as a single env's ``reset()`` does. With
+        ``options={"reset_mask": mask}`` (a bool array of shape ``(num_envs,)`` with at least
+        one True, Gymnasium's partial reset) only the masked sub-envs are reset; the others
+        keep their episode; the info has every key for every sub-env (the others' current
+        values), its ``"_"`` masks True for the reset ones, as in Gymnasium's own vector envs.
+        """
         n = self.num_envs
         if seed is None:
             seeds: list[int | None] = [None] * n
@@ -122,11 +161,29 @@ class RSSLocalizationVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
             seeds = list(seed)
             if len(seeds) != n:
                 raise ValueError(f"seed must hold one seed per sub-env ({n}), got {len(seeds)}")
-        rngs = [seeding.np_random(s)[0] for s in seeds]
+        mask = np.ones(n, dtype=bool) if options is None else options.get("reset_mask")
+        if mask is None:
+            mask = np.ones(n, dtype=bool)
+        elif not isinstance(mask, np.ndarray) or mask.dtype != np.bool_:
+            raise TypeError(f"options['reset_mask'] must be a numpy bool array, got {mask!r}")
+        elif mask.shape != (n,) or not mask.any():
+            raise ValueError(
+                f"options['reset_mask'] must have shape ({n},) and hold a True, got {mask!r}"
+            )
+        idx = np.flatnonzero(mask)
+        rngs = [
+            self.sim.rngs[b]
+            if seeds[b] is None and self.sim.started[b]
+            else seeding.np_random(seeds[b])[0]
+            for b in idx.tolist()
+        ]
         with kernel_threads(self.num_threads):
-            self.sim.reset(np.arange(n), rngs)
-        self._autoreset[:] = False
-        return self.sim.central_observations(), self._infos(np.zeros(n, dtype=bool), None)
+            self.sim.reset(idx, rngs)
+        self._autoreset[idx] = False
+        terms = self._last_terms.copy()
+        terms[:, idx] = 0.0
+        self._last_terms = terms
+        return self.sim.central_observations(), self._infos(terms, mask)
 
     def step(
         self, actions: np.ndarray
@@ -137,17 +194,47 @@ class RSSLocalizationVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         a = check_action(
             actions, num_uavs=I, num_headings=l, continuous=self.continuous_actions, batch=n
         )
+        mode = self.autoreset_mode
         reset_now = self._autoreset.copy()
+        if mode == AutoresetMode.DISABLED and reset_now.any():
+            raise RuntimeError(
+                f"step() called on ended sub-envs {np.flatnonzero(reset_now).tolist()} with "
+                "autoreset_mode=DISABLED: reset them with reset(options={'reset_mask': mask})"
+            )
+        if mode != AutoresetMode.NEXT_STEP:
+            reset_now[:] = False
         run = np.flatnonzero(~reset_now)
         rewards = np.zeros(n)
         terminated = np.zeros(n, dtype=bool)
         truncated = np.zeros(n, dtype=bool)
-        terms = {k: np.zeros(n) for k in ("shaping", "success", "time")}
+        terms = np.zeros((len(REWARD_TERMS), n))
         with kernel_threads(self.num_threads):
             self._step_sim(a, reset_now, run, rewards, terminated, truncated, terms)
-        self._autoreset = terminated | truncated
+            ended = terminated | truncated
+            info: dict[str, Any]
+            if mode == AutoresetMode.SAME_STEP and ended.any():
+                final_obs = np.full(n, None, dtype=object)
+                pre = self.sim.central_observations()
+                for b in np.flatnonzero(ended).tolist():
+                    final_obs[b] = pre[b]
+                final_info = _masked(self._infos(terms), ended)
+                ridx = np.flatnonzero(ended)
+                self.sim.reset(ridx, [self.sim.rngs[b] for b in ridx])
+                terms[:, ridx] = 0.0
+                self._autoreset[:] = False
+                info = self._infos(terms)
+                info.update(
+                    final_obs=final_obs,
+                    _final_obs=ended.copy(),
+                    final_info=final_info,
+                    _final_info=ended.copy(),
+                )
+            else:
+                self._autoreset = ended
+                info = self._infos(terms)
+        self._last_terms = terms
         obs = self.sim.central_observations()
-        return obs, rewards, terminated, truncated, self._infos(reset_now, terms)
+        return obs, rewards, terminated, truncated, info
 
     def _step_sim(
         self,
@@ -157,7 +244,7 @@ class RSSLocalizationVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         rewards: np.ndarray,
         terminated: np.ndarray,
         truncated: np.ndarray,
-        terms: dict[str, np.ndarray],
+        terms: np.ndarray,
     ) -> None:
         if reset_now.any():
             ridx = np.flatnonzero(reset_now)
@@ -172,32 +259,13 @@ class RSSLocalizationVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
             rewards[run] = res.reward
             terminated[run] = res.terminated
             truncated[run] = res.truncated
-            for k, v in res.terms.items():
-                terms[k][run] = v
+            for j, t in enumerate(REWARD_TERMS):
+                terms[j, run] = res.terms[t]
 
-    def _infos(self, was_reset: np.ndarray, terms: dict[str, np.ndarray] | None) -> dict[str, Any]:
-        sim = self.sim
-        reached = sim.search_epoch >= 0
-        info: dict[str, Any] = {
-            "epoch": sim.epoch.copy(),
-            "_epoch": np.ones(self.num_envs, dtype=bool),
-            "error_m": sim.error.copy(),
-            "_error_m": np.ones(self.num_envs, dtype=bool),
-            "success": sim.error <= self.config.success_radius_m,
-            "_success": np.ones(self.num_envs, dtype=bool),
-            "estimate": sim.estimate.copy(),
-            "_estimate": np.ones(self.num_envs, dtype=bool),
-            "num_measurements": (sim.epoch + 1) * self.config.num_uavs,
-            "_num_measurements": np.ones(self.num_envs, dtype=bool),
-            "sigma_k": sim.sigma_k.copy(),
-            "_sigma_k": np.ones(self.num_envs, dtype=bool),
-            "search_time_s": np.where(reached, sim.search_epoch * self.config.epoch_s, 0.0),
-            "_search_time_s": reached,
-        }
-        if terms is not None:
-            info["reward_terms"] = terms
-            info["_reward_terms"] = ~was_reset
-        return info
+    def _infos(self, terms: np.ndarray, mask: np.ndarray | None = None) -> dict[str, Any]:
+        """The vector info: every key of ``INFO_KEYS`` for every sub-env, masks ``mask``."""
+        arrays = self.sim.info_arrays(dict(zip(REWARD_TERMS, terms, strict=True)))
+        return _masked(arrays, np.ones(self.num_envs, dtype=bool) if mask is None else mask)
 
     def planner_state(self, i: int) -> PlannerState:
         """The planner-facing state of sub-env ``i``."""
@@ -222,3 +290,12 @@ class RSSLocalizationVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
 
     def close_extras(self, **kwargs: Any) -> None:
         self._renderer = None
+
+
+def _masked(arrays: dict[str, np.ndarray], mask: np.ndarray) -> dict[str, Any]:
+    """``arrays`` with Gymnasium's ``"_" + key`` mask (a copy of ``mask``) beside each key."""
+    out: dict[str, Any] = {}
+    for key, value in arrays.items():
+        out[key] = value
+        out["_" + key] = mask.copy()
+    return out

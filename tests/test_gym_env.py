@@ -7,6 +7,7 @@ from gymnasium.utils.env_checker import check_env
 
 import rigid_env
 from rigid_env import ENV_ID, RewardConfig
+from rigid_env.info import INFO_KEYS, reward_terms
 from rigid_env.observation import obs_size
 
 
@@ -64,12 +65,13 @@ def test_determinism_over_many_steps_and_a_reset() -> None:
 def test_info_reward_terms_and_truncation() -> None:
     env = gym.make(ENV_ID, horizon_epochs=5)
     obs, info = env.reset(seed=0)
-    assert {"error_m", "success", "estimate", "epoch"} <= set(info)
+    assert tuple(info) == INFO_KEYS
+    assert reward_terms(info) == {"shaping": 0.0, "success": 0.0, "time": 0.0}
     assert env.observation_space.contains(obs)
     for t in range(1, 6):
         obs, r, te, tr, info = env.step(np.array([20, 20]))
-        terms = info["reward_terms"]
-        assert set(terms) == {"shaping", "success", "time"}
+        assert tuple(info) == INFO_KEYS
+        terms = reward_terms(info)
         assert r == pytest.approx(sum(terms.values()))
         assert info["epoch"] == t
         assert tr == (t == 5) and te is False
@@ -101,7 +103,8 @@ def test_terminate_on_success_and_search_time() -> None:
     assert te and not tr
     assert info["success"] and info["error_m"] <= 50.0
     assert info["search_time_s"] == info["epoch"] * 1.0
-    assert info["reward_terms"]["success"] == 1.0
+    assert info["is_success"] is True
+    assert info["reward_success"] == 1.0
     with pytest.raises(RuntimeError, match="reset"):
         env.step(np.array([20, 20]))
 
@@ -123,9 +126,9 @@ def test_reward_kinds(kind: str) -> None:
     _, r, *_, info = env.step(np.array([20, 20]))
     assert np.isfinite(r)
     if kind == "sparse":
-        assert info["reward_terms"]["shaping"] == 0.0
+        assert info["reward_shaping"] == 0.0
     else:
-        assert info["reward_terms"]["shaping"] != 0.0
+        assert info["reward_shaping"] != 0.0
 
 
 @pytest.mark.parametrize(

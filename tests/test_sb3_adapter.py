@@ -173,8 +173,8 @@ def test_batched_adapter_equals_dummy_vec_env(terminate: bool) -> None:
         for i in range(n):
             assert ib[i]["TimeLimit.truncated"] == id_[i]["TimeLimit.truncated"]
             assert ib[i]["epoch"] == id_[i]["epoch"]
-            assert ib[i]["reward_terms"].keys() == id_[i]["reward_terms"].keys()
-            assert ("search_time_s" in ib[i]) == ("search_time_s" in id_[i])
+            assert set(ib[i]) == set(id_[i])
+            assert ib[i]["search_time_s"] == id_[i]["search_time_s"]
             if db[i]:
                 done_count += 1
                 np.testing.assert_array_equal(

@@ -6,6 +6,7 @@ import pytest
 
 import rigid_env
 from rigid_env import ENV_ID
+from rigid_env.info import INFO_KEYS, reward_terms
 from rigid_env.vector_env import RSSLocalizationVectorEnv
 
 
@@ -58,21 +59,21 @@ def test_each_sub_env_equals_a_single_env(terminate: bool) -> None:
                 o, info = e.reset()
                 r, te, tr = 0.0, False, False
                 n_resets += 1
-                assert not vinfo["_reward_terms"][i]
             else:
                 o, r, te, tr, info = e.step(actions[t, i])
-                assert vinfo["_reward_terms"][i]
-                for k, v in info["reward_terms"].items():
-                    assert vinfo["reward_terms"][k][i] == pytest.approx(v, abs=1e-9)
+            assert set(vinfo) == set(INFO_KEYS) | {"_" + k for k in INFO_KEYS}
+            for k in INFO_KEYS:
+                assert vinfo["_" + k][i]
+            for k, v in reward_terms(info).items():
+                assert vinfo[f"reward_{k}"][i] == pytest.approx(v, abs=1e-9)
             np.testing.assert_allclose(vobs[i], o, rtol=0, atol=1e-6)  # float32 observations
             assert vrew[i] == pytest.approx(r, abs=1e-9)
             assert (bool(vterm[i]), bool(vtrunc[i])) == (te, tr)
             assert vinfo["error_m"][i] == pytest.approx(info["error_m"], abs=1e-9)
             np.testing.assert_allclose(vinfo["estimate"][i], info["estimate"], atol=1e-9)
             assert vinfo["epoch"][i] == info["epoch"]
-            assert bool(vinfo["_search_time_s"][i]) == ("search_time_s" in info)
-            if "search_time_s" in info:
-                assert vinfo["search_time_s"][i] == info["search_time_s"]
+            assert vinfo["search_time_s"][i] == info["search_time_s"]
+            assert bool(vinfo["is_success"][i]) == info["is_success"]
             pending[i] = te or tr
     assert n_resets >= n  # every sub-env went through at least one autoreset
 

@@ -1,0 +1,70 @@
+"""The info convention shared by every env view: the same flat keys at ``reset`` and ``step``.
+
+Every view (Gymnasium, PettingZoo, the batched vector env) returns an info with exactly the
+keys of :data:`INFO_KEYS`, at ``reset`` and at every ``step``, each a number or a fixed-shape
+array. Libraries that turn infos into tensors or specs (TorchRL, BenchMARL, skrl) need that:
+a key that appears later, or a nested dict, cannot be given a spec.
+
+| Key                  | Type          | Meaning                                                |
+|----------------------|---------------|--------------------------------------------------------|
+| ``epoch``            | int           | epochs elapsed in the episode, ``t`` (0 at reset)      |
+| ``error_m``          | float         | distance of the estimate from the target [m]           |
+| ``success``          | bool          | the estimate is within ``success_radius_m`` now        |
+| ``is_success``       | bool          | the search has succeeded (at some epoch so far); SB3's |
+|                      |               | ``Monitor`` and ``EvalCallback`` read it               |
+| ``estimate``         | float64 (2,)  | the estimate ``x_hat`` [m]                             |
+| ``num_measurements`` | int           | RSS measurements so far, ``(t + 1) I``                 |
+| ``sigma_k``          | float         | ``sigma_k`` of the reward's rigidity framework [m]     |
+| ``search_time_s``    | float         | time of the first success [s]; +inf until reached      |
+| ``reward_shaping``   | float         | weighted shaping term of the step's reward (0 at reset)|
+| ``reward_success``   | float         | weighted success term (0 at reset)                     |
+| ``reward_time``      | float         | weighted time cost ``-w_time`` (0 at reset)            |
+
+The reward terms sum to the step's reward. Earlier releases kept the terms in a nested
+``info["reward_terms"]`` dict, present only after a step, and ``search_time_s`` was absent until
+reached; neither fits the fixed-keys rule, so the nested dict is gone (:func:`reward_terms`
+rebuilds it from an info) and ``search_time_s`` is always there.
+
+Why +inf and not NaN for "not reached": Gymnasium's ``check_env`` compares the infos of two
+runs with the same seed with ``==`` / ``np.allclose``, for which NaN differs from itself, so a
+NaN in the info fails Gymnasium's own checker; +inf equals itself and reads as "no finite
+search time (yet)". :func:`search_time` gives None for it.
+
+>>> reward_terms({"reward_shaping": 0.5, "reward_success": 1.0, "reward_time": -0.01})
+{'shaping': 0.5, 'success': 1.0, 'time': -0.01}
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+__all__ = ["INFO_KEYS", "REWARD_TERMS", "reward_terms", "search_time"]
+
+REWARD_TERMS: tuple[str, ...] = ("shaping", "success", "time")
+"""The reward terms, each in the info as ``reward_<term>``."""
+
+INFO_KEYS: tuple[str, ...] = (
+    "epoch",
+    "error_m",
+    "success",
+    "is_success",
+    "estimate",
+    "num_measurements",
+    "sigma_k",
+    "search_time_s",
+    *(f"reward_{t}" for t in REWARD_TERMS),
+)
+"""The keys of every info dict, in this order (see the module docstring)."""
+
+
+def reward_terms(info: Mapping[str, Any]) -> dict[str, Any]:
+    """The reward terms of ``info`` as ``{term: value}`` (the former ``info["reward_terms"]``)."""
+    return {t: info[f"reward_{t}"] for t in REWARD_TERMS}
+
+
+def search_time(info: Mapping[str, Any]) -> float | None:
+    """``info["search_time_s"]`` as a float, or None while the search has not succeeded."""
+    st = float(info["search_time_s"])
+    return st if math.isfinite(st) else None
