@@ -51,7 +51,7 @@ PAPER_COMPLEXITY: dict[str, str] = {
 
 _OURS_COMPLEXITY: dict[str, str] = {
     "fim": "O(N + l I): J accumulated once, O(1) per candidate",
-    "exact": "O(l |V|) per UAV: secular solver, O(|V|) per candidate and iteration",
+    "exact": "O(l |V|) per UAV: numba certified Laguerre, O(|V|) per candidate and iteration",
     "rs_exact": "O(|V|) per UAV: exact reference + O(|V|) smooth update per candidate",
     "rsv_exact": "O(K) per UAV: rs_exact on the K retained vertices",
 }
@@ -174,6 +174,8 @@ def _time_solver(
     from baselines import make_policy  # baselines depend on rigid_env, not the reverse
 
     policy = make_policy(name, **options)
+    # one untimed decision first: loads (or compiles) the numba kernels of the exact solver
+    policy.act(states[min(len(states) - 1, 10)])
     policy.reset(seed=0)
     I = states[0].num_uavs
     out: dict[int, float] = {}

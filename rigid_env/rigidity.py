@@ -1,6 +1,7 @@
 """Rigidity of a framework: rigidity matrix, its smallest non-trivial singular value, pruning.
 
-Numpy only; nothing here knows about environments (method.md section 3).
+Numpy, plus the numba kernels of :mod:`rigid_env.kernels.rigidity` for the exact solver;
+nothing here knows about environments (method.md section 3).
 
 A *framework* is a set of vertices ``p_i`` in ``R^d`` joined by edges ``(i, j)``. Its rigidity
 matrix ``R`` (``m x n``, ``m = |E|``, ``n = d |V|``) holds, in the row of edge ``(i, j)``, the
@@ -18,14 +19,12 @@ Solvers
   honest reference, deliberately not sped up).
 * :func:`randomized_svd` / :func:`sigma_k_randomized` - Halko, Martinsson & Tropp (2011),
   Algorithm 4.1 (+ 4.4 power iterations) and 5.1, sketch size ``p = min(2k, n)``.
-* :func:`sigma_k_exact` - exact and fast: for the complete edge set with raw rows the Gram matrix
-  is ``R^T R = blockdiag(D_i) - U C U^T`` with ``2 x 2`` blocks ``D_i`` and a rank-8 term
-  (:func:`complete_gram_factors`), and ``lambda_{t+1}`` is found by bisection on an eigenvalue
-  count from Sylvester's law of inertia (Haynsworth), ``O(|V|)`` per framework and iteration;
-  other edge sets and unit rows use a dense ``eigvalsh`` of ``R^T R`` with the trivial motions
-  deflated.
-* :func:`rigid_env.rigidity_batch.sigma_k_batch` - the env's reward (its own module): complete
-  edges, many frameworks at once.
+* :func:`sigma_k_exact`, :func:`sigma_k_batch` (the env's reward), :func:`sigma_k_sizes`,
+  :func:`sigma_k_sparse_batch`, :func:`exact_triplet` - thin wrappers over the one exact solver,
+  the numba kernels of :mod:`rigid_env.kernels.rigidity`: complete edges with raw rows by
+  Laguerre's iteration on the constrained Gram matrix, certified by inertia counts
+  (``O(|V|)`` per evaluation); other edge sets, unit rows and small frameworks by a dense
+  deflated ``eigh`` of ``R^T R``.
 * :func:`smooth_update` - the first-order (smooth SVD) update of Dieci & Eirola (1999),
   ``sigma_k(alpha) ~ sigma_k(alpha_0) + u_k^T (R(alpha) - R(alpha_0)) v_k``, touching only the
   rows of edges at the moved vertices.
