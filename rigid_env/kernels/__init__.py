@@ -5,16 +5,69 @@ so they can be tested against their numpy oracles (kept in ``tests/``), timed an
 their own. Every kernel is ``@numba.njit(cache=True)`` without ``fastmath``: an episode's (or
 a framework's) result is computed serially, so it does not depend on the batch it is in nor
 on the number of threads that ``numba.prange`` spreads the batch over.
+
+numba's cache keys a function on its own source file only, so a kernel whose callee in another
+file changed would load stale machine code. The kernels are therefore cached in a folder named
+after a hash of every kernel source file (:func:`kernel_cache_dir`): any change to any kernel
+compiles them all afresh, once.
 """
 
 from __future__ import annotations
 
+import hashlib
+import os
+import shutil
 from collections.abc import Iterator
 from contextlib import contextmanager
+from pathlib import Path
 
 import numba
+import numpy as np
 
-__all__ = ["check_num_threads", "kernel_threads"]
+__all__ = ["check_num_threads", "kernel_cache_dir", "kernel_threads"]
+
+_HERE = Path(__file__).resolve().parent
+
+
+def _source_hash(files: list[Path]) -> str:
+    """A hash of the kernel sources and of the numba and numpy versions they compile with."""
+    h = hashlib.sha256(f"{numba.__version__} {np.__version__}".encode())
+    for f in sorted(files):
+        h.update(f.name.encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def kernel_cache_dir() -> Path:
+    """Where numba caches the kernels: a folder per version of the kernel sources.
+
+    ``<NUMBA_CACHE_DIR>/rigid-env-<hash>`` when the user set ``NUMBA_CACHE_DIR``; else
+    ``rigid_env/kernels/__pycache__/numba-<hash>`` (numba's own default place) when writable;
+    else ``~/.cache/rigid-env/numba-<hash>`` (``XDG_CACHE_HOME`` is honoured).
+    """
+    tag = _source_hash(list(_HERE.glob("*.py")))
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        return Path(os.environ["NUMBA_CACHE_DIR"]) / f"rigid-env-{tag}"
+    local = _HERE / "__pycache__"
+    try:
+        local.mkdir(exist_ok=True)
+        if os.access(local, os.W_OK):
+            return local / f"numba-{tag}"
+    except OSError:
+        pass
+    home = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    return home / "rigid-env" / f"numba-{tag}"
+
+
+def _prune_stale(current: Path) -> None:
+    """Remove the caches of earlier kernel versions beside ``current`` (best effort)."""
+    prefix = current.name.rsplit("-", 1)[0] + "-"
+    try:
+        for old in current.parent.glob(prefix + "*"):
+            if old != current and old.is_dir():
+                shutil.rmtree(old, ignore_errors=True)
+    except OSError:
+        pass
 
 
 def check_num_threads(num_threads: object) -> int | None:
@@ -44,3 +97,16 @@ def kernel_threads(num_threads: int | None) -> Iterator[None]:
         yield
     finally:
         numba.set_num_threads(old)
+
+
+# Decorate the kernels with numba's cache pointed at kernel_cache_dir(): the locator reads
+# numba.config.CACHE_DIR when a cached function is defined, so the setting is needed only while
+# the kernel modules are imported, and other libraries' numba caches are left where they are.
+_CACHE = kernel_cache_dir()
+_prune_stale(_CACHE)
+_saved = numba.config.CACHE_DIR
+numba.config.CACHE_DIR = str(_CACHE)
+try:
+    from rigid_env.kernels import epoch, estimator, fim, rigidity  # noqa: F401
+finally:
+    numba.config.CACHE_DIR = _saved
