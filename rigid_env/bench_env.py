@@ -206,7 +206,7 @@ def run_env_bench(
     if any(isinstance(m, dict) for m in mpe):
         goal["error"] = next(m["error"] for m in mpe if isinstance(m, dict))
     else:
-        ref = 0.5 * (float(mpe[0]) + float(mpe[1]))  # type: ignore[arg-type]
+        ref = 0.5 * (float(mpe[0]) + float(mpe[1]))
         goal["ratio_gym_make"] = results["gym_make_steps_per_s"] / ref
         goal["ratio_parallel_env"] = results["parallel_env_steps_per_s"] / ref
         goal["met"] = bool(goal["ratio_gym_make"] >= goal["target_ratio"])

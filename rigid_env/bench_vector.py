@@ -23,6 +23,8 @@ from typing import Any
 import numba
 import numpy as np
 
+from rigid_env.kernels import numba_threads_available
+
 __all__ = ["run_vector_bench", "step_breakdown"]
 
 DEFAULT_SIZES = (1, 4, 16, 64, 256, 1024, 4096)
@@ -222,7 +224,7 @@ def run_vector_bench(
         raise ValueError(f"sizes must be integers >= 1, got {tuple(sizes)!r}")
     if min_env_steps < 1:
         raise ValueError(f"min_env_steps must be >= 1, got {min_env_steps}")
-    top = int(numba.config.NUMBA_NUM_THREADS)
+    top = numba_threads_available()
     threads = tuple(range(1, min(top, 2) + 1)) if threads is None else tuple(threads)
     if not threads or any(isinstance(t, bool) or not 1 <= int(t) <= top for t in threads):
         raise ValueError(f"threads must be integers in [1, {top}], got {threads!r}")

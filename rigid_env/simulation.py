@@ -13,7 +13,6 @@ success and search time are updated, and the reward is computed (method.md secti
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -291,12 +290,13 @@ class Simulation:
         """
         est = self.estimator
         fly = headings is not None
+        new = self._no_headings if headings is None else headings
         # one thread below a few episodes: starting the thread pool costs more than it saves
         run = kernels.epoch_batch if idx.size >= _PARALLEL_MIN else kernels.epoch_serial
         run(
             idx,
             fly,
-            headings if fly else self._no_headings,
+            new,
             self.scenario.step_m,
             self.noise,
             self.target,
@@ -398,24 +398,16 @@ class Simulation:
     def info(self, b: int, terms: dict[str, FloatArray] | None = None) -> dict[str, object]:
         """The info dict of episode ``b``: the keys of :data:`rigid_env.info.INFO_KEYS`.
 
-        Plain Python numbers and bools and a ``(2,)`` estimate; the same keys at reset and
-        after a step (``terms``: the step's weighted reward terms, ``(B,)`` each; None at
-        reset, when every term is 0). ``search_time_s`` is +inf until the search succeeds.
+        numpy scalars (``int64``, ``float64``, ``bool_``: they carry a dtype, which TorchRL's
+        info reader needs) and a ``(2,)`` estimate; the same keys at reset and after a step
+        (``terms``: the step's weighted reward terms, ``(B,)`` each; None at reset, when every
+        term is 0). ``search_time_s`` is +inf until the search succeeds.
         """
-        st = self.search_epoch[b]
-        out: dict[str, object] = {
-            "epoch": int(self.epoch[b]),
-            "error_m": float(self.error[b]),
-            "success": bool(self.error[b] <= self.scenario.success_radius_m),
-            "is_success": bool(st >= 0),
-            "estimate": self.estimate[b].copy(),
-            "num_measurements": int(self.epoch[b] + 1) * self.num_uavs,
-            "sigma_k": float(self.sigma_k[b]),
-            "search_time_s": float(st) * self.scenario.epoch_s if st >= 0 else math.inf,
-        }
-        for t in REWARD_TERMS:
-            out[f"reward_{t}"] = 0.0 if terms is None else float(terms[t][b])
-        return out
+        arrays = self.info_arrays(
+            None if terms is None else {t: terms[t][b : b + 1] for t in REWARD_TERMS},
+            np.array([b], dtype=np.int64),
+        )
+        return {k: v[0] for k, v in arrays.items()}
 
     def info_arrays(
         self, terms: dict[str, FloatArray] | None = None, idx: IntArray | None = None

@@ -20,11 +20,17 @@ import shutil
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 import numba
 import numpy as np
 
-__all__ = ["check_num_threads", "kernel_cache_dir", "kernel_threads"]
+__all__ = [
+    "check_num_threads",
+    "kernel_cache_dir",
+    "kernel_threads",
+    "numba_threads_available",
+]
 
 _HERE = Path(__file__).resolve().parent
 
@@ -70,11 +76,17 @@ def _prune_stale(current: Path) -> None:
         pass
 
 
+def numba_threads_available() -> int:
+    """The size of numba's thread pool (``NUMBA_NUM_THREADS``, default: the cores)."""
+    # numba.config sets its attributes at import from the environment: no static type for mypy
+    return int(numba.config.NUMBA_NUM_THREADS)  # type: ignore[attr-defined]
+
+
 def check_num_threads(num_threads: object) -> int | None:
     """``num_threads`` validated: None (numba's default) or an int in [1, cores numba saw]."""
     if num_threads is None:
         return None
-    top = int(numba.config.NUMBA_NUM_THREADS)
+    top = numba_threads_available()
     if isinstance(num_threads, bool) or not isinstance(num_threads, int) or num_threads < 1:
         raise ValueError(f"num_threads must be None or an integer >= 1, got {num_threads!r}")
     if num_threads > top:
@@ -104,9 +116,10 @@ def kernel_threads(num_threads: int | None) -> Iterator[None]:
 # the kernel modules are imported, and other libraries' numba caches are left where they are.
 _CACHE = kernel_cache_dir()
 _prune_stale(_CACHE)
-_saved = numba.config.CACHE_DIR
-numba.config.CACHE_DIR = str(_CACHE)
+_config: Any = numba.config  # attributes set at import from the environment (untyped)
+_saved = _config.CACHE_DIR
+_config.CACHE_DIR = str(_CACHE)
 try:
     from rigid_env.kernels import epoch, estimator, fim, rigidity  # noqa: F401
 finally:
-    numba.config.CACHE_DIR = _saved
+    _config.CACHE_DIR = _saved
