@@ -10,7 +10,8 @@
     saves ``checkpoints/model_<timesteps>_steps.zip`` whenever the timestep count crosses a
     multiple of the interval (counted from 0, so a resumed run keeps the same grid).
 :class:`ProgressCallback`
-    a text progress bar over the run's timesteps (:class:`rigid_env.progress.ProgressBar`).
+    a tqdm progress bar (what SB3's own ``progress_bar=True`` uses) over the run's timesteps,
+    counted across resumed runs.
 """
 
 from __future__ import annotations
@@ -25,10 +26,10 @@ from typing import Any, TextIO
 
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
+from tqdm import tqdm
 
 from agents.curves import append_curve_row, last_wall_time
 from rigid_env.info import REWARD_TERMS, search_time
-from rigid_env.progress import ProgressBar
 
 __all__ = [
     "CheckpointCallback",
@@ -262,11 +263,11 @@ class ProgressCallback(BaseCallback):
         self.total = total
         self.desc = desc
         self.enabled = enabled
-        self.bar: ProgressBar | None = None
+        self.bar: tqdm[Any] | None = None
         self._shown = 0
 
     def _on_training_start(self) -> None:
-        self.bar = ProgressBar(self.total, self.desc, enabled=self.enabled)
+        self.bar = tqdm(total=self.total, desc=self.desc, disable=not self.enabled, unit="step")
         self._shown = min(self.num_timesteps, self.total)
         self.bar.update(self._shown)
 

@@ -279,9 +279,25 @@ def _curves(ns: argparse.Namespace) -> int:
 _TRAIN_RUN_OPTIONS = ("resume", "force", "no_progress", "verbose")
 
 
+def _missing_rl_packages() -> list[str]:
+    """The packages of the ``rl`` extra that are not installed."""
+    import importlib.util
+
+    names = {"stable_baselines3": "stable-baselines3", "torch": "torch"}
+    return [pip for mod, pip in names.items() if importlib.util.find_spec(mod) is None]
+
+
 def _train(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
     import dataclasses
 
+    missing = _missing_rl_packages()
+    if missing:
+        print(
+            f"rigid-env: error: train needs the rl extra ({', '.join(missing)} not installed); "
+            'install it with: pip install "rigid-env[rl]" (in a checkout: pip install -e ".[rl]")',
+            file=sys.stderr,
+        )
+        return EXIT_USAGE
     from agents.ppo import TrainConfig, load_run_config, train
 
     command = ["rigid-env", *(argv if argv is not None else sys.argv[1:])]
@@ -347,6 +363,9 @@ def build_parser() -> argparse.ArgumentParser:
         + _SECURITY_NOTE,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
+    from rigid_env import __version__
+
+    p.add_argument("--version", action="version", version=f"rigid-env {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
 
     d = sub.add_parser("demo", help="run one episode, print a summary, write a PNG (and GIF)")

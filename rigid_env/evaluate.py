@@ -47,12 +47,13 @@ from pathlib import Path
 from typing import Any, Literal, TextIO
 
 import numpy as np
+from threadpoolctl import threadpool_limits
+from tqdm import tqdm
 
 from rigid_env import metrics
 from rigid_env.config import EstimatorConfig, RewardConfig, ScenarioConfig, check_compatible
 from rigid_env.fileio import FolderLock, atomic_write
 from rigid_env.info import search_time
-from rigid_env.progress import ProgressBar
 
 __all__ = [
     "COLUMNS",
@@ -463,7 +464,21 @@ class _Task:
 
 
 def _run_task(task: _Task) -> dict[str, Any]:
-    """Run one task and never raise: errors come back with their traceback."""
+    """Run one task and never raise: errors come back with their traceback.
+
+    BLAS runs single-threaded inside (threadpoolctl), in the workers and in this process
+    alike: with one worker per core, a multi-threaded OpenBLAS is many times slower on the
+    planners' small matrices, and the timing phase measures what the Monte Carlo phase runs.
+    This is what ``OPENBLAS_NUM_THREADS=1`` did from outside before.
+    """
+    # threadpoolctl limits the libraries loaded so far: load scipy's OpenBLAS (numpy has its own)
+    import scipy.linalg  # noqa: F401
+
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _run_task_unlimited(task)
+
+
+def _run_task_unlimited(task: _Task) -> dict[str, Any]:
     try:
         res = run_episode(
             task.spec,
@@ -951,7 +966,19 @@ def _run_locked(
         else:  # one at a time, undisturbed, for the decision wall times
             results = _local_results(todo, 1)
         desc = "episodes" if ph == "mc" else "timing (literal solvers)"
-        bar = ProgressBar(len(todo), desc, stream=err, enabled=progress)
+        # tqdm (SB3's progress bar): redrawn in place on a terminal; in a log file, a line
+        # at most every 30 s, so that CI logs stay short
+        tty = bool(getattr(err, "isatty", lambda: False)())
+        bar = tqdm(
+            total=len(todo),
+            desc=desc,
+            file=err,
+            disable=not progress,
+            unit="ep",
+            mininterval=0.1 if tty else 30.0,
+            dynamic_ncols=tty,
+        )
+        n_failed = 0
         with bar:
             for task, res in results:
                 if res["ok"]:
@@ -973,13 +1000,14 @@ def _run_locked(
                         f"[{_now()}] FAILED phase={f.phase} policy={f.policy} "
                         f"episode={f.episode} seed={f.seed}: {f.error}\n{res['traceback']}\n",
                     )
-                    if progress and bar._tty:
-                        err.write("\n")
-                    err.write(
+                    bar.write(  # above the bar, which tqdm redraws below
                         f"episode failed: policy={f.policy} episode={f.episode} seed={f.seed} "
-                        f"({f.phase}): {f.error} (traceback in {out / 'evaluate.log'})\n"
+                        f"({f.phase}): {f.error} (traceback in {out / 'evaluate.log'})",
+                        file=err,
                     )
-                    bar.update(failed=1)
+                    n_failed += 1
+                    bar.set_postfix(failed=n_failed, refresh=False)
+                    bar.update()
     summary, table = _finish(out, config, failures)
     return EvaluationResult(out=out, summary=summary, failures=failures, table=table)
 

@@ -1,24 +1,25 @@
 """The info convention shared by every env view: the same flat keys at ``reset`` and ``step``.
 
 Every view (Gymnasium, PettingZoo, the batched vector env) returns an info with exactly the
-keys of :data:`INFO_KEYS`, at ``reset`` and at every ``step``, each a number or a fixed-shape
-array. Libraries that turn infos into tensors or specs (TorchRL, BenchMARL, skrl) need that:
-a key that appears later, or a nested dict, cannot be given a spec.
+keys of :data:`INFO_KEYS`, at ``reset`` and at every ``step``, each a numpy scalar or a
+fixed-shape array (the batched env: one array per key with a leading sub-env axis). Libraries
+that turn infos into tensors or specs (TorchRL, BenchMARL, skrl) need that: a key that appears
+later, or a nested dict, cannot be given a spec, and TorchRL's info reader reads ``.dtype``,
+which Python's own ``int``/``float``/``bool`` lack.
 
 | Key                  | Type          | Meaning                                                |
 |----------------------|---------------|--------------------------------------------------------|
-| ``epoch``            | int           | epochs elapsed in the episode, ``t`` (0 at reset)      |
-| ``error_m``          | float         | distance of the estimate from the target [m]           |
-| ``success``          | bool          | the estimate is within ``success_radius_m`` now        |
-| ``is_success``       | bool          | the search has succeeded (at some epoch so far); SB3's |
-|                      |               | ``Monitor`` and ``EvalCallback`` read it               |
+| ``epoch``            | int64         | epochs elapsed in the episode, ``t`` (0 at reset)      |
+| ``error_m``          | float64       | distance of the estimate from the target [m]           |
+| ``success``          | bool_         | the estimate is within ``success_radius_m`` now        |
+| ``is_success``       | bool_         | succeeded at some epoch so far (SB3 reads it)          |
 | ``estimate``         | float64 (2,)  | the estimate ``x_hat`` [m]                             |
-| ``num_measurements`` | int           | RSS measurements so far, ``(t + 1) I``                 |
-| ``sigma_k``          | float         | ``sigma_k`` of the reward's rigidity framework [m]     |
-| ``search_time_s``    | float         | time of the first success [s]; +inf until reached      |
-| ``reward_shaping``   | float         | weighted shaping term of the step's reward (0 at reset)|
-| ``reward_success``   | float         | weighted success term (0 at reset)                     |
-| ``reward_time``      | float         | weighted time cost ``-w_time`` (0 at reset)            |
+| ``num_measurements`` | int64         | RSS measurements so far, ``(t + 1) I``                 |
+| ``sigma_k``          | float64       | ``sigma_k`` of the reward's rigidity framework [m]     |
+| ``search_time_s``    | float64       | time of the first success [s]; +inf until reached      |
+| ``reward_shaping``   | float64       | weighted shaping term of the step's reward (0 at reset)|
+| ``reward_success``   | float64       | weighted success term (0 at reset)                     |
+| ``reward_time``      | float64       | weighted time cost ``-w_time`` (0 at reset)            |
 
 The reward terms sum to the step's reward. Earlier releases kept the terms in a nested
 ``info["reward_terms"]`` dict, present only after a step, and ``search_time_s`` was absent until

@@ -1,4 +1,4 @@
-"""Localization metrics over Monte Carlo episodes (method.md section 5), numpy only.
+"""Localization metrics over Monte Carlo episodes (method.md section 5): numpy and scipy.stats.
 
 Every function takes an error trace array ``errors`` of shape ``(E, T)``: the distance
 ``e_t = ||x_hat_t - r||`` [m] of episode ``e`` at epoch ``t = 0 .. T-1`` (epoch ``t`` is at time
@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
+from scipy import stats
 
 from rigid_env._types import BoolArray, FloatArray
 
@@ -99,10 +100,12 @@ def censored_quantile(values: npt.ArrayLike, q: float) -> float:
     return float(x[k - 1])
 
 
-def wilson_interval(successes: int, n: int, *, z: float = 1.959963984540054) -> tuple[float, float]:
-    """Wilson score interval of a binomial proportion (95 % by default).
+def wilson_interval(successes: int, n: int, *, level: float = 0.95) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion (95 % by default), by scipy.stats.
 
-    ``(nan, nan)`` for ``n == 0``.
+    ``scipy.stats.binomtest(successes, n).proportion_ci(method="wilson")``; it agrees with the
+    closed form this module used before to 1e-15 (``tests/test_metrics.py`` keeps that form as
+    its oracle). ``(nan, nan)`` for ``n == 0``.
 
     References
     ----------
@@ -113,11 +116,10 @@ def wilson_interval(successes: int, n: int, *, z: float = 1.959963984540054) -> 
         return (math.nan, math.nan)
     if not 0 <= successes <= n:
         raise ValueError(f"successes must lie in [0, n={n}], got {successes!r}")
-    p = successes / n
-    z2 = z * z
-    centre = (p + z2 / (2 * n)) / (1 + z2 / n)
-    half = z / (1 + z2 / n) * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n))
-    return (max(0.0, centre - half), min(1.0, centre + half))
+    ci = stats.binomtest(int(successes), int(n)).proportion_ci(
+        confidence_level=level, method="wilson"
+    )
+    return (float(ci.low), float(ci.high))
 
 
 def bootstrap_ci(
@@ -133,6 +135,14 @@ def bootstrap_ci(
     ``data`` is resampled along its first axis with replacement ``samples`` times. The
     statistic may return ``+inf`` (a censored quantile); the bounds are then empirical
     quantiles, which can be ``+inf`` too. ``(nan, nan)`` for empty data.
+
+    Why not ``scipy.stats.bootstrap(method="percentile")``: it draws the same resamples from
+    the same generator, but takes the bounds with ``np.percentile``'s linear interpolation
+    between bootstrap statistics, where this function takes the empirical (``inverted_cdf``)
+    quantile that the censored statistics need (the committed results' intervals), so its
+    bounds differ by a fraction of a bootstrap step; and with ``+inf`` statistics (censored
+    quantiles) it computes a standard error of infinities (``RuntimeWarning: invalid value``,
+    an error under this project's test settings).
     """
     d = np.asarray(data)
     n = d.shape[0] if d.ndim else 0

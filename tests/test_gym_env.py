@@ -103,7 +103,7 @@ def test_terminate_on_success_and_search_time() -> None:
     assert te and not tr
     assert info["success"] and info["error_m"] <= 50.0
     assert info["search_time_s"] == info["epoch"] * 1.0
-    assert info["is_success"] is True
+    assert info["is_success"]
     assert info["reward_success"] == 1.0
     with pytest.raises(RuntimeError, match="reset"):
         env.step(np.array([20, 20]))

@@ -71,6 +71,25 @@ def test_wilson_interval_known_values() -> None:
         metrics.wilson_interval(6, 5)
 
 
+def _wilson_closed_form(k: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
+    """The closed form metrics.wilson_interval used before scipy.stats (the oracle)."""
+    p = k / n
+    z2 = z * z
+    centre = (p + z2 / (2 * n)) / (1 + z2 / n)
+    half = z / (1 + z2 / n) * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n))
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+@pytest.mark.parametrize(
+    ("k", "n"), [(0, 1), (1, 1), (0, 5), (8, 10), (5, 5), (1, 250), (123, 250), (249, 250)]
+)
+def test_wilson_interval_matches_the_former_closed_form(k: int, n: int) -> None:
+    lo, hi = metrics.wilson_interval(k, n)
+    want = _wilson_closed_form(k, n)
+    assert lo == pytest.approx(want[0], abs=1e-14)
+    assert hi == pytest.approx(want[1], abs=1e-14)
+
+
 def test_bootstrap_is_seeded_and_brackets_the_statistic() -> None:
     x = np.arange(100, dtype=np.float64)
     a = metrics.bootstrap_ci(x, lambda v: float(np.mean(v)), np.random.default_rng(1))
