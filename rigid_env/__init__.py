@@ -1,6 +1,7 @@
 """rigid-env: UAV teams locating a radio target from RSS, as Gymnasium and PettingZoo envs.
 
-Importing the package registers ``rigid_env/RSSLocalization-v0`` with Gymnasium::
+Importing the package registers ``rigid_env/RSSLocalization-v0`` (the paper's scenario) and the
+other scenarios of the suite (``rigid_env.SCENARIOS``) with Gymnasium::
 
     import gymnasium as gym
     import rigid_env
@@ -16,6 +17,7 @@ from gymnasium.envs.registration import register, registry
 from rigid_env.config import EstimatorConfig, RewardConfig, ScenarioConfig
 from rigid_env.gym_env import RSSLocalizationEnv
 from rigid_env.pettingzoo_env import RSSLocalizationParallelEnv, env, parallel_env, raw_env
+from rigid_env.scenarios import SCENARIOS, Scenario
 from rigid_env.state import PlannerState
 
 __version__ = "0.1.0"
@@ -26,7 +28,9 @@ __all__ = [
     "PlannerState",
     "RSSLocalizationEnv",
     "RSSLocalizationParallelEnv",
+    "SCENARIOS",
     "RewardConfig",
+    "Scenario",
     "ScenarioConfig",
     "env",
     "parallel_env",
@@ -35,10 +39,13 @@ __all__ = [
 
 ENV_ID = "rigid_env/RSSLocalization-v0"
 
-if ENV_ID not in registry:
-    # The env truncates at its own horizon (horizon_epochs), so no TimeLimit wrapper is added.
-    register(
-        id=ENV_ID,
-        entry_point="rigid_env.gym_env:RSSLocalizationEnv",
-        vector_entry_point="rigid_env.vector_env:RSSLocalizationVectorEnv",
-    )
+# Every scenario of the suite (rigid_env.scenarios), the paper's first. The env truncates at its
+# own horizon (horizon_epochs), so no TimeLimit wrapper is added.
+for _id, _scenario in SCENARIOS.items():
+    if _id not in registry:
+        register(
+            id=_id,
+            entry_point="rigid_env.gym_env:RSSLocalizationEnv",
+            vector_entry_point="rigid_env.vector_env:RSSLocalizationVectorEnv",
+            kwargs=dict(_scenario.kwargs),
+        )

@@ -1,0 +1,89 @@
+"""The suite's registered scenarios and the oracle reference."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.envs.registration import EnvSpec
+from gymnasium.utils.env_checker import check_env
+from pettingzoo.test import parallel_api_test
+
+import rigid_env
+from rigid_env import SCENARIOS
+from rigid_env.oracle import OraclePolicy
+
+IDS = sorted(SCENARIOS)
+
+
+@pytest.mark.parametrize("scenario_id", IDS)
+def test_each_scenario_passes_the_checkers(scenario_id: str) -> None:
+    env = gym.make(scenario_id, horizon_epochs=6)
+    check_env(env.unwrapped, skip_render_check=True)
+    penv = SCENARIOS[scenario_id].parallel_env(max_cycles=6)
+    parallel_api_test(penv, num_cycles=8)
+
+
+def test_scenarios_and_the_registry_agree() -> None:
+    ours = {i for i in gym.registry if i.startswith("rigid_env/")}
+    assert ours == set(SCENARIOS)
+    for sid, sc in SCENARIOS.items():
+        assert sc.id == sid and sc.tests and sc.title
+        assert dict(gym.spec(sid).kwargs) == dict(sc.kwargs)
+    assert SCENARIOS[rigid_env.ENV_ID].kwargs == {}  # the paper's scenario is the defaults
+
+
+@pytest.mark.parametrize("scenario_id", IDS)
+def test_a_scenario_round_trips_through_its_id_and_kwargs(scenario_id: str) -> None:
+    sc = SCENARIOS[scenario_id]
+    env = gym.make(scenario_id)
+    assert env.unwrapped.config == sc.config()
+    assert env.unwrapped.config == dataclasses.replace(rigid_env.ScenarioConfig(), **sc.kwargs)
+    again = gym.make(EnvSpec.from_json(env.spec.to_json()))
+    assert again.unwrapped.config == sc.config()
+    assert sc.config().horizon_epochs == rigid_env.ScenarioConfig().horizon_epochs
+
+
+def test_scenarios_differ_in_what_they_name() -> None:
+    cfg = {sid: sc.config() for sid, sc in SCENARIOS.items()}
+    assert cfg["rigid_env/RSSSearch-v0"].target_sampling == "uniform"
+    assert cfg["rigid_env/RSSSearchHarsh-v0"].shadowing_std_db == 8.0
+    assert cfg["rigid_env/RSSSearchTeam-v0"].num_uavs == 4
+    starts = np.array(cfg["rigid_env/RSSSearchSeparated-v0"].starts())
+    assert np.hypot(*(starts[1] - starts[0])) == pytest.approx(250.0)
+    assert len(set(cfg.values())) == len(cfg)
+
+
+def test_the_oracle_is_not_a_planner() -> None:
+    from baselines import available_policies, make_policy
+    from rigid_env.state import PlannerState
+
+    assert "oracle" not in available_policies()
+    with pytest.raises(ValueError, match="oracle"):
+        make_policy("oracle")
+    fields = {f.name for f in dataclasses.fields(PlannerState)}
+    assert not any("target" in f for f in fields), fields
+    env = rigid_env.RSSLocalizationEnv()
+    env.reset(seed=0)
+    with pytest.raises(TypeError, match="act_privileged"):
+        OraclePolicy().act(env.state)
+
+
+def test_oracle_heads_for_the_target_within_the_turn_limit() -> None:
+    offsets = np.radians(np.linspace(-20.0, 20.0, 41))
+    pos = np.array([[0.0, 0.0], [0.0, 0.0], [0.0, 0.0]])
+    heading = np.array([0.0, 0.0, np.pi / 2])
+    target = np.array([100.0, 100.0 * np.tan(np.radians(6.0))])  # 6 deg left of east
+    got = OraclePolicy.actions(pos, heading, target, offsets)
+    assert got.tolist()[:2] == [26, 26]  # 1 deg grid, index 20 keeps the heading
+    assert got[2] == 0  # heading north, target ~east: the largest right turn
+    env = gym.make("rigid_env/RSSSearch-v0")
+    env.reset(seed=3)
+    pol = OraclePolicy()
+    d0 = np.hypot(*(env.unwrapped.sim.positions[0] - env.unwrapped.sim.target[0]).T)
+    for _ in range(40):
+        env.step(pol.act_privileged(env))
+    d1 = np.hypot(*(env.unwrapped.sim.positions[0] - env.unwrapped.sim.target[0]).T)
+    assert (d1 < np.minimum(d0, 30.0)).all()  # every UAV reached the target's neighbourhood
