@@ -52,7 +52,7 @@ class Scenario:
         return ScenarioConfig(**dict(self.kwargs))
 
     def parallel_env(self, **kwargs: Any) -> Any:
-        """The scenario as a PettingZoo parallel env (``kwargs`` as :func:`rigid_env.parallel_env`)."""
+        """The scenario as a PettingZoo parallel env (kwargs: as ``rigid_env.parallel_env``)."""
         from rigid_env.pettingzoo_env import parallel_env
 
         return parallel_env(config=self.config(), **kwargs)

@@ -1085,7 +1085,7 @@ def sigma_k_batch_np(points: FloatArray, *, unit_rows: bool = False) -> FloatArr
     Examples
     --------
     >>> tri = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
-    >>> bool(sigma_k_batch(tri) > 0), float(sigma_k_batch(tri[:, :1] * [[1.0, 0.0]]))
+    >>> bool(sigma_k_batch_np(tri) > 0), float(sigma_k_batch_np(tri[:, :1] * [[1.0, 0.0]]))
     (True, 0.0)
     """
     p = np.asarray(points, dtype=np.float64)
