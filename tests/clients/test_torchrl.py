@@ -23,12 +23,15 @@ pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning", "ignore::U
 def test_gym_env_with_infos() -> None:
     # GymEnv probes keywords such as frameskip and expects Python's standard TypeError.
     env = GymEnv(ENV_ID, horizon_epochs=6).auto_register_info_dict()
+    env.set_seed(0)
     check_env_specs(env)
     td = env.rollout(10)
     assert td.batch_size == torch.Size([6])  # stops at the horizon
     for key in INFO_KEYS:
         assert ("next", key) in td.keys(True, True)
-    assert torch.isinf(td["next", "search_time_s"][0])
+    # +inf exactly while the search has not succeeded
+    ok = td["next", "is_success"].reshape(-1)
+    torch.testing.assert_close(torch.isinf(td["next", "search_time_s"]).reshape(-1), ~ok)
     total = td["next", "reward_shaping"] + td["next", "reward_success"] + td["next", "reward_time"]
     torch.testing.assert_close(total.float(), td["next", "reward"].squeeze(-1).float())
     env.close()
