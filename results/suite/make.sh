@@ -1,0 +1,57 @@
+#!/usr/bin/env bash
+# Reproduce results/suite: train the suite's PPO models, then evaluate every reference policy
+# and the models on every scenario and write the leaderboard (rigid-env suite).
+# Usage: bash results/suite/make.sh [train|evaluate|all]   (default: all)
+# Resumable: a finished run is skipped, an interrupted one continues from its last checkpoint;
+# the suite continues from its per-episode files (--resume).
+# Budget: STEPS (default 1,000,000) env steps per run; two runs train at a time, one per core,
+# each with one kernel, torch and BLAS thread.
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+export OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 NUMBA_NUM_THREADS=1
+OUT=results/suite
+MODELS=$OUT/models
+STEPS=${STEPS:-1000000}
+stage=${1:-all}
+UNIFORM=(--target-sampling uniform)
+# folder(scenario slug)/name mode reward seed [options]: the search task's reward ablation
+# (3 seeds each), then one sparse-reward model per other scenario
+RUNS=(
+  "RSSSearch-v0/central-sparse-s0 central sparse 0 ${UNIFORM[*]}"
+  "RSSSearch-v0/central-rigidity-s0 central rigidity 0 ${UNIFORM[*]}"
+  "RSSSearch-v0/central-fim-s0 central fim 0 ${UNIFORM[*]}"
+  "RSSSearch-v0/central-sparse-s1 central sparse 1 ${UNIFORM[*]}"
+  "RSSSearch-v0/central-rigidity-s1 central rigidity 1 ${UNIFORM[*]}"
+  "RSSSearch-v0/central-fim-s1 central fim 1 ${UNIFORM[*]}"
+  "RSSSearch-v0/central-sparse-s2 central sparse 2 ${UNIFORM[*]}"
+  "RSSSearch-v0/central-rigidity-s2 central rigidity 2 ${UNIFORM[*]}"
+  "RSSSearch-v0/central-fim-s2 central fim 2 ${UNIFORM[*]}"
+  "RSSSearchHarsh-v0/central-sparse-s0 central sparse 0 ${UNIFORM[*]} --shadowing-std-db 8"
+  "RSSSearchSeparated-v0/central-sparse-s0 central sparse 0 ${UNIFORM[*]} --start-positions-m [[-125,-125],[125,-125]]"
+  "RSSSearchTeam-v0/shared-sparse-s0 shared sparse 0 ${UNIFORM[*]} --num-uavs 4 --target-region-m [-400,400,-400,400]"
+)
+train_one() {
+  local name=$1 mode=$2 reward=$3 seed=$4 dir=$MODELS/$1
+  shift 4
+  if [[ -f $dir/model.zip ]]; then echo "done: $name"; return; fi
+  mkdir -p "$(dirname "$dir")"
+  local steps=$STEPS
+  # the shared mode counts one timestep per UAV and epoch: the same env steps as the others
+  [[ $mode == shared ]] && steps=$((STEPS * 4))
+  if [[ -f $dir/config.json ]]; then
+    rigid-env train --out "$dir" --resume --timesteps "$steps" --no-progress
+  else
+    rigid-env train --mode "$mode" --reward "$reward" --seed "$seed" --timesteps "$steps" \
+      --n-envs 16 --n-steps 128 --checkpoint-every 200000 --out "$dir" --no-progress "$@"
+  fi > "$dir.log" 2>&1 || { echo "failed: $name (see $dir.log)"; return 1; }
+  echo "trained: $name"
+}
+export -f train_one
+export MODELS STEPS
+if [[ $stage == train || $stage == all ]]; then
+  printf '%s\n' "${RUNS[@]}" | xargs -P 2 -L 1 bash -c 'train_one "$@"' _
+fi
+if [[ $stage == evaluate || $stage == all ]]; then
+  if [[ -f $OUT/suite.json ]]; then resume=(--resume); else resume=(); fi
+  rigid-env suite --out $OUT --models $MODELS --episodes 250 --workers 2 --no-progress "${resume[@]}"
+fi
