@@ -368,8 +368,6 @@ def _laguerre_setup(p: np.ndarray, nj: int):
         The smallest pole outside ``J``.
     xy : ndarray (V, 2)
         The scaled principal coordinates.
-    q : ndarray (2V, 2)
-        Pole eigenvectors.
     rot : ndarray (2,)
         ``(cos, sin)`` of the principal-axis angle.
     """
@@ -422,7 +420,6 @@ def _laguerre_setup(p: np.ndarray, nj: int):
     flatness = t11 / t00 if t00 > 0.0 else 0.0
     poles = np.empty(2 * v)
     qq = np.empty((2 * v, 3))
-    q = np.empty((2 * v, 2))
     aff = np.empty((v, 6))
     dett = t00 * t11 - t01 * t01
     for i in range(v):
@@ -450,14 +447,8 @@ def _laguerre_setup(p: np.ndarray, nj: int):
             cc, ss = big, small
         else:
             cc, ss = small, big
-        cphi = math.sqrt(cc)
-        sphi = math.copysign(math.sqrt(ss), csn)
         poles[i] = dlo
         poles[v + i] = dhi
-        q[i, 0] = -sphi
-        q[i, 1] = cphi
-        q[v + i, 0] = cphi
-        q[v + i, 1] = sphi
         qq[i, 0] = ss
         qq[i, 1] = -csn
         qq[i, 2] = cc
@@ -470,26 +461,29 @@ def _laguerre_setup(p: np.ndarray, nj: int):
         aff[i, 3] = x * x
         aff[i, 4] = x * y
         aff[i, 5] = y * y
-    # J: the nj smallest poles (partial selection; ties to the lower index, deterministic)
-    jidx = np.empty(nj, dtype=np.int64)
-    poles_j = np.empty(nj)
+    # J: the nj smallest poles, then the next one (one pass keeping the nj + 1 smallest in
+    # order; ties to the lower index, deterministic)
+    sel = np.full(nj + 1, -1, dtype=np.int64)
+    selv = np.full(nj + 1, np.inf)
+    for k in range(2 * v):
+        d = poles[k]
+        if d < selv[nj]:
+            t = nj
+            while t > 0 and d < selv[t - 1]:
+                selv[t] = selv[t - 1]
+                sel[t] = sel[t - 1]
+                t -= 1
+            selv[t] = d
+            sel[t] = k
+    pole_next = selv[nj]
+    jidx = sel[:nj].copy()
+    poles_j = selv[:nj].copy()
     vecs_j = np.empty((nj, 6))
-    for t in range(nj + 1):
-        best = -1
-        bv = np.inf
-        for k in range(2 * v):
-            if poles[k] < bv:
-                bv = poles[k]
-                best = k
-        if t == nj:
-            pole_next = bv
-            break
-        jidx[t] = best
-        poles_j[t] = bv
+    for t in range(nj):
+        best = jidx[t]
         poles[best] = np.inf
         i = best % v
-        qx = q[best, 0]
-        qy = q[best, 1]
+        qx, qy = _pole_vector(qq, best)
         x = xy[i, 0]
         y = xy[i, 1]
         vecs_j[t, 0] = qx
@@ -501,20 +495,52 @@ def _laguerre_setup(p: np.ndarray, nj: int):
     rot = np.empty(2)
     rot[0] = c0
     rot[1] = s0
-    return scale, flatness, poles, qq, aff, poles_j, vecs_j, pole_next, xy, q, rot, jidx
+    return scale, flatness, poles, qq, aff, poles_j, vecs_j, pole_next, xy, rot, jidx
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _pole_vector(qq: np.ndarray, k: int) -> tuple[float, float]:
+    """Eigenvector ``q`` of pole ``k`` from the products ``qq`` of :func:`_laguerre_setup`.
+
+    The high pole of vertex ``i`` (``k = v + i``) has ``(cos phi, sin phi)``, the low one
+    ``(-sin phi, cos phi)``; ``cos^2, cos sin, sin^2`` are stored with full relative accuracy.
+    """
+    v = qq.shape[0] // 2
+    i = k % v
+    cphi = math.sqrt(qq[v + i, 0])
+    sphi = math.copysign(math.sqrt(qq[v + i, 2]), qq[v + i, 1])
+    if k < v:
+        return -sphi, cphi
+    return cphi, sphi
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _pole_vectors(qq: np.ndarray) -> np.ndarray:
+    """Every pole's eigenvector ``(2V, 2)`` (:func:`_pole_vector`)."""
+    q = np.empty((qq.shape[0], 2))
+    for k in range(qq.shape[0]):
+        q[k, 0], q[k, 1] = _pole_vector(qq, k)
+    return q
 
 
 @numba.njit(cache=True, error_model="numpy")
 def _secular_sums(
-    poles: np.ndarray, qq: np.ndarray, aff: np.ndarray, x: float, powers: int, Rs: np.ndarray
+    poles: np.ndarray,
+    qq: np.ndarray,
+    aff: np.ndarray,
+    x: float,
+    powers: int,
+    Rs: np.ndarray,
+    w: np.ndarray,
 ) -> None:
     """``Rs[(p 3 + m) 6 + e] = sum_i F_i^(m)[p] aff_i[e]``, ``F_i^(m) = sum w^(m+1) q q^T``.
 
     ``w = 1 / (d - x)`` over the poles outside ``J`` (inf in ``poles``: weight 0); the sum runs
-    over both poles of every vertex. ``O(|V|)``: 18 products per vertex and power.
+    over both poles of every vertex. ``O(|V|)``: 18 products per vertex and power. ``w``:
+    scratch of ``2 |V|`` (the weights).
     """
     v = aff.shape[0]
-    w = np.empty(2 * v)  # the divisions once (they dominate a pass otherwise)
+    # the divisions once (they dominate a pass otherwise)
     for k in range(2 * v):
         w[k] = 1.0 / (poles[k] - x)
     # one pass per power with 18 scalar accumulators (registers): an accumulator array in
@@ -603,8 +629,8 @@ def _spd_inverse_into(A: np.ndarray, M: np.ndarray) -> bool:
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _workspace(nj: int):
-    """Scratch arrays of :func:`_laguerre_eval` (allocated once per solve)."""
+def _workspace(nj: int, v: int):
+    """Scratch arrays of :func:`_laguerre_eval` (allocated once per solve, ``v`` vertices)."""
     return (
         np.empty(54),
         np.empty((6, 6)),
@@ -618,6 +644,7 @@ def _workspace(nj: int):
         np.empty((6, 6)),
         np.empty((6, 6)),
         np.empty((nj, 6)),
+        np.empty(2 * v),
     )
 
 
@@ -646,9 +673,9 @@ def _laguerre_eval(
     blocks of its inverse, with no pole near ``lambda_4`` (those of ``J`` sit in ``Phi``).
     ``ws``: :func:`_workspace`.
     """
-    Rs, N, N1, N2, Ni, Yt, Phi, Phii, S21, S11, A1, B1 = ws
+    Rs, N, N1, N2, Ni, Yt, Phi, Phii, S21, S11, A1, B1, wbuf = ws
     nj = poles_j.shape[0]
-    _secular_sums(poles, qq, aff, x, 3, Rs)
+    _secular_sums(poles, qq, aff, x, 3, Rs, wbuf)
     # sum_k w_k^m = sum_i tr F_i^m (tr q q^T = 1): entries (qx^2, m, 1) + (qy^2, m, 1)
     wsum1 = Rs[0] + Rs[36]
     wsum2 = Rs[6] + Rs[42]
@@ -724,6 +751,7 @@ def _laguerre_lambda4(
     vecs_j: np.ndarray,
     pole_next: float,
     x0: float,
+    ws: tuple,
 ) -> float:
     """``lambda_4`` of the scaled complete Gram matrix by Laguerre's method from below.
 
@@ -737,7 +765,8 @@ def _laguerre_lambda4(
     predicts the next one to be (``step^4 / previous^3 <= 1e-14``, relative). An iterate that
     fails the certificate (the root passed by rounding, or met) is accepted when the bracket
     from the last certified iterate, ``[x + 1 / G1, x + step]``, is within ``1e-14``; else the
-    iteration goes back to ``x + 1 / G1`` once.
+    iteration goes back to ``x + 1 / G1`` once. A start ``x0`` not certified below
+    ``lambda_4`` gives NaN. ``ws``: :func:`_workspace`.
 
     Returns
     -------
@@ -746,7 +775,6 @@ def _laguerre_lambda4(
     """
     v = aff.shape[0]
     n = 2 * v - 3
-    ws = _workspace(poles_j.shape[0])
     x = x0
     x_lo = np.nan
     prev = np.inf
@@ -778,11 +806,13 @@ def _laguerre_lambda4(
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _fast_lambda(p: np.ndarray, nj: int, warm: float):
+def _fast_lambda(p: np.ndarray, nj: int, warm: float, ws: tuple):
     """Setup and ``lambda_4`` (scaled units; NaN where unresolved) with ``nj`` poles in ``J``.
 
-    ``warm > 0``: a guess of ``sigma_k``; where ``(0.999 warm)^2`` is certified below
-    ``lambda_4`` it is the start (1 to 2 evaluations instead of 3 to 5), else the smallest pole.
+    ``warm > 0``: a guess of ``sigma_k`` from below; where ``warm^2`` (scaled) is above the
+    smallest pole it is the start: its first evaluation certifies it below ``lambda_4`` (else
+    the iteration restarts at the smallest pole), and a close guess saves evaluations (2
+    instead of 3 to 5). ``ws``: :func:`_workspace` of ``nj`` and ``|V|``.
     """
     setup = _laguerre_setup(p, nj)
     scale, flatness, poles, qq, aff, poles_j, vecs_j, pole_next = setup[:8]
@@ -791,14 +821,11 @@ def _fast_lambda(p: np.ndarray, nj: int, warm: float):
     x0 = poles_j[0]
     lam = np.nan
     if warm > 0.0:
-        xw = (0.999 * warm / scale) ** 2
+        xw = (warm / scale) ** 2
         if xw > x0:
-            ws = _workspace(poles_j.shape[0])
-            ok = _laguerre_eval(poles, qq, aff, poles_j, vecs_j, pole_next, xw, ws)[2]
-            if ok:
-                lam = _laguerre_lambda4(poles, qq, aff, poles_j, vecs_j, pole_next, xw)
+            lam = _laguerre_lambda4(poles, qq, aff, poles_j, vecs_j, pole_next, xw, ws)
     if not np.isfinite(lam):
-        lam = _laguerre_lambda4(poles, qq, aff, poles_j, vecs_j, pole_next, x0)
+        lam = _laguerre_lambda4(poles, qq, aff, poles_j, vecs_j, pole_next, x0, ws)
     return lam, setup
 
 
@@ -810,12 +837,24 @@ def _fast_sigma(p: np.ndarray, warm: float):
     cluster straddles ``J`` (symmetric frameworks): those fail the certificate at that pole and
     are redone with 6, always enough by interlacing (``lambda_4 <= d_(7)``).
     """
-    lam, setup = _fast_lambda(p, 3, warm)
+    v = p.shape[0]
+    lam, setup = _fast_lambda(p, 3, warm, _workspace(3, v))
     if not np.isfinite(lam) and setup[0] > 0.0 and setup[1] > _LAGUERRE_FLAT_RTOL:
-        lam, setup = _fast_lambda(p, 6, warm)
+        lam, setup = _fast_lambda(p, 6, warm, _workspace(6, v))
     if np.isfinite(lam):
         return setup[0] * math.sqrt(max(lam, 0.0)), lam, setup
     return np.nan, lam, setup
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _fast_sigma_ws(p: np.ndarray, warm: float, ws3: tuple, ws6: tuple) -> float:
+    """``sigma_k`` of :func:`_fast_sigma` with caller-held workspaces (3 and 6 poles in ``J``)."""
+    lam, setup = _fast_lambda(p, 3, warm, ws3)
+    if not np.isfinite(lam) and setup[0] > 0.0 and setup[1] > _LAGUERRE_FLAT_RTOL:
+        lam, setup = _fast_lambda(p, 6, warm, ws6)
+    if np.isfinite(lam):
+        return setup[0] * math.sqrt(max(lam, 0.0))
+    return np.nan
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -939,10 +978,11 @@ def fast_sigma_triplet(p: np.ndarray) -> tuple[float, np.ndarray, bool]:
     vec = np.zeros(2 * v)
     if not np.isfinite(sigma):
         return np.nan, vec, False
-    _, _, poles, qq, aff, poles_j, vecs_j, _, xy, q, rot, jidx = setup
+    _, _, poles, qq, aff, poles_j, vecs_j, _, xy, rot, jidx = setup
+    q = _pole_vectors(qq)
     nj = poles_j.shape[0]
     Rs = np.empty(54)
-    _secular_sums(poles, qq, aff, lam, 1, Rs)
+    _secular_sums(poles, qq, aff, lam, 1, Rs, np.empty(2 * v))
     N = np.empty((6, 6))
     _n_matrix(Rs, 0, N)
     N -= _GAMMA
@@ -1102,27 +1142,54 @@ def _exact_candidates(
 ) -> np.ndarray:
     """``sigma_k`` of every candidate framework (``base`` with vertex ``free`` at ``cand[c]``).
 
-    Complete raw rows: Laguerre, each candidate warm-started at the previous one's value when
-    that is certified below its ``lambda_4`` (else from its smallest pole): the same root to
-    rounding, in fewer evaluations.
+    Complete raw rows: Laguerre, each candidate warm-started just below a prediction from the
+    previous candidates (:func:`_warm_guess`) when that start is certified below its
+    ``lambda_4`` (else from its smallest pole): the same root to rounding, in fewer evaluations.
     """
     l = cand.shape[0]
     v = base.shape[0]
     out = np.empty(l)
     p = base.copy()
     fast = complete and not unit_rows and v >= _FAST_MIN_VERTICES
-    warm = 0.0
+    ws3 = _workspace(3, v)
+    ws6 = _workspace(6, v)
     for c in range(l):
         p[free, 0] = cand[c, 0]
         p[free, 1] = cand[c, 1]
         s = np.nan
         if fast:
-            s = _fast_sigma(p, warm)[0]
+            s = _fast_sigma_ws(p, _warm_guess(out, c), ws3, ws6)
         if not np.isfinite(s):
             s = sigma_k_dense(p, edges, complete, unit_rows)
         out[c] = s
-        warm = s
     return out
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _warm_guess(prev: np.ndarray, c: int) -> float:
+    """A start below ``sigma_k`` of candidate ``c`` from candidates ``< c`` (0: none).
+
+    Neighbouring headings move one vertex a little, so ``sigma_k`` varies smoothly along the
+    candidates: linear extrapolation from the last two, lowered by four times the last second
+    difference (the extrapolation's error scale) and ``1e-9`` relative; with fewer than three
+    predecessors the last value lowered by ``1e-5`` relative. Only the start depends on it: a
+    guess above ``lambda_4`` fails the first certificate and the solve restarts at the pole.
+    """
+    if c == 0:
+        return 0.0
+    s1 = prev[c - 1]
+    if not (s1 > 0.0 and np.isfinite(s1)):
+        return 0.0
+    if c < 3:
+        return s1 * (1.0 - 1e-5)
+    s2 = prev[c - 2]
+    s3 = prev[c - 3]
+    d1 = s1 - s2
+    d2 = s2 - s3
+    guess = s1 + d1 - 4.0 * abs(d1 - d2) - 1e-9 * s1
+    if not (guess > 0.0 and np.isfinite(guess)):
+        return s1 * (1.0 - 1e-5)
+    return guess
 
 
 @numba.njit(cache=True, error_model="numpy")
