@@ -18,6 +18,7 @@ from typing import Any
 from rigid_env.cliargs import add_dataclass_options, dataclass_from_options
 from rigid_env.config import EstimatorConfig, RewardConfig, ScenarioConfig
 from rigid_env.info import search_time
+from rigid_env.scenarios import SCENARIOS
 
 __all__ = ["EXIT_CODES", "main"]
 
@@ -84,6 +85,32 @@ def _demo(ns: argparse.Namespace) -> int:
         imgs[0].save(gif, save_all=True, append_images=imgs[1:], duration=100, loop=0)
         print(f"wrote             {gif}")
     return 0
+
+
+def _suite(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
+    from rigid_env.suite import REFERENCE_POLICIES, SuiteConfig, leaderboard_tables, run_suite
+
+    config = SuiteConfig(
+        scenarios=tuple(ns.scenario) if ns.scenario else SuiteConfig().scenarios,
+        policies=REFERENCE_POLICIES + tuple(ns.policy or ()),
+        models=ns.models,
+        episodes=ns.episodes,
+        base_seed=ns.seed,
+    )
+    command = ["rigid-env", *(argv if argv is not None else sys.argv[1:])]
+    board = run_suite(
+        config,
+        ns.out,
+        workers=ns.workers,
+        backend=ns.backend,
+        resume=ns.resume,
+        force=ns.force,
+        progress=not ns.no_progress,
+        command=command,
+    )
+    print(leaderboard_tables(board))
+    print(f"wrote {ns.out}")
+    return EXIT_OK
 
 
 def _warmup(ns: argparse.Namespace) -> int:
@@ -378,6 +405,42 @@ def build_parser() -> argparse.ArgumentParser:
     add_dataclass_options(d, ScenarioConfig, title="scenario")
     d.set_defaults(func=_demo)
 
+    su = sub.add_parser(
+        "suite",
+        help="every reference policy (and trained models) on every scenario: a leaderboard",
+        description="Evaluate the reference policies (the cheating oracle, random, straight, "
+        "fim, rsv and two rsv variants) and every model under --models on every scenario of "
+        "rigid_env.SCENARIOS (one rigid-env evaluate per scenario, into OUT/<scenario>/), then "
+        "write OUT/leaderboard.json, OUT/README.md and OUT/scores.png: T80, success at 60 s, "
+        "final RMSE, decision time and the normalised score (1 = oracle, 0 = random), with "
+        "95 %% intervals.",
+    )
+    su.add_argument("--out", default="out/suite", help="output folder (default: out/suite)")
+    su.add_argument(
+        "--scenario",
+        action="append",
+        choices=sorted(SCENARIOS),
+        help="a scenario id (repeatable; default: every one)",
+    )
+    su.add_argument(
+        "--policy",
+        action="append",
+        help="a further policy for every scenario, as rigid-env evaluate's --policy (repeatable)",
+    )
+    su.add_argument(
+        "--models",
+        help="folder of trained models MODELS/<scenario>/<run>/model.zip, run as ppo-<run> "
+        "(security: loading a model file from someone else can run code; see README)",
+    )
+    su.add_argument("--episodes", type=int, default=250, help="episodes per policy (default 250)")
+    su.add_argument("--seed", type=int, default=0, help="base seed of the episodes (default 0)")
+    su.add_argument("--workers", type=int, help="parallel episodes (default: os.cpu_count())")
+    su.add_argument("--backend", choices=["process", "ray"], default="process")
+    su.add_argument("--resume", action="store_true", help="continue the suite in --out")
+    su.add_argument("--force", action="store_true", help="replace the suite in --out")
+    su.add_argument("--no-progress", action="store_true", help="no progress bar")
+    su.set_defaults(func=_suite)
+
     w = sub.add_parser(
         "warmup",
         help="compile every numba kernel into numba's cache (once after install; ~30 s)",
@@ -537,6 +600,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _evaluate(ns, argv)
         if ns.func is _train:
             return _train(ns, argv)
+        if ns.func is _suite:
+            return _suite(ns, argv)
         return int(ns.func(ns))
     except (ValueError, FileExistsError) as exc:
         # bad config values, a taken or locked folder: one clear line, not a traceback
@@ -545,7 +610,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except OSError as exc:  # read-only or full disk, a missing file: not "an episode failed"
         hint = ""
         missing = isinstance(exc, FileNotFoundError)
-        if ns.func in (_evaluate, _train) and getattr(ns, "out", None) and not missing:
+        if ns.func in (_evaluate, _train, _suite) and getattr(ns, "out", None) and not missing:
             hint = f" (once fixed, continue with --resume --out {ns.out})"
         print(f"rigid-env: error: {exc}{hint}", file=sys.stderr)
         return EXIT_IO

@@ -234,6 +234,12 @@ class PolicySpec:
         opts = self.literal_options() if literal else dict(self.options)
         if self.name == "ppo":  # a trained PPO model (extra "rl"); see agents.ppo_policy
             return importlib.import_module("agents.ppo_policy").PPOPolicy(**opts)
+        if self.name == "oracle":  # the suite's cheating reference, never a planner
+            from rigid_env.oracle import OraclePolicy
+
+            if opts:
+                raise ValueError(f"the oracle takes no options, got {sorted(opts)}")
+            return OraclePolicy()
         if "." in self.name:
             module, _, attr = self.name.rpartition(".")
             return getattr(importlib.import_module(module), attr)(**opts)
@@ -401,9 +407,12 @@ def run_episode(
     infos = [info]
     decisions: list[tuple[int | None, float]] = []
     pop = getattr(policy, "pop_records", None)
+    privileged = bool(getattr(policy, "privileged", False))
     while True:
         td = time.perf_counter()
-        action = policy.act(env.state)
+        # the oracle reads the true target from the env; every other policy sees only the
+        # planner-facing state
+        action = policy.act_privileged(env) if privileged else policy.act(env.state)
         td = time.perf_counter() - td
         recs = pop() if callable(pop) else []
         if recs:
