@@ -13,11 +13,14 @@ from rigid_env import RewardConfig, ScenarioConfig
 
 
 def _finite_info(info: dict) -> bool:
-    for v in info.values():
-        if isinstance(v, dict):
+    for k, v in info.items():
+        if k == "search_time_s":  # +inf until the search succeeds (rigid_env.info); never NaN
+            if np.isnan(v):
+                return False
+        elif isinstance(v, dict):
             if not _finite_info(v):
                 return False
-        elif isinstance(v, (float, np.ndarray)) and not np.all(np.isfinite(v)):
+        elif isinstance(v, (float, np.floating, np.ndarray)) and not np.all(np.isfinite(v)):
             return False
     return True
 
