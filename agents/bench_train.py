@@ -84,7 +84,9 @@ def run_train_bench(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     rows = []
-    with tempfile.TemporaryDirectory() as tmp:
+    from rigid_env.bench_planners import blas_threads
+
+    with tempfile.TemporaryDirectory() as tmp, blas_threads(1):
         for reward in rewards:
             for vec, n in cases:
                 rows.append(_case(vec, n, timesteps, reward, Path(tmp)))

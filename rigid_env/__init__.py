@@ -24,11 +24,11 @@ __version__ = "0.1.0"
 
 __all__ = [
     "ENV_ID",
+    "SCENARIOS",
     "EstimatorConfig",
     "PlannerState",
     "RSSLocalizationEnv",
     "RSSLocalizationParallelEnv",
-    "SCENARIOS",
     "RewardConfig",
     "Scenario",
     "ScenarioConfig",

@@ -167,6 +167,22 @@ def run_env_bench(
     if accuracy_episodes < 0:
         raise ValueError(f"accuracy_episodes must be >= 0, got {accuracy_episodes}")
     out_dir.mkdir(parents=True, exist_ok=True)
+    from rigid_env.bench_planners import blas_threads
+
+    with blas_threads(1) as blas:
+        results = _measure(steps, accuracy_episodes, seed, accuracy_scenario, startup)
+    results["machine"]["blas_threads"] = blas
+    (out_dir / "env.json").write_text(json.dumps(results, indent=2) + "\n")
+    return results
+
+
+def _measure(
+    steps: int,
+    accuracy_episodes: int,
+    seed: int,
+    accuracy_scenario: ScenarioConfig | None,
+    startup: bool,
+) -> dict[str, Any]:
     results: dict[str, Any] = {
         "command": f"rigid-env bench env --steps {steps} --accuracy-episodes {accuracy_episodes}",
         "machine": {
@@ -219,5 +235,4 @@ def run_env_bench(
         results["estimator_accuracy"] = estimator_accuracy(
             accuracy_episodes, seed=seed, scenario=accuracy_scenario
         )
-    (out_dir / "env.json").write_text(json.dumps(results, indent=2) + "\n")
     return results

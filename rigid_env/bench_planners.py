@@ -15,8 +15,6 @@ one thread for the run (on small machines its threading makes matrices of a few 
 from __future__ import annotations
 
 import contextlib
-import ctypes
-import glob
 import json
 import math
 import os
@@ -57,40 +55,22 @@ _OURS_COMPLEXITY: dict[str, str] = {
 }
 
 
-def _openblas() -> Any | None:
-    """numpy's bundled OpenBLAS (wheels ship it as ``numpy.libs/libscipy_openblas*``), or None."""
-    base = os.path.join(os.path.dirname(np.__file__), os.pardir, "numpy.libs")
-    for path in sorted(glob.glob(os.path.join(base, "*openblas*"))):
-        try:
-            lib = ctypes.CDLL(path)
-        except OSError:
-            continue
-        for suffix in ("scipy_openblas_{}64_", "scipy_openblas_{}", "openblas_{}"):
-            get = getattr(lib, suffix.format("get_num_threads"), None)
-            put = getattr(lib, suffix.format("set_num_threads"), None)
-            if get is not None and put is not None:
-                return (get, put)
-    return None
-
-
 @contextlib.contextmanager
 def blas_threads(n: int | None) -> Iterator[int | None]:
-    """Limit numpy's OpenBLAS to ``n`` threads inside the block (best effort; None: as is).
+    """Limit the BLAS libraries (numpy's and scipy's OpenBLAS) to ``n`` threads in the block.
 
-    Yields the thread count in effect, or None when the library could not be reached (then
-    set ``OPENBLAS_NUM_THREADS`` before starting Python).
+    By threadpoolctl, so no ``OPENBLAS_NUM_THREADS`` is needed. Yields the thread count in
+    effect (None: ``n`` is None, or no BLAS library was found).
     """
-    fns = _openblas() if n is not None else None
-    if fns is None or n is None:
+    if n is None:
         yield None
         return
-    get, put = fns
-    old = int(get())
-    put(int(n))
-    try:
-        yield int(get())
-    finally:
-        put(old)
+    import scipy.linalg  # noqa: F401 - load scipy's OpenBLAS too, so that the limit covers it
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    with threadpool_limits(limits=int(n), user_api="blas"):
+        counts = [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]
+        yield min(counts) if counts else None
 
 
 def synthetic_episode(

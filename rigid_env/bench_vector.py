@@ -23,6 +23,7 @@ from typing import Any
 import numba
 import numpy as np
 
+from rigid_env.bench_planners import blas_threads
 from rigid_env.kernels import numba_threads_available
 
 __all__ = ["run_vector_bench", "step_breakdown"]
@@ -158,8 +159,10 @@ def step_breakdown(num_envs: int, *, warm_calls: int = 100, calls: int = 20) -> 
     The env is stepped ``warm_calls`` times (to mid-episode, where the estimator's refinement
     runs over ~200 measurements), then ``calls`` more with the simulation's parts wrapped in
     timers. Returns milliseconds per step call: the epoch kernel (flight, measurement,
-    likelihood grid, estimate, Cramer-Rao covariance, reward queue), the reward's rigidity
-    value, the observations, and everything else (actions, rewards, infos, the vector API).
+    likelihood grid, estimate, Cramer-Rao covariance, reward queue and reward), the
+    observations, everything else (actions, infos, the vector API), the total, and
+    ``of_which_rigidity_reward``: the reward's ``sigma_k`` solves of the same frameworks timed
+    on their own (a part of the epoch kernel).
     """
     from rigid_env.vector_env import RSSLocalizationVectorEnv
 
@@ -169,7 +172,7 @@ def step_breakdown(num_envs: int, *, warm_calls: int = 100, calls: int = 20) -> 
     nvec = env.single_action_space.nvec  # type: ignore[attr-defined]
     for _ in range(warm_calls):
         env.step(rng.integers(0, nvec, size=(num_envs, len(nvec))))
-    spent = {"epoch_kernel": 0.0, "rigidity_reward": 0.0, "observations": 0.0}
+    spent = {"epoch_kernel": 0.0, "observations": 0.0}
     sim = env.sim
 
     def timed(key: str, fn: Callable[..., Any]) -> Callable[..., Any]:
@@ -183,7 +186,6 @@ def step_breakdown(num_envs: int, *, warm_calls: int = 100, calls: int = 20) -> 
         return run
 
     sim._epoch = timed("epoch_kernel", sim._epoch)  # type: ignore[method-assign]
-    sim._potential = timed("rigidity_reward", sim._potential)  # type: ignore[method-assign]
     sim.central_observations = timed(  # type: ignore[method-assign]
         "observations", sim.central_observations
     )
@@ -194,6 +196,14 @@ def step_breakdown(num_envs: int, *, warm_calls: int = 100, calls: int = 20) -> 
     out = {k: 1e3 * v / calls for k, v in spent.items()}
     out["other"] = 1e3 * total / calls - sum(out.values())
     out["total"] = 1e3 * total / calls
+    # The kernel computes the reward's sigma_k inside the epoch; time the same solves (the
+    # frameworks of the last epoch) on their own, as a part of epoch_kernel.
+    from rigid_env.rigidity import sigma_k_sizes
+
+    t0 = time.perf_counter()
+    for _ in range(calls):
+        sigma_k_sizes(sim.frame, sim.frame_n)
+    out["of_which_rigidity_reward"] = 1e3 * (time.perf_counter() - t0) / calls
     return {
         "num_envs": num_envs,
         "after_calls": warm_calls,
@@ -230,6 +240,17 @@ def run_vector_bench(
         raise ValueError(f"threads must be integers in [1, {top}], got {threads!r}")
     out_dir.mkdir(parents=True, exist_ok=True)
     sizes = [int(n) for n in sizes]
+    with blas_threads(1) as blas:
+        res = _measure(sizes, sync_max, min_env_steps, threads, top)
+    res["machine"]["blas_threads"] = blas
+    (out_dir / "vector.json").write_text(json.dumps(res, indent=2) + "\n")
+    _plot(res, out_dir / "vector.png")
+    return res
+
+
+def _measure(
+    sizes: list[int], sync_max: int, min_env_steps: int, threads: tuple[int, ...], top: int
+) -> dict[str, Any]:
     res: dict[str, Any] = {
         "command": "rigid-env bench vector",
         "machine": {
@@ -274,8 +295,6 @@ def run_vector_bench(
             goal["ratio"] = ours / res["vmas_simple_spread"][i]
             goal["met"] = bool(goal["ratio"] >= 0.25)
         res["goal"] = goal
-    (out_dir / "vector.json").write_text(json.dumps(res, indent=2) + "\n")
-    _plot(res, out_dir / "vector.png")
     return res
 
 

@@ -237,9 +237,7 @@ class PolicySpec:
         if self.name == "oracle":  # the suite's cheating reference, never a planner
             from rigid_env.oracle import OraclePolicy
 
-            if opts:
-                raise ValueError(f"the oracle takes no options, got {sorted(opts)}")
-            return OraclePolicy()
+            return OraclePolicy(**opts)
         if "." in self.name:
             module, _, attr = self.name.rpartition(".")
             return getattr(importlib.import_module(module), attr)(**opts)

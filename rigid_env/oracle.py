@@ -8,9 +8,14 @@ reads the target from the simulation itself, which no policy may do; so it lives
 its own entry point (:meth:`OraclePolicy.act_privileged`), never through ``act(state)``.
 
 Each epoch every UAV takes the candidate heading (within its turn limit) closest to the
-bearing of the target; ties go to the lower index. Near the target it circles it at the turn
-limit, which keeps it within a few steps of it. A learned policy can beat it: locating the
-target from afar with well-spread bearings can be faster than flying there.
+bearing of its aim point; ties go to the lower index. The aim point is the target itself for a
+team of one or two; a larger team splits up and approaches from evenly spread directions, UAV
+``i`` aiming at ``spread_m`` (100 m) from the target at the angle ``45 deg + 360 deg i / I``:
+four UAVs that all fly at the target bunch up, and their bearings then cross at small angles
+(on 60 episodes of the team scenario, T80 fell from 63 s to 51 s with the spread; with two
+UAVs the spread made it later, 37 s against 42 s on the search task). Near its aim point a
+UAV circles at the turn limit. A learned policy can beat the oracle: locating the target from
+afar with well-spread bearings can be faster than flying there.
 """
 
 from __future__ import annotations
@@ -32,7 +37,11 @@ class OraclePolicy:
     privileged = True
     """the harness calls :meth:`act_privileged` with the env, not ``act`` with a state"""
 
-    def __init__(self) -> None:
+    def __init__(self, *, spread_m: float | None = None) -> None:
+        if spread_m is not None and not (isinstance(spread_m, (int, float)) and spread_m >= 0):
+            raise ValueError(f"spread_m must be None or a number >= 0, got {spread_m!r}")
+        self.spread_m = spread_m
+        """distance of the aim points from the target [m] (None: 0 for I <= 2, else 100)"""
         self.decision_records: list[Any] = []
 
     def reset(self, seed: int | None = None) -> None:
@@ -47,18 +56,30 @@ class OraclePolicy:
     def act_privileged(self, env: Any) -> IntArray:
         """Candidate indices ``(I,)`` for a Gymnasium env of rigid-env (wrapped or not)."""
         sim = env.unwrapped.sim
-        return self.actions(sim.positions[0], sim.headings[0], sim.target[0], sim.offsets)
+        return self.actions(
+            sim.positions[0], sim.headings[0], sim.target[0], sim.offsets, spread_m=self.spread_m
+        )
 
     @staticmethod
     def actions(
-        positions: np.ndarray, headings: np.ndarray, target: np.ndarray, offsets: np.ndarray
+        positions: np.ndarray,
+        headings: np.ndarray,
+        target: np.ndarray,
+        offsets: np.ndarray,
+        *,
+        spread_m: float | None = None,
     ) -> IntArray:
-        """The candidate of each UAV whose new heading is closest to the target's bearing.
+        """The candidate of each UAV whose new heading is closest to its aim point's bearing.
 
         ``positions`` (I, 2), ``headings`` (I,), ``target`` (2,), ``offsets`` (l,) the turn
-        offsets of the candidates [rad].
+        offsets of the candidates [rad]; ``spread_m`` as :class:`OraclePolicy`.
         """
-        d = np.asarray(target)[None, :] - np.asarray(positions)
+        pos = np.asarray(positions)
+        I = pos.shape[0]
+        spread = (0.0 if I <= 2 else 100.0) if spread_m is None else float(spread_m)
+        angle = np.radians(45.0) + 2.0 * np.pi * np.arange(I) / I
+        aim = np.asarray(target)[None, :] + spread * np.stack((np.cos(angle), np.sin(angle)), 1)
+        d = aim - pos
         bearing = np.arctan2(d[:, 1], d[:, 0])
         turn = wrap_angle(bearing - np.asarray(headings))  # (I,) the turn wanted
         return np.asarray(np.argmin(np.abs(offsets[None, :] - turn[:, None]), axis=1))

@@ -24,9 +24,16 @@ def test_vector_bench_writes_json_and_plot(tmp_path: Path) -> None:
     br = data["step_breakdown"]
     assert br["num_envs"] == 8
     parts = br["ms_per_step_call"]
-    assert set(parts) == {"epoch_kernel", "rigidity_reward", "observations", "other", "total"}
-    assert all(parts[k] > 0 for k in ("epoch_kernel", "rigidity_reward", "observations"))
-    assert sum(v for k, v in parts.items() if k != "total") == pytest.approx(parts["total"])
+    assert set(parts) == {
+        "epoch_kernel",
+        "observations",
+        "other",
+        "total",
+        "of_which_rigidity_reward",
+    }
+    assert all(parts[k] > 0 for k in ("epoch_kernel", "observations", "of_which_rigidity_reward"))
+    shares = ("epoch_kernel", "observations", "other")
+    assert sum(parts[k] for k in shares) == pytest.approx(parts["total"])
 
 
 def test_vector_bench_bad_sizes(tmp_path: Path) -> None:

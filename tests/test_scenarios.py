@@ -76,9 +76,15 @@ def test_oracle_heads_for_the_target_within_the_turn_limit() -> None:
     pos = np.array([[0.0, 0.0], [0.0, 0.0], [0.0, 0.0]])
     heading = np.array([0.0, 0.0, np.pi / 2])
     target = np.array([100.0, 100.0 * np.tan(np.radians(6.0))])  # 6 deg left of east
-    got = OraclePolicy.actions(pos, heading, target, offsets)
+    got = OraclePolicy.actions(pos, heading, target, offsets, spread_m=0.0)
     assert got.tolist()[:2] == [26, 26]  # 1 deg grid, index 20 keeps the heading
     assert got[2] == 0  # heading north, target ~east: the largest right turn
+    # a team of four splits up: aim points 100 m from the target at 45, 135, 225, 315 deg
+    far = np.array([1000.0, 0.0])
+    team = OraclePolicy.actions(np.zeros((4, 2)), np.zeros(4), far, offsets)
+    assert len(set(team.tolist())) > 1
+    two = OraclePolicy.actions(np.zeros((2, 2)), np.zeros(2), far, offsets)
+    assert two.tolist() == [20, 20]  # a pair flies at the target itself
     env = gym.make("rigid_env/RSSSearch-v0")
     env.reset(seed=3)
     pol = OraclePolicy()
