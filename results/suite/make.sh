@@ -4,8 +4,13 @@
 # Usage: bash results/suite/make.sh [train|evaluate|all]   (default: all)
 # Resumable: a finished run is skipped, an interrupted one continues from its last checkpoint;
 # the suite continues from its per-episode files (--resume).
-# Budget: STEPS (default 1,000,000) env steps per run; two runs train at a time, one per core,
-# each with one kernel, torch and BLAS thread.
+# Budget: STEPS (default 1,000,000) env steps per run on the search task, half of it on the
+# other scenarios; two runs train at a time, one per core, each with one kernel, torch and BLAS
+# thread. Training episodes run the whole horizon (--terminate-on-success false): the reward
+# then pays w_success for every epoch with the estimate within 50 m, which is what T80 and the
+# success-rate curve measure; ending at the first success (the env's training default) rewards
+# the first hit only. The two "-term" runs (seed 0, 500,000 steps) keep that default as the
+# comparison.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 export OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 NUMBA_NUM_THREADS=1
@@ -17,6 +22,8 @@ UNIFORM=(--target-sampling uniform)
 # folder(scenario slug)/name mode reward seed [options]: the search task's reward ablation
 # (3 seeds each), then one sparse-reward model per other scenario
 RUNS=(
+  "RSSSearch-v0/central-sparse-term-s0 central sparse 0 ${UNIFORM[*]} --terminate-on-success true --steps 500000"
+  "RSSSearch-v0/central-rigidity-term-s0 central rigidity 0 ${UNIFORM[*]} --terminate-on-success true --steps 500000"
   "RSSSearch-v0/central-sparse-s0 central sparse 0 ${UNIFORM[*]}"
   "RSSSearch-v0/central-rigidity-s0 central rigidity 0 ${UNIFORM[*]}"
   "RSSSearch-v0/central-fim-s0 central fim 0 ${UNIFORM[*]}"
@@ -26,23 +33,27 @@ RUNS=(
   "RSSSearch-v0/central-sparse-s2 central sparse 2 ${UNIFORM[*]}"
   "RSSSearch-v0/central-rigidity-s2 central rigidity 2 ${UNIFORM[*]}"
   "RSSSearch-v0/central-fim-s2 central fim 2 ${UNIFORM[*]}"
-  "RSSSearchHarsh-v0/central-sparse-s0 central sparse 0 ${UNIFORM[*]} --shadowing-std-db 8"
-  "RSSSearchSeparated-v0/central-sparse-s0 central sparse 0 ${UNIFORM[*]} --start-positions-m [[-125,-125],[125,-125]]"
-  "RSSSearchTeam-v0/shared-sparse-s0 shared sparse 0 ${UNIFORM[*]} --num-uavs 4 --target-region-m [-400,400,-400,400]"
+  "RSSSearchHarsh-v0/central-sparse-s0 central sparse 0 ${UNIFORM[*]} --shadowing-std-db 8 --steps 500000"
+  "RSSSearchSeparated-v0/central-sparse-s0 central sparse 0 ${UNIFORM[*]} --start-positions-m [[-125,-125],[125,-125]] --steps 500000"
+  "RSSSearchTeam-v0/shared-sparse-s0 shared sparse 0 ${UNIFORM[*]} --num-uavs 4 --target-region-m [-400,400,-400,400] --steps 500000"
 )
 train_one() {
   local name=$1 mode=$2 reward=$3 seed=$4 dir=$MODELS/$1
   shift 4
   if [[ -f $dir/model.zip ]]; then echo "done: $name"; return; fi
   mkdir -p "$(dirname "$dir")"
-  local steps=$STEPS
+  local steps=$STEPS args=()
+  while [[ $# -gt 0 ]]; do # --steps N: this run's env steps (default STEPS)
+    if [[ $1 == --steps ]]; then steps=$2; shift 2; else args+=("$1"); shift; fi
+  done
   # the shared mode counts one timestep per UAV and epoch: the same env steps as the others
-  [[ $mode == shared ]] && steps=$((STEPS * 4))
+  [[ $mode == shared ]] && steps=$((steps * 4))
   if [[ -f $dir/config.json ]]; then
     rigid-env train --out "$dir" --resume --timesteps "$steps" --no-progress
   else
     rigid-env train --mode "$mode" --reward "$reward" --seed "$seed" --timesteps "$steps" \
-      --n-envs 16 --n-steps 128 --checkpoint-every 200000 --out "$dir" --no-progress "$@"
+      --n-envs 16 --n-steps 128 --checkpoint-every 200000 --terminate-on-success false \
+      --out "$dir" --no-progress "${args[@]}"
   fi > "$dir.log" 2>&1 || { echo "failed: $name (see $dir.log)"; return 1; }
   echo "trained: $name"
 }
