@@ -1,0 +1,103 @@
+"""``rigid-env suite``: per-scenario evaluations, the leaderboard, resume without loss."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+import rigid_env.suite as suite_mod
+from rigid_env.cli import main
+from rigid_env.suite import SuiteConfig, run_suite
+
+SCEN = ("rigid_env/RSSSearch-v0", "rigid_env/RSSSearchSeparated-v0")
+POLICIES = ("oracle", "random", "straight", "fim")
+
+
+def _config(**kw: object) -> SuiteConfig:
+    return SuiteConfig(scenarios=SCEN, policies=POLICIES, episodes=4, bootstrap_samples=50, **kw)  # type: ignore[arg-type]
+
+
+def _stable(board: dict) -> dict:
+    """The leaderboard without wall-clock figures (decision times differ between runs)."""
+    out = {}
+    for sid, sc in board["scenarios"].items():
+        out[sid] = {
+            p: {k: v for k, v in row.items() if "decision" not in k}
+            for p, row in sc["policies"].items()
+        }
+    return out
+
+
+def test_suite_writes_a_leaderboard_with_the_score_anchors(tmp_path: Path) -> None:
+    board = run_suite(_config(), tmp_path, workers=1, progress=False)
+    for name in ("leaderboard.json", "README.md", "scores.png", "suite.json"):
+        assert (tmp_path / name).stat().st_size > 0, name
+    assert json.loads((tmp_path / "leaderboard.json").read_text()) == board
+    for sid in SCEN:
+        sc = board["scenarios"][sid]
+        assert set(sc["policies"]) == set(POLICIES)
+        assert (tmp_path / sid.split("/")[-1] / "summary.json").exists()
+        if sc["t80_random_s"] > sc["t80_oracle_s"]:  # the score is defined
+            assert sc["policies"]["oracle"]["score"] == pytest.approx(1.0)
+            assert sc["policies"]["random"]["score"] == pytest.approx(0.0)
+    text = (tmp_path / "README.md").read_text()
+    assert "cheating reference" in text and "rigid_env/RSSSearch-v0" in text
+
+
+def test_suite_resumes_without_loss_or_duplicates(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    whole = run_suite(_config(), tmp_path / "whole", workers=1, progress=False)
+    real = suite_mod.run_evaluation
+    calls = []
+
+    def interrupted(config, out, **kw):  # type: ignore[no-untyped-def]
+        calls.append(out)
+        if len(calls) == 2:  # killed during the second scenario
+            raise KeyboardInterrupt
+        return real(config, out, **kw)
+
+    monkeypatch.setattr(suite_mod, "run_evaluation", interrupted)
+    part = tmp_path / "part"
+    with pytest.raises(KeyboardInterrupt):
+        run_suite(_config(), part, workers=1, progress=False)
+    monkeypatch.setattr(suite_mod, "run_evaluation", real)
+    with pytest.raises(FileExistsError, match="--resume"):
+        run_suite(_config(), part, workers=1, progress=False)
+    again = run_suite(_config(), part, workers=1, progress=False, resume=True)
+    assert _stable(again) == _stable(whole)
+    for sid in SCEN:
+        slug = sid.split("/")[-1]
+        rows = (part / slug / "episodes.csv").read_text().splitlines()
+        assert len(rows) == 1 + len(POLICIES) * 4  # no episode lost or run twice
+
+
+def test_suite_refuses_bad_configs() -> None:
+    with pytest.raises(ValueError, match="scenarios"):
+        SuiteConfig(scenarios=("rigid_env/Nope-v0",))
+    with pytest.raises(ValueError, match="oracle"):
+        SuiteConfig(policies=("random", "fim"))
+    with pytest.raises(ValueError, match="episodes"):
+        SuiteConfig(episodes=0)
+
+
+def test_suite_finds_trained_models(tmp_path: Path) -> None:
+    run = tmp_path / "models" / "RSSSearch-v0" / "central-sparse-s0"
+    run.mkdir(parents=True)
+    (run / "model.zip").write_bytes(b"")
+    cfg = SuiteConfig(models=str(tmp_path / "models"))
+    labels = [p.label for p in cfg.scenario_policies("rigid_env/RSSSearch-v0")]
+    assert labels[-1] == "ppo-central-sparse-s0"
+    assert "ppo-central-sparse-s0" not in [
+        p.label for p in cfg.scenario_policies("rigid_env/RSSSearchHarsh-v0")
+    ]
+
+
+def test_cli_suite(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "s"
+    args = ["suite", "--out", str(out), "--scenario", SCEN[0], "--episodes", "2"]
+    assert main([*args, "--workers", "1", "--no-progress"]) == 0
+    assert "oracle (cheating reference)" in capsys.readouterr().out
+    assert main([*args, "--workers", "1", "--no-progress"]) == 2  # a second run needs --resume
