@@ -41,7 +41,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from rigid_env.config import EstimatorConfig, RewardConfig, ScenarioConfig, resolve_env_configs
-from rigid_env.gym_env import check_action
+from rigid_env.gym_env import check_action, check_flag
 from rigid_env.info import REWARD_TERMS
 from rigid_env.kernels import check_num_threads, kernel_threads
 from rigid_env.observation import obs_bounds
@@ -112,7 +112,7 @@ class RSSLocalizationVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
             {},
             estimator=estimator_cfg,
             reward=reward_cfg,
-            terminate_on_success=terminate_on_success,
+            terminate_on_success=check_flag("terminate_on_success", terminate_on_success),
             render_mode=render_mode,
             render_modes=self.metadata["render_modes"],
             batch=int(num_envs),
@@ -120,7 +120,7 @@ class RSSLocalizationVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         self.config = scenario = self.sim.scenario
         self.num_envs = int(num_envs)
         self.render_mode = render_mode
-        self.continuous_actions = bool(continuous_actions)
+        self.continuous_actions = check_flag("continuous_actions", continuous_actions)
         I = scenario.num_uavs
         lo, hi = obs_bounds(I)
         self.single_observation_space = spaces.Box(lo, hi, dtype=np.float32)

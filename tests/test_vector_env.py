@@ -191,3 +191,9 @@ def test_episodes_are_bit_identical_alone_batched_and_on_any_thread_count(
             np.testing.assert_array_equal(vec[k + 4][i], info["estimate"])
             assert vec[k + 5][i] == info["sigma_k"]
             pending = te or tr
+
+
+@pytest.mark.parametrize("name", ["continuous_actions", "terminate_on_success"])
+def test_vector_flags_must_be_bools(name: str) -> None:
+    with pytest.raises(TypeError, match=name):
+        RSSLocalizationVectorEnv(num_envs=2, **{name: "no"})  # type: ignore[arg-type]
