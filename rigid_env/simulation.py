@@ -403,11 +403,22 @@ class Simulation:
         (``terms``: the step's weighted reward terms, ``(B,)`` each; None at reset, when every
         term is 0). ``search_time_s`` is +inf until the search succeeds.
         """
-        arrays = self.info_arrays(
-            None if terms is None else {t: terms[t][b : b + 1] for t in REWARD_TERMS},
-            np.array([b], dtype=np.int64),
-        )
-        return {k: v[0] for k, v in arrays.items()}
+        # the same keys, order and types as info_arrays(...)[k][0], from scalars (a single
+        # env's step pays for this dict every call)
+        ep, err, st = self.epoch[b], self.error[b], self.search_epoch[b]
+        out: dict[str, object] = {
+            "epoch": ep,
+            "error_m": err,
+            "success": err <= self.scenario.success_radius_m,
+            "is_success": st >= 0,
+            "estimate": self.estimate[b].copy(),
+            "num_measurements": (ep + 1) * self.num_uavs,
+            "sigma_k": self.sigma_k[b],
+            "search_time_s": st * self.scenario.epoch_s if st >= 0 else np.float64(np.inf),
+        }
+        for t in REWARD_TERMS:
+            out[f"reward_{t}"] = np.float64(0.0) if terms is None else np.float64(terms[t][b])
+        return out
 
     def info_arrays(
         self, terms: dict[str, FloatArray] | None = None, idx: IntArray | None = None

@@ -184,3 +184,25 @@ def test_cli_train_without_the_rl_extra(
     assert code == cli.EXIT_USAGE
     err = capsys.readouterr().err
     assert "needs the rl extra" in err and "pip install" in err and "Traceback" not in err
+
+
+def test_single_episode_info_is_the_batched_row() -> None:
+    """Simulation.info (the scalar path of the single envs) equals info_arrays' row: the same
+    keys in the same order, the same numpy types and values, at reset and after steps."""
+    import numpy as np
+
+    from rigid_env.gym_env import RSSLocalizationEnv
+    from rigid_env.info import REWARD_TERMS
+
+    env = RSSLocalizationEnv(horizon_epochs=40)
+    _, info = env.reset(seed=3)
+    rng = np.random.default_rng(3)
+    for t in range(41):
+        terms = None if t == 0 else {k: np.array([info[f"reward_{k}"]]) for k in REWARD_TERMS}
+        row = env.sim.info_arrays(terms, np.array([0]))
+        assert list(info) == list(row)
+        for k, v in row.items():
+            assert type(info[k]) is type(v[0]), k
+            np.testing.assert_array_equal(info[k], v[0])
+        if t < 40:
+            _, _, _, _, info = env.step(rng.integers(0, 41, 2))
