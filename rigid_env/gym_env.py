@@ -50,7 +50,12 @@ def check_action(
         if np.any(np.abs(a) > 1.0):
             raise ValueError(f"action (turn fractions) must lie in [-1, 1], got {action!r}")
         return a.astype(np.float64)
-    if np.any(a < 0) or np.any(a >= num_headings):
+    if a.size <= 64:  # one joint action: Python's min/max beat two numpy reductions
+        flat = a.ravel().tolist()
+        bad = bool(flat) and (min(flat) < 0 or max(flat) >= num_headings)
+    else:
+        bad = bool(np.any(a < 0) or np.any(a >= num_headings))
+    if bad:
         raise ValueError(f"action indices must lie in [0, {num_headings}), got {action!r}")
     return a.astype(np.int64)
 
