@@ -203,6 +203,11 @@ def literal_floors(
         return rigidity_matrix(pts, complete_edges(pts.shape[0]))
 
     mats = [framework(prune_k, i) for i in range(I)]
+    one_svd = []  # one numpy SVD of the largest pruned rigidity matrix (253 x 46 at K = 20)
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        np.linalg.svd(mats[-1])
+        one_svd.append(time.perf_counter() - t0)
     floor = []
     for _ in range(repeats):
         t = 0.0
@@ -224,6 +229,7 @@ def literal_floors(
     return {
         "rsv_lapack_floor_s": float(np.median(floor)),
         "rsv_reference_shapes": [list(R_.shape) for R_ in mats],
+        "svd_pruned_one_s": float(np.median(one_svd)),
         "rs_ratio_bound": l * t_svd / t_rsvd,
         "rs_bound_at_measurements": ref_n,
         "full_svd_one_s": t_svd,
@@ -356,6 +362,19 @@ def run_planner_bench(
     goals["rsv_exact_under_1ms"] = {
         "worst_mean_s": max(rsv_exact_t),
         "met": bool(max(rsv_exact_t) < 1e-3),
+    }
+    # the compiled-core goals: R+S+V's exact decision against one numpy SVD of its pruned
+    # rigidity matrix (<= 0.1x), and Full SVD's decisions by the exact solver at 200 (<= 1 ms)
+    svd_one = floors["svd_pruned_one_s"]
+    goals["rsv_exact_over_one_pruned_svd"] = {
+        "ratio": max(rsv_exact_t) / svd_one,
+        "svd_shape": floors["rsv_reference_shapes"][-1],
+        "met": bool(max(rsv_exact_t) / svd_one <= 0.1),
+    }
+    exact_ref = at("exact", ref_n)
+    goals[f"exact_under_1ms_at_{ref_n}"] = {
+        "mean_s": exact_ref,
+        "met": bool(exact_ref is not None and exact_ref <= 1e-3),
     }
     slopes = {}
     for key, res in means.items():
