@@ -20,6 +20,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from rigid_env.fileio import atomic_write
+
 __all__ = ["DEFAULT_CASES", "run_train_bench"]
 
 ROLLOUT = 2048
@@ -125,7 +127,7 @@ def run_train_bench(
                 "target": 3.0,
                 "met": ratio >= 3.0,
             }
-    (out / "train.json").write_text(json.dumps(res, indent=2) + "\n")
+    atomic_write(out / "train.json", (json.dumps(res, indent=2) + "\n").encode())
     _plot(out / "train.png", rows, rewards)
     return res
 

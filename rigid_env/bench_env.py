@@ -19,6 +19,7 @@ import gymnasium as gym
 import numpy as np
 
 from rigid_env.config import EstimatorConfig, RewardConfig, ScenarioConfig
+from rigid_env.fileio import atomic_write
 
 __all__ = ["estimator_accuracy", "run_env_bench"]
 
@@ -172,7 +173,7 @@ def run_env_bench(
     with blas_threads(1) as blas:
         results = _measure(steps, accuracy_episodes, seed, accuracy_scenario, startup)
     results["machine"]["blas_threads"] = blas
-    (out_dir / "env.json").write_text(json.dumps(results, indent=2) + "\n")
+    atomic_write(out_dir / "env.json", (json.dumps(results, indent=2) + "\n").encode())
     return results
 
 

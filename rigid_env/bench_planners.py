@@ -28,6 +28,7 @@ import numpy as np
 
 from rigid_env._types import FloatArray
 from rigid_env.config import ScenarioConfig
+from rigid_env.fileio import atomic_write
 from rigid_env.kinematics import advance, turn_offsets
 from rigid_env.state import PlannerState, _frozen
 
@@ -417,7 +418,7 @@ def run_planner_bench(
     }
     out_dir = pathlib.Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "planners.json").write_text(json.dumps(report, indent=2))
+    atomic_write(out_dir / "planners.json", (json.dumps(report, indent=2) + "\n").encode())
 
     fig, ax = plt.subplots(figsize=(7.5, 5.0))
     for key, res in means.items():

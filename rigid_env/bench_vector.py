@@ -24,6 +24,7 @@ import numba
 import numpy as np
 
 from rigid_env.bench_planners import blas_threads
+from rigid_env.fileio import atomic_write
 from rigid_env.kernels import numba_threads_available
 
 __all__ = ["run_vector_bench", "step_breakdown"]
@@ -243,7 +244,7 @@ def run_vector_bench(
     with blas_threads(1) as blas:
         res = _measure(sizes, sync_max, min_env_steps, threads, top)
     res["machine"]["blas_threads"] = blas
-    (out_dir / "vector.json").write_text(json.dumps(res, indent=2) + "\n")
+    atomic_write(out_dir / "vector.json", (json.dumps(res, indent=2) + "\n").encode())
     _plot(res, out_dir / "vector.png")
     return res
 

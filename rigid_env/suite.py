@@ -36,7 +36,7 @@ from typing import Any, TextIO
 import numpy as np
 
 from rigid_env.evaluate import EvaluationConfig, PolicySpec, run_evaluation
-from rigid_env.fileio import FolderLock
+from rigid_env.fileio import FolderLock, atomic_write
 from rigid_env.metrics import censored_quantile, first_time_at_least
 from rigid_env.scenarios import SCENARIOS, scenario_slug
 
@@ -271,7 +271,7 @@ def build_leaderboard(
         entry["tests"] = SCENARIOS[sid].tests
         board["scenarios"][sid] = entry
     _write_json(out / "leaderboard.json", board)
-    (out / "README.md").write_text(_markdown(board, out))
+    atomic_write(out / "README.md", _markdown(board, out).encode())
     _plot(board, out / "scores.png")
     return board
 
@@ -392,6 +392,4 @@ def _plot(board: dict[str, Any], path: Path) -> None:
 
 
 def _write_json(path: Path, data: Any) -> None:
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps(data, indent=2) + "\n")
-    tmp.replace(path)
+    atomic_write(path, (json.dumps(data, indent=2) + "\n").encode())
