@@ -359,33 +359,55 @@ def _markdown(board: dict[str, Any], out: Path) -> str:
 
 
 def _plot(board: dict[str, Any], path: Path) -> None:
+    """Grouped bars of the normalised score: every reference policy, and the best PPO run of
+    each scenario (the tables list every run); the axis is cut at -1.5, lower scores are
+    printed at the cut."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
     scen = list(board["scenarios"].items())
-    labels = sorted({p for _, sc in scen for p in sc["policies"]})
-    fig = Figure(figsize=(max(7.0, 1.6 * len(scen) + 2.5), 4.8), dpi=110)
+    refs = sorted(
+        {p for _, sc in scen for p in sc["policies"] if not p.startswith("ppo-")},
+        key=lambda p: (p != "oracle", p != "random", p),
+    )
+    series = [*refs, "PPO (best run)"]
+    fig = Figure(figsize=(max(7.5, 1.9 * len(scen) + 2.5), 5.2), dpi=110)
     FigureCanvasAgg(fig)
     ax = fig.add_subplot(1, 1, 1)
-    width = 0.8 / max(1, len(labels))
-    for j, label in enumerate(labels):
+    width = 0.84 / len(series)
+    floor = -1.5
+    colors = [f"C{j % 10}" for j in range(len(series))]
+    for j, label in enumerate(series):
         xs, ys, lo, hi = [], [], [], []
         for i, (_, sc) in enumerate(scen):
-            p = sc["policies"].get(label)
+            pols = sc["policies"]
+            if label == "PPO (best run)":
+                runs = [
+                    v for k, v in pols.items() if k.startswith("ppo-") and v["score"] is not None
+                ]
+                p = max(runs, key=lambda v: v["score"]) if runs else None
+            else:
+                p = pols.get(label)
             if p is None or p["score"] is None:
                 continue
-            ci = [c if c is not None else p["score"] for c in p["score_ci"]]
-            xs.append(i - 0.4 + (j + 0.5) * width)
-            ys.append(p["score"])
-            lo.append(max(0.0, p["score"] - ci[0]))
-            hi.append(max(0.0, ci[1] - p["score"]))
-        ax.bar(xs, ys, width, yerr=[lo, hi], capsize=2, label=label)
+            x = i - 0.42 + (j + 0.5) * width
+            v = p["score"]
+            ci = [c if c is not None else v for c in p["score_ci"]]
+            shown = max(v, floor)
+            xs.append(x)
+            ys.append(shown)
+            lo.append(max(0.0, shown - max(ci[0], floor)))
+            hi.append(max(0.0, max(ci[1], floor) - shown))
+            if v < floor:
+                ax.text(x, floor, f"{v:.1f}", rotation=90, ha="center", va="bottom", fontsize=6)
+        ax.bar(xs, ys, width, yerr=[lo, hi], capsize=2, label=label, color=colors[j])
     ax.axhline(1.0, ls="--", c="k", lw=0.8)
     ax.axhline(0.0, c="k", lw=0.8)
+    ax.set_ylim(floor, 1.35)
     ax.set_xticks(range(len(scen)), [sc["title"] for _, sc in scen], fontsize=8)
     ax.set_ylabel("normalised score (1 = oracle, 0 = random)")
-    ax.set_title("rigid-env suite: normalised T80 score per scenario (95 % intervals)")
-    ax.legend(fontsize=7, ncol=2)
+    ax.set_title("rigid-env suite: normalised T80 score (95 % intervals; cut at -1.5)")
+    ax.legend(fontsize=7, ncol=len(series), loc="upper center", bbox_to_anchor=(0.5, -0.07))
     ax.grid(True, axis="y", lw=0.3, alpha=0.5)
     fig.tight_layout()
     fig.savefig(path)
