@@ -293,42 +293,17 @@ class Simulation:
         new = self._no_headings if headings is None else headings
         # one thread below a few episodes: starting the thread pool costs more than it saves
         run = kernels.epoch_batch if idx.size >= _PARALLEL_MIN else kernels.epoch_serial
-        run(
-            idx,
-            fly,
-            new,
-            self.scenario.step_m,
-            self.noise,
-            self.target,
-            self.positions,
-            self.headings,
-            self.epoch,
-            self.hist_pos,
-            self.hist_rss,
-            self.last_rss,
-            est.sse,
-            est.grid_x,
-            est.grid_y,
-            self.estimate,
-            self.covariance,
-            self.information,
-            self.error,
-            self.search_epoch,
-            self._queue,
-            self.kept_idx,
-            self.kept_pri,
-            self.kept_n,
-            self.frame,
-            self.frame_n,
-            self._chan,
-            self._est,
-            est.region,
-            self._rew,
-            self.potential,
-            self.sigma_k,
-            self.done,
-            out,
-        )
+        const = (est.grid_x, est.grid_y, self._chan, self._est, est.region, self._rew)
+        run(idx, fly, new, self.scenario.step_m, self._queue, self._state(), const, out)
+
+    def _state(self) -> tuple[np.ndarray, ...]:
+        """The batch arrays the epoch kernel updates, in the order of its ``STATE_FIELDS``."""
+        return (
+            self.noise, self.target, self.positions, self.headings, self.epoch, self.hist_pos,
+            self.hist_rss, self.last_rss, self.estimator.sse, self.estimate, self.covariance,
+            self.information, self.error, self.search_epoch, self.kept_idx, self.kept_pri,
+            self.kept_n, self.frame, self.frame_n, self.potential, self.sigma_k, self.done,
+        )  # fmt: skip
 
     def _kept_slots(self, b: int) -> IntArray:
         """History slots of the UAV vertices in episode ``b``'s reward framework."""

@@ -197,3 +197,16 @@ def test_episodes_are_bit_identical_alone_batched_and_on_any_thread_count(
 def test_vector_flags_must_be_bools(name: str) -> None:
     with pytest.raises(TypeError, match=name):
         RSSLocalizationVectorEnv(num_envs=2, **{name: "no"})  # type: ignore[arg-type]
+
+
+def test_epoch_kernel_state_is_in_the_documented_order() -> None:
+    from rigid_env.config import EstimatorConfig, RewardConfig, ScenarioConfig
+    from rigid_env.kernels.epoch import STATE_FIELDS
+    from rigid_env.simulation import Simulation
+
+    sim = Simulation(ScenarioConfig(), EstimatorConfig(), RewardConfig(), batch=2)
+    state = sim._state()
+    assert len(state) == len(STATE_FIELDS)
+    for name, arr in zip(STATE_FIELDS, state, strict=True):
+        want = sim.estimator.sse if name == "sse" else getattr(sim, name)
+        assert arr is want, name

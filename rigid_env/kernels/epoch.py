@@ -29,6 +29,7 @@ __all__ = [
     "REWARD_OUTSIDE",
     "REWARD_RIGIDITY",
     "REWARD_SPARSE",
+    "STATE_FIELDS",
     "epoch_batch",
     "epoch_serial",
     "observe_batch",
@@ -69,38 +70,16 @@ def _epoch_one(
     fly: bool,
     new_headings: np.ndarray,
     step_m: float,
-    noise: np.ndarray,
-    target: np.ndarray,
-    positions: np.ndarray,
-    headings: np.ndarray,
-    epoch: np.ndarray,
-    hist_pos: np.ndarray,
-    hist_rss: np.ndarray,
-    last_rss: np.ndarray,
-    sse: np.ndarray,
-    grid_x: np.ndarray,
-    grid_y: np.ndarray,
-    estimate: np.ndarray,
-    covariance: np.ndarray,
-    information: np.ndarray,
-    error: np.ndarray,
-    search_epoch: np.ndarray,
     queue: int,
-    kept_idx: np.ndarray,
-    kept_pri: np.ndarray,
-    kept_n: np.ndarray,
-    frame: np.ndarray,
-    frame_n: np.ndarray,
-    chan: np.ndarray,
-    est: np.ndarray,
-    region: np.ndarray,
-    rew: np.ndarray,
-    potential: np.ndarray,
-    sigma_k: np.ndarray,
-    done: np.ndarray,
+    state: tuple[np.ndarray, ...],
+    const: tuple[np.ndarray, ...],
     j: int,
     out: np.ndarray,
 ) -> None:
+    (noise, target, positions, headings, epoch, hist_pos, hist_rss, last_rss, sse, estimate,
+     covariance, information, error, search_epoch, kept_idx, kept_pri, kept_n, frame, frame_n,
+     potential, sigma_k, done) = state  # fmt: skip
+    grid_x, grid_y, chan, est, region, rew = const
     p0, c, s0, sigma, b, prior_std, radius = (
         chan[0],
         chan[1],
@@ -251,44 +230,45 @@ def _reward(
     out[0, j] = shaping + rew[3] * out[2, j] - rew[4]
 
 
+STATE_FIELDS = (
+    "noise",
+    "target",
+    "positions",
+    "headings",
+    "epoch",
+    "hist_pos",
+    "hist_rss",
+    "last_rss",
+    "sse",
+    "estimate",
+    "covariance",
+    "information",
+    "error",
+    "search_epoch",
+    "kept_idx",
+    "kept_pri",
+    "kept_n",
+    "frame",
+    "frame_n",
+    "potential",
+    "sigma_k",
+    "done",
+)
+"""The order of the ``state`` tuple of :func:`epoch_batch` (the simulation's batch arrays)."""
+
+
 @njit(cache=True, parallel=True, error_model="numpy")
 def epoch_batch(
     idx: np.ndarray,
     fly: bool,
     new_headings: np.ndarray,
     step_m: float,
-    noise: np.ndarray,
-    target: np.ndarray,
-    positions: np.ndarray,
-    headings: np.ndarray,
-    epoch: np.ndarray,
-    hist_pos: np.ndarray,
-    hist_rss: np.ndarray,
-    last_rss: np.ndarray,
-    sse: np.ndarray,
-    grid_x: np.ndarray,
-    grid_y: np.ndarray,
-    estimate: np.ndarray,
-    covariance: np.ndarray,
-    information: np.ndarray,
-    error: np.ndarray,
-    search_epoch: np.ndarray,
     queue: int,
-    kept_idx: np.ndarray,
-    kept_pri: np.ndarray,
-    kept_n: np.ndarray,
-    frame: np.ndarray,
-    frame_n: np.ndarray,
-    chan: np.ndarray,
-    est: np.ndarray,
-    region: np.ndarray,
-    rew: np.ndarray,
-    potential: np.ndarray,
-    sigma_k: np.ndarray,
-    done: np.ndarray,
+    state: tuple[np.ndarray, ...],
+    const: tuple[np.ndarray, ...],
     out: np.ndarray,
 ) -> None:
-    """One epoch of the episodes ``idx`` (b,), in place on the batch arrays.
+    """One epoch of the episodes ``idx`` (b,), in place on the batch arrays of ``state``.
 
     Parameters
     ----------
@@ -297,70 +277,28 @@ def epoch_batch(
     fly : bool
         Turn to ``new_headings`` (b, I) [rad] and fly ``step_m`` first (a step), or measure
         where the UAVs are (a reset).
-    noise : ndarray of shape (B, H + 1, I)
-        Standard-normal shadowing draws of every epoch, drawn at reset.
-    target, positions, headings, epoch, hist_pos, hist_rss, last_rss, sse, estimate,
-    covariance, information, error, search_epoch : the simulation's batch arrays
-        (B, 2), (B, I, 2), (B, I), (B,), (B, N, 2), (B, N), (B, I), (B, ny, nx), (B, 2),
-        (B, 2, 2), (B, 2, 2), (B,), (B,).
     queue : int
         :data:`QUEUE_NONE`, :data:`QUEUE_RSS` or :data:`QUEUE_RECENT`.
-    kept_idx, kept_pri, kept_n : (B, K), (B, K), (B,)
-        The pruning queue of the reward's framework (history slots, priorities, count).
-    frame, frame_n : (B, K + 1, 2), (B,)
-        Written: the reward's framework (kept vertices, then the estimate) and its size.
-    chan : ndarray of shape (7,)
-        ``P0, c, s0, sigma, b, prior_std, success_radius``.
-    est : ndarray of shape (2,)
-        ``refine (1 or 0), refine_iterations``.
-    region : ndarray of shape (4,)
-        The estimator's region (x_min, x_max, y_min, y_max).
-    rew : ndarray of shape (9,)
-        The reward's parameters (see :func:`_reward`).
-    potential, sigma_k, done : (B,), (B,), (B,)
-        The potential ``Phi`` (updated), the reward framework's ``sigma_k`` (written with
-        :data:`REWARD_RIGIDITY`) and whether the episode ended (written after a step).
+    state : tuple of ndarray, in the order of :data:`STATE_FIELDS`
+        ``noise`` (B, H + 1, I): the standard-normal shadowing of every epoch, drawn at reset;
+        ``target`` (B, 2), ``positions`` (B, I, 2), ``headings`` (B, I), ``epoch`` (B,),
+        ``hist_pos`` (B, N, 2), ``hist_rss`` (B, N), ``last_rss`` (B, I), ``sse``
+        (B, ny, nx), ``estimate`` (B, 2), ``covariance`` and ``information`` (B, 2, 2),
+        ``error`` (B,), ``search_epoch`` (B,); the reward's pruning queue ``kept_idx``,
+        ``kept_pri`` (B, K), ``kept_n`` (B,); written: the reward's framework ``frame``
+        (B, K + 1, 2) (kept vertices, then the estimate) and ``frame_n`` (B,); the potential
+        ``potential`` (B,), the framework's ``sigma_k`` (B,) (with :data:`REWARD_RIGIDITY`)
+        and ``done`` (B,) (after a step).
+    const : tuple of ndarray
+        ``grid_x`` (nx,), ``grid_y`` (ny,); ``chan`` (7,) = ``P0, c, s0, sigma, b, prior_std,
+        success_radius``; ``est`` (2,) = ``refine (1 or 0), refine_iterations``; ``region``
+        (4,), the estimator's (x_min, x_max, y_min, y_max); ``rew`` (9,), the reward's
+        parameters (see :func:`_reward`).
     out : ndarray of shape (5, b)
         Written after a step: reward, shaping term, success, terminated, truncated.
     """
     for j in prange(idx.shape[0]):
-        _epoch_one(
-            idx[j],
-            fly,
-            new_headings[j],
-            step_m,
-            noise,
-            target,
-            positions,
-            headings,
-            epoch,
-            hist_pos,
-            hist_rss,
-            last_rss,
-            sse,
-            grid_x,
-            grid_y,
-            estimate,
-            covariance,
-            information,
-            error,
-            search_epoch,
-            queue,
-            kept_idx,
-            kept_pri,
-            kept_n,
-            frame,
-            frame_n,
-            chan,
-            est,
-            region,
-            rew,
-            potential,
-            sigma_k,
-            done,
-            j,
-            out,
-        )
+        _epoch_one(idx[j], fly, new_headings[j], step_m, queue, state, const, j, out)
 
 
 @njit(cache=True, error_model="numpy")
@@ -369,76 +307,14 @@ def epoch_serial(
     fly: bool,
     new_headings: np.ndarray,
     step_m: float,
-    noise: np.ndarray,
-    target: np.ndarray,
-    positions: np.ndarray,
-    headings: np.ndarray,
-    epoch: np.ndarray,
-    hist_pos: np.ndarray,
-    hist_rss: np.ndarray,
-    last_rss: np.ndarray,
-    sse: np.ndarray,
-    grid_x: np.ndarray,
-    grid_y: np.ndarray,
-    estimate: np.ndarray,
-    covariance: np.ndarray,
-    information: np.ndarray,
-    error: np.ndarray,
-    search_epoch: np.ndarray,
     queue: int,
-    kept_idx: np.ndarray,
-    kept_pri: np.ndarray,
-    kept_n: np.ndarray,
-    frame: np.ndarray,
-    frame_n: np.ndarray,
-    chan: np.ndarray,
-    est: np.ndarray,
-    region: np.ndarray,
-    rew: np.ndarray,
-    potential: np.ndarray,
-    sigma_k: np.ndarray,
-    done: np.ndarray,
+    state: tuple[np.ndarray, ...],
+    const: tuple[np.ndarray, ...],
     out: np.ndarray,
 ) -> None:
     """:func:`epoch_batch` on the calling thread (small batches: no thread start-up)."""
     for j in range(idx.shape[0]):
-        _epoch_one(
-            idx[j],
-            fly,
-            new_headings[j],
-            step_m,
-            noise,
-            target,
-            positions,
-            headings,
-            epoch,
-            hist_pos,
-            hist_rss,
-            last_rss,
-            sse,
-            grid_x,
-            grid_y,
-            estimate,
-            covariance,
-            information,
-            error,
-            search_epoch,
-            queue,
-            kept_idx,
-            kept_pri,
-            kept_n,
-            frame,
-            frame_n,
-            chan,
-            est,
-            region,
-            rew,
-            potential,
-            sigma_k,
-            done,
-            j,
-            out,
-        )
+        _epoch_one(idx[j], fly, new_headings[j], step_m, queue, state, const, j, out)
 
 
 @njit(cache=True, error_model="numpy")
