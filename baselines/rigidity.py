@@ -152,6 +152,30 @@ def _complete_incident(num_vertices: int, vertices: tuple[int, ...]) -> IntArray
     return ids
 
 
+def _sequential_framework(
+    P: FloatArray,
+    m_uav: IntArray,
+    m_epoch: IntArray,
+    cand: FloatArray,
+    chosen: IntArray,
+    i: int,
+    state: PlannerState,
+) -> tuple[FloatArray, IntArray, IntArray]:
+    """UAV ``i``'s reference framework of the sequential search, with its vertices' UAV and
+    epoch: the retained measurements ``P``, the candidates ``chosen`` for UAVs ``< i``, UAV
+    ``i`` keeping its heading (the middle candidate), the target vertex at the estimate."""
+    nr, mid = P.shape[0], cand.shape[1] // 2
+    base = np.empty((nr + i + 2, 2))
+    base[:nr] = P
+    base[nr : nr + i] = cand[np.arange(i), chosen[:i]]
+    base[nr + i] = cand[i, mid]
+    base[-1] = state.estimate
+    new_epoch = state.epoch + 1
+    uav = np.concatenate((m_uav, np.arange(i + 1), [-1]))
+    epoch = np.concatenate((m_epoch, np.full(i + 1, new_epoch), [new_epoch]))
+    return base, uav, epoch
+
+
 class RigidityPolicy(BasePolicy):
     """Greedy rigidity maximiser; see the module docstring and :class:`RigidityConfig`.
 
@@ -353,16 +377,9 @@ class RigidityPolicy(BasePolicy):
             return self._decide_exact_sequential(P, m_uav, m_epoch, cand, state)
         out = np.empty(I, dtype=np.int64)
         for i in range(I):
-            V = nr + i + 2
-            base = np.empty((V, 2))
-            base[:nr] = P
-            base[nr : nr + i] = cand[np.arange(i), out[:i]]
-            base[nr + i] = cand[i, mid]
-            base[-1] = state.estimate
+            base, uav, epoch = _sequential_framework(P, m_uav, m_epoch, cand, out, i, state)
             pts = np.repeat(base[None], l, axis=0)
             pts[:, nr + i] = cand[i]
-            uav = np.concatenate((m_uav, np.arange(i + 1), [-1]))
-            epoch = np.concatenate((m_epoch, np.full(i + 1, new_epoch), [new_epoch]))
             scores = self._score(pts, mid, [nr + i], uav, epoch)
             out[i] = int(np.argmax(scores))
         return out
@@ -394,17 +411,9 @@ class RigidityPolicy(BasePolicy):
         I, l = cand.shape[:2]
         mid = l // 2
         nr = P.shape[0]
-        new_epoch = state.epoch + 1
         out = np.empty(I, dtype=np.int64)
         for i in range(I):
-            V = nr + i + 2
-            base = np.empty((V, 2))
-            base[:nr] = P
-            base[nr : nr + i] = cand[np.arange(i), out[:i]]
-            base[nr + i] = cand[i, mid]
-            base[-1] = est
-            uav = np.concatenate((m_uav, np.arange(i + 1), [-1]))
-            epoch = np.concatenate((m_epoch, np.full(i + 1, new_epoch), [new_epoch]))
+            base, uav, epoch = _sequential_framework(P, m_uav, m_epoch, cand, out, i, state)
             edges = np.ascontiguousarray(sparse_edges(uav, epoch), dtype=np.int64)
             scores = kr.score_candidates(
                 base,

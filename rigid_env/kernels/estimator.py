@@ -286,10 +286,7 @@ def estimate_one(
         out[0], out[1] = x, y
         return
     s02 = s0 * s0
-    a = _offsets(rss, n, p0, c, s02)
-    S = np.empty((4, n))
-    T = np.empty((2, n))
-    W = np.empty((2, n), dtype=np.int64)
+    a, S, T, W = _episode_arrays(rss, n, p0, c, s02)
     cost = -1.0
     if use_prev:
         cost = sse_one(prev[0], prev[1], pos, a, n, c, s02, S, T, W)
@@ -303,13 +300,19 @@ def estimate_one(
 
 
 @njit(cache=True, error_model="numpy")
-def _offsets(rss: np.ndarray, n: int, p0: float, c: float, s02: float) -> np.ndarray:
-    """``a_k = P_k - P0 - c ln s0^2`` of the first ``n`` measurements."""
+def _episode_arrays(
+    rss: np.ndarray, n: int, p0: float, c: float, s02: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The offsets ``a_k = P_k - P0 - c ln s0^2`` of the first ``n`` measurements, and the
+    scratch arrays ``S`` (4, n), ``T`` (2, n), ``W`` (2, n) of :func:`sse_one`."""
     la = p0 + c * math.log(s02)
     a = np.empty(n)
     for k in range(n):
         a[k] = rss[k] - la
-    return a
+    S = np.empty((4, n))
+    T = np.empty((2, n))
+    W = np.empty((2, n), dtype=np.int64)
+    return a, S, T, W
 
 
 @njit(cache=True, error_model="numpy")
@@ -428,10 +431,7 @@ def refine_batch(
     s02 = s0 * s0
     for j in prange(x0.shape[0]):
         m = n[j]
-        a = _offsets(rss[j], m, p0, c, s02)
-        S = np.empty((4, m))
-        T = np.empty((2, m))
-        W = np.empty((2, m), dtype=np.int64)
+        a, S, T, W = _episode_arrays(rss[j], m, p0, c, s02)
         cost = sse_one(x0[j, 0], x0[j, 1], pos[j], a, m, c, s02, S, T, W)
         out[j, 0], out[j, 1] = refine_one(
             x0[j, 0], x0[j, 1], cost, pos[j], a, m, c, s02, iterations, region, tol_m, S
@@ -447,10 +447,7 @@ def sse_batch(
     out = np.empty(x.shape[0])
     for j in prange(x.shape[0]):
         m = n[j]
-        a = _offsets(rss[j], m, p0, c, s02)
-        S = np.empty((4, m))
-        T = np.empty((2, m))
-        W = np.empty((2, m), dtype=np.int64)
+        a, S, T, W = _episode_arrays(rss[j], m, p0, c, s02)
         out[j] = sse_one(x[j, 0], x[j, 1], pos[j], a, m, c, s02, S, T, W)
     return out
 

@@ -106,8 +106,8 @@ _GAMMA = _gamma()
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _is_flat(p: np.ndarray) -> bool:
-    """Whether ``(V, 2)`` points span at most one dimension (to relative rounding)."""
+def _moments(p: np.ndarray) -> tuple[float, float, float, float, float]:
+    """Centroid and centred second moments of ``(V, 2)`` points: ``mx, my, sxx, syy, sxy``."""
     v = p.shape[0]
     mx = 0.0
     my = 0.0
@@ -125,6 +125,13 @@ def _is_flat(p: np.ndarray) -> bool:
         sxx += dx * dx
         syy += dy * dy
         sxy += dx * dy
+    return mx, my, sxx, syy, sxy
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _is_flat(p: np.ndarray) -> bool:
+    """Whether ``(V, 2)`` points span at most one dimension (to relative rounding)."""
+    _, _, sxx, syy, sxy = _moments(p)
     half = 0.5 * (sxx - syy)
     h = math.hypot(half, sxy)
     hi = 0.5 * (sxx + syy) + h
@@ -372,22 +379,7 @@ def _laguerre_setup(p: np.ndarray, nj: int):
         ``(cos, sin)`` of the principal-axis angle.
     """
     v = p.shape[0]
-    mx = 0.0
-    my = 0.0
-    for i in range(v):
-        mx += p[i, 0]
-        my += p[i, 1]
-    mx /= v
-    my /= v
-    sxx = 0.0
-    syy = 0.0
-    sxy = 0.0
-    for i in range(v):
-        dx = p[i, 0] - mx
-        dy = p[i, 1] - my
-        sxx += dx * dx
-        syy += dy * dy
-        sxy += dx * dy
+    mx, my, sxx, syy, sxy = _moments(p)
     scale = math.sqrt((sxx + syy) / v)
     inv = 1.0 / scale if scale > 0.0 else 1.0
     inv2 = inv * inv
