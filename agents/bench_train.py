@@ -41,7 +41,7 @@ DEFAULT_CASES: tuple[tuple[str, int], ...] = (
 
 def _case(vec: str, n_envs: int, timesteps: int, reward: str, folder: Path) -> dict[str, Any]:
     from agents.ppo import TrainConfig, train
-    from rigid_env.config import RewardConfig
+    from rigid_env.core.config import RewardConfig
 
     n_steps = max(ROLLOUT // n_envs, 2)
     cfg = TrainConfig(
@@ -86,7 +86,7 @@ def run_train_bench(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     rows = []
-    from rigid_env.bench_planners import blas_threads
+    from rigid_env.bench.planners import blas_threads
 
     with tempfile.TemporaryDirectory() as tmp, blas_threads(1):
         for reward in rewards:

@@ -29,7 +29,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from tqdm import tqdm
 
 from agents.curves import append_curve_row, last_wall_time
-from rigid_env.info import REWARD_TERMS, search_time
+from rigid_env.core.info import REWARD_TERMS, search_time
 
 __all__ = [
     "CheckpointCallback",

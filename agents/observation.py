@@ -1,8 +1,8 @@
-"""The environments' observation, computed from a :class:`~rigid_env.state.PlannerState`.
+"""The environments' observation, computed from a :class:`~rigid_env.core.state.PlannerState`.
 
 The evaluation harness hands a policy only the planner-facing state, never an observation, so a
 trained policy rebuilds the observation it was trained on from that state.
-:func:`observation_from_state` uses the envs' own :class:`rigid_env.observation.
+:func:`observation_from_state` uses the envs' own :class:`rigid_env.core.observation.
 ObservationBuilder` on batch-of-one arrays, so it equals their observations bit for bit;
 ``tests/test_observation.py`` checks it against both env APIs at every step of an episode.
 
@@ -16,9 +16,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from rigid_env.config import EstimatorConfig
-from rigid_env.observation import ObservationBuilder
-from rigid_env.state import PlannerState
+from rigid_env.core.config import EstimatorConfig
+from rigid_env.core.observation import ObservationBuilder
+from rigid_env.core.state import PlannerState
 
 __all__ = ["observation_from_state"]
 
@@ -39,7 +39,7 @@ def observation_from_state(
     Returns
     -------
     central : ndarray of shape (6 I + 7,), float32
-        The Gymnasium env's observation (layout: :meth:`rigid_env.simulation.Simulation.
+        The Gymnasium env's observation (layout: :meth:`rigid_env.core.simulation.Simulation.
         central_observations`).
     per_agent : ndarray of shape (I, 6 I + 7), float32
         Row ``i`` is the PettingZoo observation of ``uav_i``: its own block first, then the
@@ -47,7 +47,7 @@ def observation_from_state(
 
     Examples
     --------
-    >>> from rigid_env.gym_env import RSSLocalizationEnv
+    >>> from rigid_env.envs.gym_env import RSSLocalizationEnv
     >>> env = RSSLocalizationEnv(horizon_epochs=3)
     >>> obs, _ = env.reset(seed=0)
     >>> central, per_agent = observation_from_state(env.state)

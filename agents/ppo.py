@@ -3,17 +3,17 @@
 Two modes (method.md section 6):
 
 ``central``
-    one policy over the Gymnasium env (:class:`rigid_env.gym_env.RSSLocalizationEnv`), one
+    one policy over the Gymnasium env (:class:`rigid_env.envs.gym_env.RSSLocalizationEnv`), one
     ``MultiDiscrete([41] * I)`` action per step (a heading index per UAV);
 ``shared``
     one policy shared by every UAV of the PettingZoo env
-    (:class:`rigid_env.pettingzoo_env.RSSLocalizationParallelEnv`), each UAV acting on its own
+    (:class:`rigid_env.envs.pettingzoo_env.RSSLocalizationParallelEnv`), each UAV acting on its own
     observation (own block first); every ``(copy, UAV)`` pair is one slot of
     :class:`agents.sb3_adapters.ParallelEnvVecEnv`, so SB3's timesteps count UAV steps (one epoch
     of a copy is ``I`` timesteps).
 
 Training episodes end on success (``terminate_on_success``). The discount of PPO is the reward's
-``gamma`` (:class:`rigid_env.config.RewardConfig`), so the potential-based shaping is exact for
+``gamma`` (:class:`rigid_env.core.config.RewardConfig`), so the potential-based shaping is exact for
 the learner. A run folder holds::
 
     config.json          the TrainConfig, ScenarioConfig, EstimatorConfig, RewardConfig, versions
@@ -45,7 +45,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from rigid_env.config import EstimatorConfig, RewardConfig, ScenarioConfig, check_compatible
+from rigid_env.core.config import EstimatorConfig, RewardConfig, ScenarioConfig, check_compatible
 from rigid_env.fileio import FolderLock, atomic_write
 
 __all__ = [
@@ -65,7 +65,7 @@ Mode = Literal["central", "shared"]
 class TrainConfig:
     """One PPO training run (CleanRL's ``Args``): mode, budget, seed, PPO hyperparameters.
 
-    The scenario, estimator and reward are their own dataclasses (:mod:`rigid_env.config`);
+    The scenario, estimator and reward are their own dataclasses (:mod:`rigid_env.core.config`);
     the reward's ``gamma`` is PPO's discount.
     """
 
@@ -194,7 +194,7 @@ def make_vec_env(
     }
     if cfg.mode == "shared":
         from agents.sb3_adapters import ParallelEnvVecEnv
-        from rigid_env.pettingzoo_env import RSSLocalizationParallelEnv
+        from rigid_env.envs.pettingzoo_env import RSSLocalizationParallelEnv
 
         def make_parallel() -> RSSLocalizationParallelEnv:
             return RSSLocalizationParallelEnv(scenario, **kw)
@@ -202,10 +202,10 @@ def make_vec_env(
         return VecMonitor(ParallelEnvVecEnv([make_parallel] * cfg.n_envs))
     if cfg.vec in ("batched", "auto"):
         from agents.sb3_adapters import BatchedVecEnv
-        from rigid_env.vector_env import RSSLocalizationVectorEnv
+        from rigid_env.envs.vector_env import RSSLocalizationVectorEnv
 
         return VecMonitor(BatchedVecEnv(RSSLocalizationVectorEnv(cfg.n_envs, scenario, **kw)))
-    from rigid_env.gym_env import RSSLocalizationEnv
+    from rigid_env.envs.gym_env import RSSLocalizationEnv
 
     if cfg.vec == "subproc":
         # a picklable factory (a closure is not, under forkserver/spawn)
@@ -228,7 +228,7 @@ class _SingleEnvFactory:
     def __call__(self) -> Any:
         from stable_baselines3.common.monitor import Monitor
 
-        from rigid_env.gym_env import RSSLocalizationEnv
+        from rigid_env.envs.gym_env import RSSLocalizationEnv
 
         return Monitor(RSSLocalizationEnv(self.scenario, **self.kw))
 
@@ -313,7 +313,7 @@ def _safe_objects(path: Path, cfg: TrainConfig, scenario: ScenarioConfig) -> dic
     except ImportError:  # stable-baselines3 < 2.6
         from stable_baselines3.common.utils import get_schedule_fn  # type: ignore[assignment]
 
-    from rigid_env.observation import obs_bounds
+    from rigid_env.core.observation import obs_bounds
 
     try:
         with zipfile.ZipFile(path) as z:

@@ -1,6 +1,6 @@
 """A trained PPO model as a planner of the evaluation harness (a :class:`BasePolicy`).
 
-The harness hands a policy a :class:`~rigid_env.state.PlannerState`, not an observation:
+The harness hands a policy a :class:`~rigid_env.core.state.PlannerState`, not an observation:
 :class:`PPOPolicy` rebuilds the observation the model was trained on
 (:func:`agents.observation.observation_from_state`, with the run's estimator region) and maps
 it to one heading index per UAV. The mode (``central`` or ``shared``) and the configs are read
@@ -26,8 +26,8 @@ from agents.observation import observation_from_state
 from agents.ppo import TrainConfig, load_run_config
 from baselines.base import BasePolicy
 from rigid_env._types import IntArray
-from rigid_env.config import EstimatorConfig, RewardConfig, ScenarioConfig
-from rigid_env.state import PlannerState
+from rigid_env.core.config import EstimatorConfig, RewardConfig, ScenarioConfig
+from rigid_env.core.state import PlannerState
 
 __all__ = ["PPOPolicy", "find_run_folder"]
 

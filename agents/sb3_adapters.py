@@ -7,7 +7,7 @@
     sharing), each agent acting on its own observation. Used for ``rigid-env train --mode
     shared`` (no SuperSuit).
 :class:`BatchedVecEnv`
-    :class:`rigid_env.vector_env.RSSLocalizationVectorEnv` (``N`` episodes stepped in one
+    :class:`rigid_env.envs.vector_env.RSSLocalizationVectorEnv` (``N`` episodes stepped in one
     numpy call) as an SB3 ``VecEnv`` with ``N`` slots, for ``--mode central --vec batched``.
 
 Both follow SB3's ``VecEnv`` contract: ``reset()`` returns the observations only (the reset
@@ -33,7 +33,7 @@ from stable_baselines3.common.vec_env.base_vec_env import (
     VecEnvStepReturn,
 )
 
-from rigid_env.vector_env import RSSLocalizationVectorEnv
+from rigid_env.envs.vector_env import RSSLocalizationVectorEnv
 
 __all__ = ["BatchedVecEnv", "ParallelEnvVecEnv"]
 
@@ -47,7 +47,7 @@ class ParallelEnvVecEnv(VecEnv):
         Each returns a new PettingZoo ``ParallelEnv`` (one per copy). Every copy must have the
         same ``possible_agents``, all sharing one observation space and one action space, and
         every agent of a copy must end at the same step (a shared team episode, as in
-        :class:`rigid_env.pettingzoo_env.RSSLocalizationParallelEnv`).
+        :class:`rigid_env.envs.pettingzoo_env.RSSLocalizationParallelEnv`).
 
     Notes
     -----
@@ -180,7 +180,7 @@ class ParallelEnvVecEnv(VecEnv):
 
 
 class BatchedVecEnv(VecEnv):
-    """:class:`~rigid_env.vector_env.RSSLocalizationVectorEnv` as an SB3 ``VecEnv``.
+    """:class:`~rigid_env.envs.vector_env.RSSLocalizationVectorEnv` as an SB3 ``VecEnv``.
 
     Parameters
     ----------

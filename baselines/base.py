@@ -1,6 +1,6 @@
 """The planner interface shared by every heuristic policy, and its decision-time records.
 
-A policy sees only the :class:`~rigid_env.state.PlannerState` (never the true target) and
+A policy sees only the :class:`~rigid_env.core.state.PlannerState` (never the true target) and
 returns one candidate index per UAV. Usage::
 
     policy = make_policy("rsv", prune_k=20)
@@ -21,10 +21,10 @@ from typing import TYPE_CHECKING, Protocol, runtime_checkable
 import numpy as np
 
 from rigid_env._types import IntArray
-from rigid_env.state import PlannerState
+from rigid_env.core.state import PlannerState
 
 if TYPE_CHECKING:
-    from rigid_env.config import ScenarioConfig
+    from rigid_env.core.config import ScenarioConfig
 
 __all__ = ["BasePolicy", "DecisionRecord", "Policy", "agent_names"]
 

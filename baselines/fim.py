@@ -13,12 +13,12 @@ import numpy as np
 
 from baselines.base import BasePolicy
 from rigid_env._types import FloatArray, IntArray
-from rigid_env.fim import planner_fisher_coefficient
+from rigid_env.core.fim import planner_fisher_coefficient
+from rigid_env.core.state import PlannerState
 from rigid_env.kernels import fim as kfim
-from rigid_env.state import PlannerState
 
 if TYPE_CHECKING:
-    from rigid_env.config import ScenarioConfig
+    from rigid_env.core.config import ScenarioConfig
 
 __all__ = ["MAX_JOINT_COMBINATIONS", "FIMPolicy", "all_candidates", "joint_combinations"]
 
@@ -68,7 +68,7 @@ class FIMPolicy(BasePolicy):
     -----
     Ties go to the lowest candidate index (``numpy.argmax``). A noise-free channel uses
     ``b = 1`` (ranking is unchanged by ``b``). Scoring is the numba kernel
-    :mod:`rigid_env.kernels.fim` (its oracle: :func:`rigid_env.fim.fim_det_with_candidates`).
+    :mod:`rigid_env.kernels.fim` (its oracle: :func:`rigid_env.core.fim.fim_det_with_candidates`).
     """
 
     name = "fim"

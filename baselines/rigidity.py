@@ -36,10 +36,9 @@ import numpy as np
 from baselines.base import BasePolicy
 from baselines.fim import all_candidates, check_joint_size, joint_combinations
 from rigid_env._types import FloatArray, IntArray
-from rigid_env.config import ScenarioConfig
-from rigid_env.fim import fisher_weights, planner_fisher_coefficient
-from rigid_env.kernels import rigidity as kr
-from rigid_env.rigidity import (
+from rigid_env.core.config import ScenarioConfig
+from rigid_env.core.fim import fisher_weights, planner_fisher_coefficient
+from rigid_env.core.rigidity import (
     PruningQueue,
     complete_edges,
     exact_triplet,
@@ -56,7 +55,8 @@ from rigid_env.rigidity import (
     svd_triplet,
     top_k,
 )
-from rigid_env.state import PlannerState
+from rigid_env.core.state import PlannerState
+from rigid_env.kernels import rigidity as kr
 
 __all__ = ["PRESETS", "RigidityConfig", "RigidityPolicy"]
 
@@ -193,11 +193,11 @@ class RigidityPolicy(BasePolicy):
       already placed this epoch, the free vertex (or vertices, joint search), the target.
     * The reference candidate of the smooth update is the middle one (keep heading).
     * Pruning with "rss" or "recent" priorities is incremental: the policy keeps a
-      :class:`~rigid_env.rigidity.PruningQueue` across the decisions of an episode and pushes
+      :class:`~rigid_env.core.rigidity.PruningQueue` across the decisions of an episode and pushes
       only the new measurements (``O(I log K)`` per decision). It notices a new episode (or a
       state that does not continue the previous one) and rebuilds. The "fisher" priority moves
       with the estimate, so it is recomputed from every measurement each decision
-      (:func:`~rigid_env.rigidity.top_k`, ``O(N)``).
+      (:func:`~rigid_env.core.rigidity.top_k`, ``O(N)``).
     * Ties between candidates go to the lowest index (``numpy.argmax``).
     * ``decision_records[i].framework_measurements`` is the number of retained measurement
       vertices (``K`` once pruning is active).

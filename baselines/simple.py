@@ -6,7 +6,7 @@ import numpy as np
 
 from baselines.base import BasePolicy
 from rigid_env._types import IntArray
-from rigid_env.state import PlannerState
+from rigid_env.core.state import PlannerState
 
 __all__ = ["RandomPolicy", "StraightPolicy"]
 

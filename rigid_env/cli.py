@@ -16,9 +16,9 @@ from pathlib import Path
 from typing import Any
 
 from rigid_env.cliargs import add_dataclass_options, dataclass_from_options
-from rigid_env.config import EstimatorConfig, RewardConfig, ScenarioConfig
-from rigid_env.info import search_time
-from rigid_env.scenarios import SCENARIOS
+from rigid_env.core.config import EstimatorConfig, RewardConfig, ScenarioConfig
+from rigid_env.core.info import search_time
+from rigid_env.envs.scenarios import SCENARIOS
 
 __all__ = ["EXIT_CODES", "main"]
 
@@ -43,8 +43,8 @@ def _demo(ns: argparse.Namespace) -> int:
     import numpy as np
 
     from baselines import make_policy
-    from rigid_env.gym_env import RSSLocalizationEnv
-    from rigid_env.render import Renderer
+    from rigid_env.envs.gym_env import RSSLocalizationEnv
+    from rigid_env.envs.render import Renderer
 
     scenario = dataclass_from_options(ScenarioConfig, ns)
     env = RSSLocalizationEnv(scenario)
@@ -88,7 +88,12 @@ def _demo(ns: argparse.Namespace) -> int:
 
 
 def _suite(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
-    from rigid_env.suite import REFERENCE_POLICIES, SuiteConfig, leaderboard_tables, run_suite
+    from rigid_env.evaluation.suite import (
+        REFERENCE_POLICIES,
+        SuiteConfig,
+        leaderboard_tables,
+        run_suite,
+    )
 
     config = SuiteConfig(
         scenarios=tuple(ns.scenario) if ns.scenario else SuiteConfig().scenarios,
@@ -124,7 +129,7 @@ def _bench(ns: argparse.Namespace) -> int:
     out = Path(ns.out)
     res: dict[str, Any]
     if ns.what == "env":
-        from rigid_env.bench_env import run_env_bench
+        from rigid_env.bench.env import run_env_bench
 
         steps = {} if ns.steps is None else {"steps": ns.steps}
         res = run_env_bench(
@@ -144,12 +149,12 @@ def _bench(ns: argparse.Namespace) -> int:
         res = run_train_bench(out, **({} if ns.steps is None else {"timesteps": ns.steps}))
         keys = [k for k in res if k.startswith("goal")]
     elif ns.what == "vector":
-        from rigid_env.bench_vector import run_vector_bench
+        from rigid_env.bench.vector import run_vector_bench
 
         res = run_vector_bench(out)
         keys = ["goal"] if "goal" in res else []
     else:
-        from rigid_env.bench_planners import run_planner_bench
+        from rigid_env.bench.planners import run_planner_bench
 
         res = run_planner_bench(out, quick=ns.quick)
         keys = [k for k in res if k.startswith("goal")]
@@ -188,7 +193,7 @@ def _evaluate(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
     import dataclasses
     import datetime
 
-    from rigid_env.evaluate import EvaluationConfig, PolicySpec, run_evaluation
+    from rigid_env.evaluation import EvaluationConfig, PolicySpec, run_evaluation
 
     scenario_given = any(hasattr(ns, f.name) for f in dataclasses.fields(ScenarioConfig))
     estimator_given = any(

@@ -2,7 +2,7 @@
 
 Each field of a config dataclass becomes ``--field-name`` with its type, its default, and its
 attribute docstring as help, so ``rigid-env <command> --help`` documents every default in the
-one place where it is defined (:mod:`rigid_env.config`).
+one place where it is defined (:mod:`rigid_env.core.config`).
 """
 
 from __future__ import annotations

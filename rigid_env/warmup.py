@@ -21,8 +21,8 @@ __all__ = ["warm_up"]
 def warm_up(*, planners: bool = True) -> float:
     """Run every kernel once (single env, batched env, each reward, the planners); seconds."""
     t0 = time.perf_counter()
-    from rigid_env.config import EstimatorConfig, RewardConfig, ScenarioConfig
-    from rigid_env.simulation import Simulation
+    from rigid_env.core.config import EstimatorConfig, RewardConfig, ScenarioConfig
+    from rigid_env.core.simulation import Simulation
 
     scen = ScenarioConfig(horizon_epochs=3)
     for reward in (RewardConfig(), RewardConfig(kind="fim"), RewardConfig(kind="sparse")):
@@ -33,7 +33,7 @@ def warm_up(*, planners: bool = True) -> float:
             sim.central_observations()
     if planners:
         from baselines import available_policies, make_policy
-        from rigid_env.gym_env import RSSLocalizationEnv
+        from rigid_env.envs.gym_env import RSSLocalizationEnv
 
         env = RSSLocalizationEnv(config=scen)
         for name in available_policies():

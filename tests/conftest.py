@@ -6,7 +6,7 @@ from collections.abc import Iterator
 import pytest
 from hypothesis import HealthCheck, settings
 
-from rigid_env.bench_planners import blas_threads
+from rigid_env.bench.planners import blas_threads
 
 # Hypothesis profiles. Select one with `--hypothesis-profile NAME` (wins) or the environment
 # variable RIGID_ENV_HYPOTHESIS_PROFILE; the default is "ci" when $CI is set, else "dev".

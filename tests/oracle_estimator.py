@@ -24,9 +24,9 @@ from __future__ import annotations
 import numpy as np
 
 from rigid_env._types import BoolArray, FloatArray
-from rigid_env.channel import log_range_coefficient
-from rigid_env.config import EstimatorConfig, ScenarioConfig
-from rigid_env.fim import fisher_coefficient, fisher_information
+from rigid_env.core.channel import log_range_coefficient
+from rigid_env.core.config import EstimatorConfig, ScenarioConfig
+from rigid_env.core.fim import fisher_coefficient, fisher_information
 
 __all__ = ["GridEstimator", "covariance_crlb", "refine_gauss_newton", "sse_at"]
 
@@ -114,7 +114,7 @@ def refine_gauss_newton(
     mask : ndarray of shape (B, N) or None
         Which entries are real measurements (None: all).
     p0, c, s0 : float
-        ``P0``, :func:`~rigid_env.channel.log_range_coefficient`, ``s0``.
+        ``P0``, :func:`~rigid_env.core.channel.log_range_coefficient`, ``s0``.
     iterations : int
         Most LM iterations. A step is kept only where it lowers the cost, else the damping
         grows; an episode whose Gauss-Newton step is shorter than ``tol_m`` stops there.

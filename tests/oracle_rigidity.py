@@ -21,7 +21,7 @@ from functools import lru_cache
 import numpy as np
 
 from rigid_env._types import BoolArray, FloatArray, IntArray
-from rigid_env.rigidity import (
+from rigid_env.core.rigidity import (
     gram,
     gram_complete,
     num_trivial_and_k,

@@ -15,10 +15,10 @@ from baselines import (
     available_policies,
     make_policy,
 )
-from rigid_env.bench_planners import synthetic_episode
-from rigid_env.config import ScenarioConfig
-from rigid_env.fim import fim_det_with_candidates, fisher_coefficient, fisher_information
-from rigid_env.gym_env import RSSLocalizationEnv
+from rigid_env.bench.planners import synthetic_episode
+from rigid_env.core.config import ScenarioConfig
+from rigid_env.core.fim import fim_det_with_candidates, fisher_coefficient, fisher_information
+from rigid_env.envs.gym_env import RSSLocalizationEnv
 
 pytestmark = pytest.mark.usefixtures("one_blas_thread")
 

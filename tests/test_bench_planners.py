@@ -6,7 +6,7 @@ import json
 
 import numpy as np
 
-from rigid_env.bench_planners import blas_threads, run_planner_bench, synthetic_episode
+from rigid_env.bench.planners import blas_threads, run_planner_bench, synthetic_episode
 
 
 def test_quick_bench_writes_outputs(tmp_path) -> None:

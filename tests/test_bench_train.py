@@ -11,7 +11,7 @@ pytest.importorskip("stable_baselines3")
 
 from agents.bench_train import ROLLOUT, run_train_bench
 from agents.ppo import TrainConfig, make_vec_env
-from rigid_env.config import EstimatorConfig, RewardConfig, ScenarioConfig
+from rigid_env.core.config import EstimatorConfig, RewardConfig, ScenarioConfig
 
 
 @pytest.mark.slow

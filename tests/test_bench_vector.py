@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from rigid_env.bench_vector import run_vector_bench
+from rigid_env.bench.vector import run_vector_bench
 
 
 def test_vector_bench_writes_json_and_plot(tmp_path: Path) -> None:
@@ -42,7 +42,7 @@ def test_vector_bench_bad_sizes(tmp_path: Path) -> None:
 
 
 def test_mpe_reference_is_a_rate_or_an_error() -> None:
-    from rigid_env.bench_vector import mpe_simple_spread_rate
+    from rigid_env.bench.vector import mpe_simple_spread_rate
 
     got = mpe_simple_spread_rate(8)
     try:

@@ -3,8 +3,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rigid_env.channel import mean_rss, sample_rss
-from rigid_env.config import ScenarioConfig
+from rigid_env.core.channel import mean_rss, sample_rss
+from rigid_env.core.config import ScenarioConfig
 
 
 def test_mean_rss_follows_the_path_loss_model() -> None:

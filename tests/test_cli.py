@@ -6,9 +6,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rigid_env.bench_env import run_env_bench
+from rigid_env.bench.env import run_env_bench
 from rigid_env.cli import main
-from rigid_env.config import ScenarioConfig
+from rigid_env.core.config import ScenarioConfig
 
 
 def test_demo_writes_png_and_gif(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -7,7 +7,7 @@ import gymnasium as gym
 import pytest
 
 import rigid_env
-from rigid_env.config import EstimatorConfig, RewardConfig, ScenarioConfig, check_compatible
+from rigid_env.core.config import EstimatorConfig, RewardConfig, ScenarioConfig, check_compatible
 
 
 def test_defaults_are_the_papers() -> None:

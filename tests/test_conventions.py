@@ -14,8 +14,8 @@ from gymnasium.vector import AutoresetMode
 
 import rigid_env
 from rigid_env import ENV_ID, RewardConfig, ScenarioConfig
-from rigid_env.info import INFO_KEYS, reward_terms
-from rigid_env.vector_env import RSSLocalizationVectorEnv
+from rigid_env.core.info import INFO_KEYS, reward_terms
+from rigid_env.envs.vector_env import RSSLocalizationVectorEnv
 
 VECTOR_KEYS = set(INFO_KEYS) | {"_" + k for k in INFO_KEYS}
 
@@ -191,8 +191,8 @@ def test_single_episode_info_is_the_batched_row() -> None:
     keys in the same order, the same numpy types and values, at reset and after steps."""
     import numpy as np
 
-    from rigid_env.gym_env import RSSLocalizationEnv
-    from rigid_env.info import REWARD_TERMS
+    from rigid_env.core.info import REWARD_TERMS
+    from rigid_env.envs.gym_env import RSSLocalizationEnv
 
     env = RSSLocalizationEnv(horizon_epochs=40)
     _, info = env.reset(seed=3)

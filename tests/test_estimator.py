@@ -3,9 +3,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rigid_env.config import EstimatorConfig, ScenarioConfig
-from rigid_env.estimator import GridEstimator, covariance_crlb
-from rigid_env.fim import fisher_coefficient
+from rigid_env.core.config import EstimatorConfig, ScenarioConfig
+from rigid_env.core.estimator import GridEstimator, covariance_crlb
+from rigid_env.core.fim import fisher_coefficient
 
 
 def _fit(positions: np.ndarray, rss: np.ndarray, est: GridEstimator) -> np.ndarray:
@@ -16,7 +16,7 @@ def _fit(positions: np.ndarray, rss: np.ndarray, est: GridEstimator) -> np.ndarr
 
 
 def _noise_free_rss(cfg: ScenarioConfig, positions: np.ndarray, target: np.ndarray) -> np.ndarray:
-    from rigid_env.channel import mean_rss
+    from rigid_env.core.channel import mean_rss
 
     return mean_rss(positions, target, cfg)
 
@@ -149,7 +149,7 @@ def test_refinement_kernel_alone_batched_and_against_the_oracle() -> None:
     import numba
     import oracle_estimator as oracle
 
-    from rigid_env.estimator import refine_gauss_newton
+    from rigid_env.core.estimator import refine_gauss_newton
 
     cfg = ScenarioConfig()
     est = GridEstimator(cfg, EstimatorConfig(), 1)
@@ -212,6 +212,6 @@ def test_estimate_and_covariance_kernels_match_the_oracle() -> None:
     np.testing.assert_allclose(C_new, C_old, rtol=1e-10)
     # and the SSE at the estimate is the grid formula's
     sse = oracle.sse_at(x_old, pos, rss, mask, **new._kw)
-    from rigid_env.estimator import sse_at
+    from rigid_env.core.estimator import sse_at
 
     np.testing.assert_allclose(sse_at(x_old, pos, rss, mask, **new._kw), sse, rtol=1e-12)

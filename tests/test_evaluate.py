@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 from rigid_env.cli import main
-from rigid_env.evaluate import (
+from rigid_env.evaluation import (
     COLUMNS,
     WALL_TIME_COLUMNS,
     EvaluationConfig,
@@ -420,12 +420,12 @@ def test_unwritable_out_is_a_one_line_error_with_its_own_code(
     monkeypatch: pytest.MonkeyPatch,
     error: OSError,
 ) -> None:
-    import rigid_env.evaluate as ev
+    from rigid_env.evaluation import store
 
     def fail(path: Path, data: bytes) -> None:
         raise type(error)(error.errno, error.strerror, str(path))
 
-    monkeypatch.setattr(ev, "_atomic_write", fail)
+    monkeypatch.setattr(store, "_atomic_write", fail)  # every write of the harness
     out = tmp_path / "full"
     rc = main(["evaluate", "--policy", "straight", *SMALL, "--workers", "1", "--out", str(out)])
     assert rc == 3

@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rigid_env.fim import (
+from rigid_env.core.fim import (
     fim_det,
     fim_det_with_candidates,
     fisher_coefficient,

@@ -7,8 +7,8 @@ from gymnasium.utils.env_checker import check_env
 
 import rigid_env
 from rigid_env import ENV_ID, RewardConfig
-from rigid_env.info import INFO_KEYS, reward_terms
-from rigid_env.observation import obs_size
+from rigid_env.core.info import INFO_KEYS, reward_terms
+from rigid_env.core.observation import obs_size
 
 
 def _rollout(env: gym.Env, seed: int, actions: np.ndarray) -> list[tuple]:

@@ -8,7 +8,7 @@ import sys
 
 def test_core_imports_no_rl_dependencies() -> None:
     code = (
-        "import sys, gymnasium as gym, rigid_env, baselines, rigid_env.evaluate, rigid_env.cli\n"
+        "import sys, gymnasium as gym, rigid_env, baselines, rigid_env.evaluation, rigid_env.cli\n"
         "env = gym.make('rigid_env/RSSLocalization-v0'); env.reset(seed=0)\n"
         "rigid_env.parallel_env().reset(seed=0)\n"
         "rl = ('torch', 'stable_baselines3', 'tensorboard', 'ray')\n"

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from rigid_env import metrics
+from rigid_env.evaluation import metrics
 
 # 5 episodes x 6 epochs (epoch_s = 2 s); success: error <= 50 m
 ERRORS = np.array(

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from agents.observation import observation_from_state
-from rigid_env.config import EstimatorConfig, RewardConfig, ScenarioConfig
-from rigid_env.gym_env import RSSLocalizationEnv
-from rigid_env.pettingzoo_env import RSSLocalizationParallelEnv
+from rigid_env.core.config import EstimatorConfig, RewardConfig, ScenarioConfig
+from rigid_env.envs.gym_env import RSSLocalizationEnv
+from rigid_env.envs.pettingzoo_env import RSSLocalizationParallelEnv
 
 SCENARIOS = {
     "default-2uav": (ScenarioConfig(horizon_epochs=40), EstimatorConfig()),

@@ -5,7 +5,7 @@ import pytest
 from pettingzoo.test import api_test, max_cycles_test, parallel_api_test, seed_test
 
 import rigid_env
-from rigid_env.gym_env import RSSLocalizationEnv
+from rigid_env.envs.gym_env import RSSLocalizationEnv
 
 
 def test_parallel_api_test() -> None:

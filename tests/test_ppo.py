@@ -20,9 +20,9 @@ from agents.observation import observation_from_state
 from agents.ppo import TrainConfig, load_run_config, train
 from agents.ppo_policy import PPOPolicy
 from rigid_env.cli import main
-from rigid_env.config import EstimatorConfig, RewardConfig, ScenarioConfig
-from rigid_env.evaluate import PolicySpec, run_episode
-from rigid_env.gym_env import RSSLocalizationEnv
+from rigid_env.core.config import EstimatorConfig, RewardConfig, ScenarioConfig
+from rigid_env.envs.gym_env import RSSLocalizationEnv
+from rigid_env.evaluation import PolicySpec, run_episode
 
 SCENARIO = ScenarioConfig(horizon_epochs=20)
 # A small estimator region (not the default) checks that the policy uses the run's region.

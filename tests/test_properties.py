@@ -14,7 +14,7 @@ from rigid_env import RewardConfig, ScenarioConfig
 
 def _finite_info(info: dict) -> bool:
     for k, v in info.items():
-        if k == "search_time_s":  # +inf until the search succeeds (rigid_env.info); never NaN
+        if k == "search_time_s":  # +inf until the search succeeds (rigid_env.core.info); never NaN
             if np.isnan(v):
                 return False
         elif isinstance(v, dict):

@@ -16,7 +16,7 @@ from oracle_rigidity import (
     sigma_k_exact_np,
 )
 
-from rigid_env.rigidity import (
+from rigid_env.core.rigidity import (
     PruningQueue,
     complete_edges,
     exact_triplet,
@@ -608,7 +608,7 @@ def test_randomized_svd_exact_from_sketch_k(family: str) -> None:
 
 
 def test_fim_kernel_matches_numpy() -> None:
-    from rigid_env.fim import fim_det_with_candidates, fisher_information
+    from rigid_env.core.fim import fim_det_with_candidates, fisher_information
     from rigid_env.kernels import fim as kfim
 
     rng = np.random.default_rng(805)

@@ -14,10 +14,10 @@ from stable_baselines3.common.env_checker import check_env
 from stable_baselines3.common.vec_env import DummyVecEnv, VecCheckNan
 
 from agents.sb3_adapters import BatchedVecEnv, ParallelEnvVecEnv
-from rigid_env.config import RewardConfig, ScenarioConfig
-from rigid_env.gym_env import RSSLocalizationEnv
-from rigid_env.pettingzoo_env import RSSLocalizationParallelEnv
-from rigid_env.vector_env import RSSLocalizationVectorEnv
+from rigid_env.core.config import RewardConfig, ScenarioConfig
+from rigid_env.envs.gym_env import RSSLocalizationEnv
+from rigid_env.envs.pettingzoo_env import RSSLocalizationParallelEnv
+from rigid_env.envs.vector_env import RSSLocalizationVectorEnv
 
 SHORT = ScenarioConfig(num_uavs=2, horizon_epochs=4)
 # A success radius this large succeeds at once: episodes end by termination, not truncation.

@@ -13,7 +13,7 @@ from pettingzoo.test import parallel_api_test
 
 import rigid_env
 from rigid_env import SCENARIOS
-from rigid_env.oracle import OraclePolicy
+from rigid_env.evaluation.oracle import OraclePolicy
 
 IDS = sorted(SCENARIOS)
 
@@ -58,7 +58,7 @@ def test_scenarios_differ_in_what_they_name() -> None:
 
 def test_the_oracle_is_not_a_planner() -> None:
     from baselines import available_policies, make_policy
-    from rigid_env.state import PlannerState
+    from rigid_env.core.state import PlannerState
 
     assert "oracle" not in available_policies()
     with pytest.raises(ValueError, match="oracle"):

@@ -7,9 +7,9 @@ from pathlib import Path
 
 import pytest
 
-import rigid_env.suite as suite_mod
+import rigid_env.evaluation.suite as suite_mod
 from rigid_env.cli import main
-from rigid_env.suite import SuiteConfig, run_suite
+from rigid_env.evaluation.suite import SuiteConfig, run_suite
 
 SCEN = ("rigid_env/RSSSearch-v0", "rigid_env/RSSSearchSeparated-v0")
 POLICIES = ("oracle", "random", "straight", "fim")

@@ -6,8 +6,8 @@ import pytest
 
 import rigid_env
 from rigid_env import ENV_ID
-from rigid_env.info import INFO_KEYS, reward_terms
-from rigid_env.vector_env import RSSLocalizationVectorEnv
+from rigid_env.core.info import INFO_KEYS, reward_terms
+from rigid_env.envs.vector_env import RSSLocalizationVectorEnv
 
 
 def test_make_vec_vector_entry_point() -> None:
@@ -96,10 +96,10 @@ def test_gymnasium_vector_checks() -> None:
 def test_reward_queue_keeps_the_heap_set_alone_and_batched(priority: str) -> None:
     """The reward's size-K queue (the epoch kernel's) keeps exactly what a heap keeps, also with
     many tied priorities; and a batched env's queues are those of single envs."""
-    from rigid_env.config import EstimatorConfig, RewardConfig, ScenarioConfig
+    from rigid_env.core.config import EstimatorConfig, RewardConfig, ScenarioConfig
+    from rigid_env.core.rigidity import PruningQueue
+    from rigid_env.core.simulation import Simulation
     from rigid_env.kernels.epoch import queue_push
-    from rigid_env.rigidity import PruningQueue
-    from rigid_env.simulation import Simulation
 
     K, I, B = 5, 2, 4
     rng = np.random.default_rng(7)
@@ -155,7 +155,7 @@ def test_episodes_are_bit_identical_alone_batched_and_on_any_thread_count(
     autoresets at different epochs), and with 1 or 2 kernel threads, bit for bit."""
     import numba
 
-    from rigid_env.config import RewardConfig
+    from rigid_env.core.config import RewardConfig
 
     n, steps = 6, 60
     rc = RewardConfig(**reward)  # type: ignore[arg-type]
@@ -200,9 +200,9 @@ def test_vector_flags_must_be_bools(name: str) -> None:
 
 
 def test_epoch_kernel_state_is_in_the_documented_order() -> None:
-    from rigid_env.config import EstimatorConfig, RewardConfig, ScenarioConfig
+    from rigid_env.core.config import EstimatorConfig, RewardConfig, ScenarioConfig
+    from rigid_env.core.simulation import Simulation
     from rigid_env.kernels.epoch import STATE_FIELDS
-    from rigid_env.simulation import Simulation
 
     sim = Simulation(ScenarioConfig(), EstimatorConfig(), RewardConfig(), batch=2)
     state = sim._state()

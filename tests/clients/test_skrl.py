@@ -13,7 +13,7 @@ from skrl.envs.wrappers.torch import wrap_env  # noqa: E402
 
 import rigid_env  # noqa: E402
 from rigid_env import ENV_ID  # noqa: E402
-from rigid_env.observation import obs_size  # noqa: E402
+from rigid_env.core.observation import obs_size  # noqa: E402
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning", "ignore::UserWarning")
 

@@ -16,7 +16,7 @@ from stable_baselines3.common.vec_env import VecMonitor
 from supersuit import concat_vec_envs_v1, pettingzoo_env_to_vec_env_v1
 
 import rigid_env
-from rigid_env.info import INFO_KEYS
+from rigid_env.core.info import INFO_KEYS
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning", "ignore::UserWarning")
 

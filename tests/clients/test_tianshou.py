@@ -13,7 +13,7 @@ from tianshou.env.pettingzoo_env import PettingZooEnv
 
 import rigid_env
 from rigid_env import ENV_ID
-from rigid_env.info import INFO_KEYS
+from rigid_env.core.info import INFO_KEYS
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning", "ignore::UserWarning")
 

@@ -15,7 +15,7 @@ from torchrl.envs.utils import check_env_specs  # noqa: E402
 
 import rigid_env  # noqa: E402
 from rigid_env import ENV_ID  # noqa: E402
-from rigid_env.info import INFO_KEYS  # noqa: E402
+from rigid_env.core.info import INFO_KEYS  # noqa: E402
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning", "ignore::UserWarning")
 

@@ -4,7 +4,7 @@
 ``(T80_random - T80) / (T80_random - T80_oracle)`` (1 = the oracle, 0 = random flight). It
 reads the target from the simulation itself, which no policy may do; so it lives here, outside
 :func:`baselines.make_policy` and its planner-state contract (a
-:class:`~rigid_env.state.PlannerState` has no target field), and the harness runs it through
+:class:`~rigid_env.core.state.PlannerState` has no target field), and the harness runs it through
 its own entry point (:meth:`OraclePolicy.act_privileged`), never through ``act(state)``.
 
 Each epoch every UAV takes the candidate heading (within its turn limit) closest to the
@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from rigid_env._types import IntArray
-from rigid_env.kinematics import wrap_angle
+from rigid_env.core.kinematics import wrap_angle
 
 __all__ = ["OraclePolicy"]
 

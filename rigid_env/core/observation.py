@@ -17,7 +17,7 @@ global (7 values):
 The per-UAV view of UAV ``i`` (PettingZoo) lists its own block first, then the other UAVs in
 cyclic order ``i + 1, ..., i - 1``, then the global block.
 
-Everything here is computable from a :class:`~rigid_env.state.PlannerState` plus the
+Everything here is computable from a :class:`~rigid_env.core.state.PlannerState` plus the
 estimator's region (:meth:`ObservationBuilder.from_state`), which is how a trained policy
 rebuilds its observation inside the evaluation harness.
 """
@@ -27,9 +27,9 @@ from __future__ import annotations
 import numpy as np
 
 from rigid_env._types import FloatArray, IntArray
-from rigid_env.config import EstimatorConfig, ScenarioConfig
+from rigid_env.core.config import EstimatorConfig, ScenarioConfig
+from rigid_env.core.state import PlannerState
 from rigid_env.kernels.epoch import observe_batch
-from rigid_env.state import PlannerState
 
 __all__ = ["OBS_GLOBAL", "OBS_PER_UAV", "ObservationBuilder", "obs_bounds", "obs_size"]
 

@@ -1,7 +1,7 @@
 """Decision-time benchmark of the heuristic planners (the paper's execution-time figure).
 
 :func:`run_planner_bench` times one planning decision (all UAVs, all candidates) of each solver
-against the number of measurements, on synthetic :class:`~rigid_env.state.PlannerState`
+against the number of measurements, on synthetic :class:`~rigid_env.core.state.PlannerState`
 objects (random-walk trajectories of the UAVs from the single base, estimate near the origin),
 in one process, and writes ``planners.json`` and ``planners.png``. Every solver decides on the
 same states. The json holds the means, the fitted log-log slopes, the paper's complexity table,
@@ -27,10 +27,10 @@ from typing import Any
 import numpy as np
 
 from rigid_env._types import FloatArray
-from rigid_env.config import ScenarioConfig
+from rigid_env.core.config import ScenarioConfig
+from rigid_env.core.kinematics import advance, turn_offsets
+from rigid_env.core.state import PlannerState, _frozen
 from rigid_env.fileio import atomic_write
-from rigid_env.kinematics import advance, turn_offsets
-from rigid_env.state import PlannerState, _frozen
 
 __all__ = [
     "PAPER_COMPLEXITY",
@@ -190,7 +190,7 @@ def literal_floors(
       the ``ref_n``-measurement framework: R+S replaces the ``l`` SVDs of a UAV's candidates by
       one randomized SVD (plus the cheap smooth update), so this is the most it can gain.
     """
-    from rigid_env.rigidity import complete_edges, randomized_svd, rigidity_matrix
+    from rigid_env.core.rigidity import complete_edges, randomized_svd, rigidity_matrix
 
     rng = np.random.default_rng(0)
     I = states[0].num_uavs

@@ -7,8 +7,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from rigid_env._types import FloatArray, IntArray
-from rigid_env.config import ScenarioConfig
-from rigid_env.kinematics import candidate_positions, turn_offsets
+from rigid_env.core.config import ScenarioConfig
+from rigid_env.core.kinematics import candidate_positions, turn_offsets
 
 __all__ = ["PlannerState"]
 

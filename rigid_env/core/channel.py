@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from rigid_env._types import FloatArray
-from rigid_env.config import ScenarioConfig
+from rigid_env.core.config import ScenarioConfig
 
 __all__ = ["log_range_coefficient", "mean_rss", "sample_rss"]
 

@@ -9,10 +9,10 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from rigid_env.config import EstimatorConfig, RewardConfig, ScenarioConfig, resolve_env_configs
-from rigid_env.observation import obs_bounds
-from rigid_env.simulation import build_simulation
-from rigid_env.state import PlannerState
+from rigid_env.core.config import EstimatorConfig, RewardConfig, ScenarioConfig, resolve_env_configs
+from rigid_env.core.observation import obs_bounds
+from rigid_env.core.simulation import build_simulation
+from rigid_env.core.state import PlannerState
 
 __all__ = ["RSSLocalizationEnv", "check_action", "check_flag"]
 
@@ -103,7 +103,7 @@ class RSSLocalizationEnv(gym.Env[np.ndarray, np.ndarray]):
 
     ## Rewards
     ``r_t = w_shaping (gamma Phi(s_{t+1}) - Phi(s_t)) + w_success [e_t <= 50 m] - w_time``
-    (:class:`~rigid_env.config.RewardConfig`). ``Phi = sigma_k / rigidity_scale`` of the
+    (:class:`~rigid_env.core.config.RewardConfig`). ``Phi = sigma_k / rigidity_scale`` of the
     pruned rigidity framework (the ``rigidity_prune_k`` highest-RSS measurement positions plus
     a target vertex at the estimate), ``log det J / fim_scale`` for ``kind="fim"``, or 0 for
     ``kind="sparse"``; ``Phi`` of a terminal state is 0. Each weighted term is in the info as
@@ -119,9 +119,9 @@ class RSSLocalizationEnv(gym.Env[np.ndarray, np.ndarray]):
     ``terminate_on_success=True`` (for training). Truncation: ``horizon_epochs`` (200) epochs.
 
     ## Arguments
-    ``config`` (:class:`~rigid_env.config.ScenarioConfig`), any of its fields by keyword
-    (applied on top of ``config``), ``estimator`` (:class:`~rigid_env.config.EstimatorConfig`),
-    ``reward`` (:class:`~rigid_env.config.RewardConfig`), ``continuous_actions``,
+    ``config`` (:class:`~rigid_env.core.config.ScenarioConfig`), any of its fields by keyword
+    (applied on top of ``config``), ``estimator`` (:class:`~rigid_env.core.config.EstimatorConfig`),
+    ``reward`` (:class:`~rigid_env.core.config.RewardConfig`), ``continuous_actions``,
     ``terminate_on_success``, ``render_mode`` ("rgb_array" or "human") and
     ``render_likelihood`` (draw the likelihood surface).
 
@@ -130,7 +130,7 @@ class RSSLocalizationEnv(gym.Env[np.ndarray, np.ndarray]):
     env. Any other keyword is a ``TypeError`` ("got an unexpected keyword argument").
 
     ## Info
-    The same flat keys at ``reset`` and at every ``step`` (:data:`rigid_env.info.INFO_KEYS`),
+    The same flat keys at ``reset`` and at every ``step`` (:data:`rigid_env.core.info.INFO_KEYS`),
     each a number or a fixed-shape array:
 
     | Key | Type | Meaning |
@@ -147,7 +147,7 @@ class RSSLocalizationEnv(gym.Env[np.ndarray, np.ndarray]):
     | ``reward_success`` | float | the step's weighted success term (0 at reset) |
     | ``reward_time`` | float | the step's time cost ``-w_time`` (0 at reset); the three sum to r |
 
-    Heuristic planners read :attr:`state` (a :class:`~rigid_env.state.PlannerState`), which
+    Heuristic planners read :attr:`state` (a :class:`~rigid_env.core.state.PlannerState`), which
     never holds the true target.
 
     ## Version History
@@ -245,7 +245,7 @@ class RSSLocalizationEnv(gym.Env[np.ndarray, np.ndarray]):
             return None
         if not self.sim.started[0]:
             raise RuntimeError("render() called before reset(): call env.reset() first")
-        from rigid_env.render import Renderer
+        from rigid_env.envs.render import Renderer
 
         if self._renderer is None:
             self._renderer = Renderer(human=self.render_mode == "human")

@@ -18,7 +18,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from rigid_env.config import EstimatorConfig, RewardConfig, ScenarioConfig
+from rigid_env.core.config import EstimatorConfig, RewardConfig, ScenarioConfig
 from rigid_env.fileio import atomic_write
 
 __all__ = ["estimator_accuracy", "run_env_bench"]
@@ -63,7 +63,7 @@ def estimator_accuracy(
     Both estimators see the same measurements; the reference keeps the same local refinement,
     so any difference comes from the coarse grid choosing another basin or a worse start.
     """
-    from rigid_env.simulation import Simulation
+    from rigid_env.core.simulation import Simulation
 
     scen = scenario if scenario is not None else ScenarioConfig()
     fast = Simulation(scen, EstimatorConfig(), RewardConfig(kind="sparse"))
@@ -168,7 +168,7 @@ def run_env_bench(
     if accuracy_episodes < 0:
         raise ValueError(f"accuracy_episodes must be >= 0, got {accuracy_episodes}")
     out_dir.mkdir(parents=True, exist_ok=True)
-    from rigid_env.bench_planners import blas_threads
+    from rigid_env.bench.planners import blas_threads
 
     with blas_threads(1) as blas:
         results = _measure(steps, accuracy_episodes, seed, accuracy_scenario, startup)
@@ -195,13 +195,13 @@ def _measure(
         },
         "steps": steps,
     }
-    from rigid_env.bench_vector import mpe_simple_spread_rate
+    from rigid_env.bench.vector import mpe_simple_spread_rate
 
     cart = gym.make("CartPole-v1")
     results["cartpole_v1_steps_per_s"] = _steps_per_s(cart, steps, seed)
     results["mpe_simple_spread_steps_per_s"] = mpe_simple_spread_rate(steps)
-    from rigid_env.gym_env import RSSLocalizationEnv
-    from rigid_env.pettingzoo_env import parallel_env
+    from rigid_env.envs.gym_env import RSSLocalizationEnv
+    from rigid_env.envs.pettingzoo_env import parallel_env
 
     results["gym_raw_steps_per_s"] = _steps_per_s(RSSLocalizationEnv(), steps, seed)
     results["gym_make_steps_per_s"] = _steps_per_s(

@@ -2,7 +2,7 @@
 
 ``gym.make_vec("rigid_env/RSSLocalization-v0", num_envs=1024,
 vectorization_mode="vector_entry_point")`` returns :class:`RSSLocalizationVectorEnv`, which
-steps every episode in one call of the shared :class:`~rigid_env.simulation.Simulation` (the
+steps every episode in one call of the shared :class:`~rigid_env.core.simulation.Simulation` (the
 same code behind the single envs, so sub-env ``i`` equals a single env with the same seed and
 actions).
 
@@ -23,7 +23,7 @@ as Gymnasium's own vector envs do; Gymnasium 1.x semantics, https://farama.org/V
     ones with ``reset(options={"reset_mask": mask})`` (the others keep their episode).
 
 Infos follow the Gymnasium vector convention: a dict of arrays with one entry per sub-env and
-a boolean mask under ``"_" + key``. Every key of :data:`rigid_env.info.INFO_KEYS` is there at
+a boolean mask under ``"_" + key``. Every key of :data:`rigid_env.core.info.INFO_KEYS` is there at
 reset and at every step for every sub-env (masks all True), ``estimate`` of shape
 ``(num_envs, 2)``; a sub-env just autoreset reports its reset info (reward terms 0).
 """
@@ -40,26 +40,26 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from rigid_env.config import EstimatorConfig, RewardConfig, ScenarioConfig, resolve_env_configs
-from rigid_env.gym_env import check_action, check_flag
-from rigid_env.info import REWARD_TERMS
+from rigid_env.core.config import EstimatorConfig, RewardConfig, ScenarioConfig, resolve_env_configs
+from rigid_env.core.info import REWARD_TERMS
+from rigid_env.core.observation import obs_bounds
+from rigid_env.core.simulation import build_simulation
+from rigid_env.core.state import PlannerState
+from rigid_env.envs.gym_env import check_action, check_flag
 from rigid_env.kernels import check_num_threads, kernel_threads
-from rigid_env.observation import obs_bounds
-from rigid_env.simulation import build_simulation
-from rigid_env.state import PlannerState
 
 __all__ = ["RSSLocalizationVectorEnv"]
 
 
 class RSSLocalizationVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
-    """``num_envs`` episodes of :class:`~rigid_env.gym_env.RSSLocalizationEnv`, batched.
+    """``num_envs`` episodes of :class:`~rigid_env.envs.gym_env.RSSLocalizationEnv`, batched.
 
     Parameters
     ----------
     num_envs : int
         Number of sub-envs (episodes stepped together), >= 1.
     config, estimator, reward, continuous_actions, terminate_on_success, **overrides
-        As :class:`~rigid_env.gym_env.RSSLocalizationEnv`.
+        As :class:`~rigid_env.envs.gym_env.RSSLocalizationEnv`.
     render_mode : "rgb_array" or None
         ``render()`` returns one picture per sub-env.
     num_threads : int, optional
@@ -277,7 +277,7 @@ class RSSLocalizationVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array'")
             return None
-        from rigid_env.render import Renderer
+        from rigid_env.envs.render import Renderer
 
         if self._renderer is None:
             self._renderer = Renderer()

@@ -1,6 +1,6 @@
 """The benchmark suite: every reference policy on every scenario, and a leaderboard.
 
-``rigid-env suite --out results/suite`` runs one :func:`~rigid_env.evaluate.run_evaluation` per
+``rigid-env suite --out results/suite`` runs one :func:`~rigid_env.evaluation.run_evaluation` per
 scenario of :data:`rigid_env.SCENARIOS` (into ``<out>/<scenario>/``, with its records, summary
 and figures; resumable and parallel like ``rigid-env evaluate``), then writes the leaderboard:
 
@@ -35,10 +35,12 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from rigid_env.evaluate import EvaluationConfig, PolicySpec, run_evaluation
+from rigid_env.envs.scenarios import SCENARIOS, scenario_slug
+from rigid_env.evaluation.config import EvaluationConfig
+from rigid_env.evaluation.metrics import censored_quantile, first_time_at_least
+from rigid_env.evaluation.orchestrate import run_evaluation
+from rigid_env.evaluation.policies import PolicySpec
 from rigid_env.fileio import FolderLock, atomic_write
-from rigid_env.metrics import censored_quantile, first_time_at_least
-from rigid_env.scenarios import SCENARIOS, scenario_slug
 
 __all__ = ["REFERENCE_POLICIES", "SuiteConfig", "build_leaderboard", "run_suite"]
 

@@ -10,18 +10,18 @@
 | Action shape       | `()` (`(1,)` continuous)                                       |
 | Action values      | `Discrete(41)`: candidate heading, 20 keeps it (`[-1, 1]`)     |
 | Observation shape  | `(6 I + 7,)`                                                   |
-| Observation values | normalised, see :class:`rigid_env.gym_env.RSSLocalizationEnv`   |
+| Observation values | normalised, see :class:`rigid_env.envs.gym_env.RSSLocalizationEnv`   |
 | State shape        | `(6 I + 7,)`: the Gymnasium env's observation                  |
 
 Each UAV observes the same features as the Gymnasium observation, with its own block first and
 the other UAVs in cyclic order after it, so a policy shared by all UAVs sees "itself" in the
 same place. Every agent gets the team reward (the Gymnasium env's reward), the same
 ``terminations`` / ``truncations``, and the Gymnasium env's info: the same flat keys at
-``reset`` and every ``step`` (:data:`rigid_env.info.INFO_KEYS`, each a number or a ``(2,)``
+``reset`` and every ``step`` (:data:`rigid_env.core.info.INFO_KEYS`, each a number or a ``(2,)``
 array), so TorchRL's and BenchMARL's ``PettingZooWrapper`` can give them specs.
 ``observation_spaces`` / ``action_spaces`` dicts sit beside the methods.
 ``max_cycles`` is the horizon in epochs (``horizon_epochs``). The simulation is the Gymnasium
-env's (:class:`rigid_env.simulation.Simulation`): there is one implementation of the physics.
+env's (:class:`rigid_env.core.simulation.Simulation`): there is one implementation of the physics.
 """
 
 from __future__ import annotations
@@ -35,11 +35,11 @@ from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 from pettingzoo.utils import parallel_to_aec, wrappers
 
-from rigid_env.config import EstimatorConfig, RewardConfig, ScenarioConfig, resolve_env_configs
-from rigid_env.gym_env import check_action, check_flag
-from rigid_env.observation import obs_bounds
-from rigid_env.simulation import build_simulation
-from rigid_env.state import PlannerState
+from rigid_env.core.config import EstimatorConfig, RewardConfig, ScenarioConfig, resolve_env_configs
+from rigid_env.core.observation import obs_bounds
+from rigid_env.core.simulation import build_simulation
+from rigid_env.core.state import PlannerState
+from rigid_env.envs.gym_env import check_action, check_flag
 
 __all__ = ["RSSLocalizationParallelEnv", "env", "parallel_env", "raw_env"]
 
@@ -217,7 +217,7 @@ class RSSLocalizationParallelEnv(ParallelEnv[str, np.ndarray, Any]):
             return None
         if not self.sim.started[0]:
             raise RuntimeError("render() called before reset(): call reset() first")
-        from rigid_env.render import Renderer
+        from rigid_env.envs.render import Renderer
 
         if self._renderer is None:
             self._renderer = Renderer(human=self.render_mode == "human")

@@ -280,7 +280,7 @@ def check_compatible(scenario: ScenarioConfig, estimator: EstimatorConfig) -> No
     (``target_position_m`` when fixed, ``target_region_m`` when uniform: a target off the grid
     is never located). ``reference_distance_m`` must lie below the half-width ``L`` of the
     grid, which normalises the RSS feature of the observation by ``log10(L / s0)``
-    (:mod:`rigid_env.observation`): at ``s0 = L`` it divides by zero, beyond it flips sign.
+    (:mod:`rigid_env.core.observation`): at ``s0 = L`` it divides by zero, beyond it flips sign.
     """
     r = estimator.region_m
     half = 0.5 * max(r[1] - r[0], r[3] - r[2])

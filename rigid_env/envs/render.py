@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 if TYPE_CHECKING:
-    from rigid_env.simulation import Simulation
+    from rigid_env.core.simulation import Simulation
 
 __all__ = ["Renderer", "draw_episode"]
 

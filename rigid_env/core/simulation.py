@@ -3,8 +3,8 @@
 :class:`Simulation` holds ``B`` episodes side by side (``B = 1`` behind the single Gymnasium and
 PettingZoo envs), each with its own random generator, so that episode ``b`` of a batch evolves
 exactly as a single episode with the same generator and actions. The Gymnasium view
-(:mod:`rigid_env.gym_env`) and the PettingZoo view (:mod:`rigid_env.pettingzoo_env`) are thin
-layers over it: there is one simulation, not two.
+(:mod:`rigid_env.envs.gym_env`) and the PettingZoo view (:mod:`rigid_env.envs.pettingzoo_env`)
+are thin layers over it: there is one simulation, not two.
 
 One epoch (:meth:`Simulation.step`): every UAV turns to its chosen heading and flies
 ``speed * epoch`` metres, measures the RSS, the estimator adds the measurements and refits, the
@@ -20,21 +20,21 @@ from typing import Any
 import numpy as np
 
 from rigid_env._types import BoolArray, FloatArray, IntArray
-from rigid_env.config import (
+from rigid_env.core.config import (
     EstimatorConfig,
     RewardConfig,
     ScenarioConfig,
     check_compatible,
     split_overrides,
 )
-from rigid_env.estimator import GridEstimator
-from rigid_env.fim import fim_logdet, fisher_weights
-from rigid_env.info import REWARD_TERMS
+from rigid_env.core.estimator import GridEstimator
+from rigid_env.core.fim import fim_logdet, fisher_weights
+from rigid_env.core.info import REWARD_TERMS
+from rigid_env.core.kinematics import turn_offsets
+from rigid_env.core.observation import ObservationBuilder
+from rigid_env.core.rigidity import sigma_k_batch, sigma_k_sparse_batch
+from rigid_env.core.state import PlannerState, _frozen
 from rigid_env.kernels import epoch as kernels
-from rigid_env.kinematics import turn_offsets
-from rigid_env.observation import ObservationBuilder
-from rigid_env.rigidity import sigma_k_batch, sigma_k_sparse_batch
-from rigid_env.state import PlannerState, _frozen
 
 __all__ = ["Simulation", "StepResult", "build_simulation"]
 
@@ -142,7 +142,7 @@ class Simulation:
         self.done = np.ones(B, dtype=bool)
         self.started = np.zeros(B, dtype=bool)
         # The reward's pruned framework: the K highest-priority UAV vertices (a heap's content;
-        # ties go to the more recent measurement, as in rigid_env.rigidity's queue).
+        # ties go to the more recent measurement, as in rigid_env.core.rigidity's queue).
         K = reward.rigidity_prune_k
         self.prune_k = (H + 1) * I if K is None else min(int(K), (H + 1) * I)
         self.kept_idx = np.zeros((B, self.prune_k), dtype=np.int64)
@@ -371,7 +371,7 @@ class Simulation:
         return self.obs.per_agent(self.central_observations() if central is None else central)
 
     def info(self, b: int, terms: dict[str, FloatArray] | None = None) -> dict[str, object]:
-        """The info dict of episode ``b``: the keys of :data:`rigid_env.info.INFO_KEYS`.
+        """The info dict of episode ``b``: the keys of :data:`rigid_env.core.info.INFO_KEYS`.
 
         numpy scalars (``int64``, ``float64``, ``bool_``: they carry a dtype, which TorchRL's
         info reader needs) and a ``(2,)`` estimate; the same keys at reset and after a step
@@ -421,7 +421,7 @@ class Simulation:
         return out
 
     def planner_state(self, b: int = 0) -> PlannerState:
-        """The read-only :class:`~rigid_env.state.PlannerState` of episode ``b``."""
+        """The read-only :class:`~rigid_env.core.state.PlannerState` of episode ``b``."""
         if not self.started[b]:
             raise RuntimeError("no state before reset(): call reset() first")
         I = self.num_uavs

@@ -1,7 +1,7 @@
 """The benchmark suite: registered scenarios, each testing something named.
 
 ``rigid_env.SCENARIOS`` maps each Gymnasium id to a :class:`Scenario`: the
-:class:`~rigid_env.config.ScenarioConfig` fields it sets (its ``kwargs``, which Gymnasium's
+:class:`~rigid_env.core.config.ScenarioConfig` fields it sets (its ``kwargs``, which Gymnasium's
 registry passes to the env) and what it tests. Every id is registered on import of
 ``rigid_env``; the horizon is the paper's 200 epochs in every scenario, so search times compare
 across them.
@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any
 
-from rigid_env.config import ScenarioConfig
+from rigid_env.core.config import ScenarioConfig
 
 __all__ = ["SCENARIOS", "Scenario", "scenario_slug"]
 
@@ -48,12 +48,12 @@ class Scenario:
     """the ScenarioConfig fields it sets (the registry's kwargs)"""
 
     def config(self) -> ScenarioConfig:
-        """The scenario's :class:`~rigid_env.config.ScenarioConfig`."""
+        """The scenario's :class:`~rigid_env.core.config.ScenarioConfig`."""
         return ScenarioConfig(**dict(self.kwargs))
 
     def parallel_env(self, **kwargs: Any) -> Any:
         """The scenario as a PettingZoo parallel env (kwargs: as ``rigid_env.parallel_env``)."""
-        from rigid_env.pettingzoo_env import parallel_env
+        from rigid_env.envs.pettingzoo_env import parallel_env
 
         return parallel_env(config=self.config(), **kwargs)
 

@@ -2,7 +2,7 @@
 
 Writes ``vector.json`` and ``vector.png``: env steps/s (sub-env steps per second, random
 actions, paper defaults, one process) of the numpy-batched env
-(:class:`~rigid_env.vector_env.RSSLocalizationVectorEnv`) with the default rigidity reward and
+(:class:`~rigid_env.envs.vector_env.RSSLocalizationVectorEnv`) with the default rigidity reward and
 with the sparse reward, of ``gym.make_vec(..., vectorization_mode="sync")`` over the single env,
 and, from the same run when installed (the optional ``bench`` extra), PettingZoo MPE
 ``simple_spread`` (3 agents, ``mpe2``) and VMAS ``simple_spread`` on the CPU (``vmas``), and
@@ -23,7 +23,7 @@ from typing import Any
 import numba
 import numpy as np
 
-from rigid_env.bench_planners import blas_threads
+from rigid_env.bench.planners import blas_threads
 from rigid_env.fileio import atomic_write
 from rigid_env.kernels import numba_threads_available
 
@@ -51,14 +51,14 @@ def _episode_calls() -> int:
     refinement, a larger rigidity framework until pruning caps it), so a rate taken over the
     first few epochs after a reset overstates the throughput several times.
     """
-    from rigid_env.config import ScenarioConfig
+    from rigid_env.core.config import ScenarioConfig
 
     return ScenarioConfig().horizon_epochs + 1
 
 
 def _batched(n: int, kind: str, min_env_steps: int, threads: int) -> float:
-    from rigid_env.config import RewardConfig
-    from rigid_env.vector_env import RSSLocalizationVectorEnv
+    from rigid_env.core.config import RewardConfig
+    from rigid_env.envs.vector_env import RSSLocalizationVectorEnv
 
     env = RSSLocalizationVectorEnv(
         num_envs=n,
@@ -165,7 +165,7 @@ def step_breakdown(num_envs: int, *, warm_calls: int = 100, calls: int = 20) -> 
     ``of_which_rigidity_reward``: the reward's ``sigma_k`` solves of the same frameworks timed
     on their own (a part of the epoch kernel).
     """
-    from rigid_env.vector_env import RSSLocalizationVectorEnv
+    from rigid_env.envs.vector_env import RSSLocalizationVectorEnv
 
     env = RSSLocalizationVectorEnv(num_envs=num_envs)
     env.reset(seed=0)
@@ -199,7 +199,7 @@ def step_breakdown(num_envs: int, *, warm_calls: int = 100, calls: int = 20) -> 
     out["total"] = 1e3 * total / calls
     # The kernel computes the reward's sigma_k inside the epoch; time the same solves (the
     # frameworks of the last epoch) on their own, as a part of epoch_kernel.
-    from rigid_env.rigidity import sigma_k_sizes
+    from rigid_env.core.rigidity import sigma_k_sizes
 
     t0 = time.perf_counter()
     for _ in range(calls):

@@ -1,0 +1,135 @@
+"""The experiment: :class:`EvaluationConfig` (what is run, not how) and its seeds.
+
+Episode ``e`` uses the seed :func:`episode_seed` ``(base_seed, e)`` for every policy (common
+random numbers: the same shadowing draws wherever the UAVs fly alike). The workers, the backend
+and the output folder are options of the run (:func:`~rigid_env.evaluation.run_evaluation`),
+not of the experiment, so that a run resumed with other workers is the same experiment.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+
+from rigid_env.core.config import EstimatorConfig, ScenarioConfig, check_compatible
+from rigid_env.evaluation.policies import PAPER_POLICIES, PolicySpec
+
+__all__ = ["EvaluationConfig", "Phase", "episode_seed"]
+
+Phase = Literal["mc", "timing"]
+"""The two phases of an experiment: Monte Carlo accuracy episodes and literal-solver timing."""
+
+
+def episode_seed(base_seed: int, episode: int) -> int:
+    """The seed of episode ``episode``, the same for every policy (a 32-bit integer).
+
+    Derived with :class:`numpy.random.SeedSequence` from ``(base_seed, episode)``, so that the
+    seeds of neighbouring episodes and base seeds are statistically independent.
+
+    >>> episode_seed(0, 0) == episode_seed(0, 0) != episode_seed(0, 1)
+    True
+    """
+    if base_seed < 0 or episode < 0:
+        raise ValueError(f"base_seed and episode must be >= 0, got {base_seed}, {episode}")
+    ss = np.random.SeedSequence(entropy=int(base_seed), spawn_key=(int(episode),))
+    return int(ss.generate_state(1, dtype=np.uint32)[0])
+
+
+@dataclass(frozen=True, kw_only=True)
+class EvaluationConfig:
+    """One experiment: what is run (not how: workers and backend are run options)."""
+
+    policies: tuple[PolicySpec, ...] = tuple(PolicySpec.parse(p) for p in PAPER_POLICIES)
+    """the policies, each with a unique label"""
+    episodes: int = 250
+    """Monte Carlo episodes per policy"""
+    base_seed: int = 0
+    """episode e uses episode_seed(base_seed, e), for every policy"""
+    timing_episodes: int = 1
+    """episodes per policy with the literal solvers, for the decision-time figure (0: none)"""
+    timing_horizon_epochs: int | None = 40
+    """horizon of the timing episodes (None: the scenario's); the literal Full SVD and R take
+    seconds per decision beyond about 100 measurements (``rigid-env bench planners`` times
+    them up to 200, and the fast solvers up to 1,000)"""
+    scenario: ScenarioConfig = field(default_factory=ScenarioConfig)
+    """the scenario (paper defaults)"""
+    estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
+    """the target estimator"""
+    report_times_s: tuple[float, ...] = (30.0, 60.0, 120.0)
+    """times at which the summary reports the success rate [s]"""
+    bootstrap_samples: int = 2000
+    """bootstrap resamples of the confidence intervals"""
+    bootstrap_seed: int = 0
+    """seed of the bootstrap's Generator"""
+
+    def __post_init__(self) -> None:
+        pols = tuple(self.policies)
+        if not pols:
+            raise ValueError("policies must name at least one policy")
+        labels = [p.label for p in pols]
+        dup = sorted({x for x in labels if labels.count(x) > 1})
+        if dup:
+            raise ValueError(f"policy labels must be unique, got {dup} more than once")
+        object.__setattr__(self, "policies", pols)
+        for name in ("episodes", "timing_episodes", "base_seed", "bootstrap_seed"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+                raise ValueError(f"{name} must be an integer >= 0, got {v!r}")
+        if self.episodes < 1:
+            raise ValueError(f"episodes must be >= 1, got {self.episodes!r}")
+        if self.bootstrap_samples < 1:
+            raise ValueError(f"bootstrap_samples must be >= 1, got {self.bootstrap_samples!r}")
+        times = tuple(float(t) for t in self.report_times_s)
+        if any(not math.isfinite(t) or t < 0 for t in times):
+            raise ValueError(f"report_times_s must be finite and >= 0, got {times!r}")
+        object.__setattr__(self, "report_times_s", times)
+        th = self.timing_horizon_epochs
+        if th is not None and (isinstance(th, bool) or not isinstance(th, int) or th < 1):
+            raise ValueError(f"timing_horizon_epochs must be an integer >= 1 or None, got {th!r}")
+        check_compatible(self.scenario, self.estimator)
+
+    def phase_scenario(self, phase: str) -> ScenarioConfig:
+        """The scenario of a phase: the timing phase may use a shorter horizon."""
+        if phase == "timing" and self.timing_horizon_epochs is not None:
+            return dataclasses.replace(self.scenario, horizon_epochs=self.timing_horizon_epochs)
+        return self.scenario
+
+    def seeds(self) -> list[int]:
+        """The seed of every episode."""
+        return [episode_seed(self.base_seed, e) for e in range(self.episodes)]
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "policies": [p.to_json() for p in self.policies],
+            "episodes": self.episodes,
+            "base_seed": self.base_seed,
+            "timing_episodes": self.timing_episodes,
+            "timing_horizon_epochs": self.timing_horizon_epochs,
+            "scenario": dataclasses.asdict(self.scenario),
+            "estimator": dataclasses.asdict(self.estimator),
+            "report_times_s": list(self.report_times_s),
+            "bootstrap_samples": self.bootstrap_samples,
+            "bootstrap_seed": self.bootstrap_seed,
+        }
+
+    @classmethod
+    def from_json(cls, d: dict[str, Any]) -> EvaluationConfig:
+        def tup(v: Any) -> Any:
+            return tuple(tup(x) for x in v) if isinstance(v, list) else v
+
+        return cls(
+            policies=tuple(PolicySpec.from_json(p) for p in d["policies"]),
+            episodes=d["episodes"],
+            base_seed=d["base_seed"],
+            timing_episodes=d["timing_episodes"],
+            timing_horizon_epochs=d.get("timing_horizon_epochs"),
+            scenario=ScenarioConfig(**{k: tup(v) for k, v in d["scenario"].items()}),
+            estimator=EstimatorConfig(**{k: tup(v) for k, v in d["estimator"].items()}),
+            report_times_s=tuple(d["report_times_s"]),
+            bootstrap_samples=d["bootstrap_samples"],
+            bootstrap_seed=d["bootstrap_seed"],
+        )
