@@ -201,6 +201,7 @@ def step_breakdown(num_envs: int, *, warm_calls: int = 100, calls: int = 20) -> 
     # frameworks of the last epoch) on their own, as a part of epoch_kernel.
     from rigid_env.core.rigidity import sigma_k_sizes
 
+    sigma_k_sizes(sim.frame, sim.frame_n)  # untimed: loads (or compiles) the kernel
     t0 = time.perf_counter()
     for _ in range(calls):
         sigma_k_sizes(sim.frame, sim.frame_n)

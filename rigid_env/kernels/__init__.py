@@ -2,9 +2,15 @@
 
 They import only numpy, math and numba, never gymnasium, pettingzoo or the rest of rigid_env,
 so they can be tested against their numpy oracles (kept in ``tests/``), timed and reused on
-their own. Every kernel is ``@numba.njit(cache=True)`` without ``fastmath``: an episode's (or
-a framework's) result is computed serially, so it does not depend on the batch it is in nor
-on the number of threads that ``numba.prange`` spreads the batch over.
+their own. Every kernel is ``@numba.njit(cache=True)``, and an episode's (or a framework's)
+result is computed serially, so it does not depend on the batch it is in nor on the number of
+threads that ``numba.prange`` spreads the batch over. ``fastmath`` is off except for one flag,
+``reassoc``, on the few kernels that are long sums (the estimator's cost, Newton matrix and
+Fisher information over the measurements; the rigidity solver's secular sums over the
+vertices): LLVM may then reorder those additions and vectorise them (2-4x faster). The order it
+picks is fixed in the compiled code, so the results stay deterministic and batch- and
+thread-independent on a machine; they can differ in the last bits between CPUs with other
+vector widths (AVX2 against AVX-512), as LAPACK's do.
 
 numba's cache keys a function on its own source file only, so a kernel whose callee in another
 file changed would load stale machine code. The kernels are therefore cached in a folder named

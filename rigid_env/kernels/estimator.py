@@ -161,12 +161,56 @@ def sse_one(
         s2[k] = v
         d2[k] = v if v > s02 else s02
     log_positive(d2, n, W, lg)
+    return _residuals(lg, a, n, c, r)
+
+
+# The estimator's sums over measurements (the cost, Newton's matrix, the Fisher information)
+# are reassociated (fastmath={"reassoc"} on these three kernels only) so that LLVM vectorises
+# them; every term is computed as written, only the order of the additions is LLVM's. That
+# order is fixed in the compiled code, the same for every episode, batch and thread count; it
+# can differ in the last bits between CPUs of other vector widths (AVX2 against AVX-512).
+@njit(cache=True, error_model="numpy", fastmath={"reassoc"})
+def _residuals(lg: np.ndarray, a: np.ndarray, n: int, c: float, r: np.ndarray) -> float:
+    """``r_k = c lg_k + a_k`` into ``r`` and ``sum_k r_k^2`` (the first ``n``)."""
     cost = 0.0
     for k in range(n):
         rk = c * lg[k] + a[k]
         r[k] = rk
         cost += rk * rk
     return cost
+
+
+@njit(cache=True, error_model="numpy", fastmath={"reassoc"})
+def _newton_sums(S: np.ndarray, n: int, c: float, s02: float):
+    """``J^T J`` (3), ``J^T r`` (2), ``sum r_k g_k`` and ``sum q_k d_k d_k^T`` (3) from ``S``.
+
+    ``S`` as :func:`sse_one` leaves it. Outside the clamp ``dr_k/dx = g_k d_k`` with
+    ``g_k = 2 c / s_k^2``; inside it the gradient is 0 (a term of 0, branch-free so that the
+    loop vectorises). ``q_k = r_k g_k / s_k^2``.
+    """
+    r, dx, dy, s2 = S[0], S[1], S[2], S[3]
+    h00 = h01 = h11 = 0.0
+    g0 = g1 = 0.0
+    sg = 0.0
+    q00 = q01 = q11 = 0.0
+    for k in range(n):
+        s2k = s2[k]
+        out = s2k > s02
+        gk = 2.0 * c / s2k if out else 0.0
+        jx = dx[k] * gk
+        jy = dy[k] * gk
+        h00 += jx * jx
+        h01 += jx * jy
+        h11 += jy * jy
+        rk = r[k]
+        g0 += rk * jx
+        g1 += rk * jy
+        sg += rk * gk
+        qk = rk * gk / s2k if out else 0.0
+        q00 += qk * dx[k] * dx[k]
+        q01 += qk * dx[k] * dy[k]
+        q11 += qk * dy[k] * dy[k]
+    return h00, h01, h11, g0, g1, sg, q00, q01, q11
 
 
 @njit(cache=True, error_model="numpy")
@@ -198,28 +242,8 @@ def refine_one(
     T = np.empty((2, n))
     W = np.empty((2, n), dtype=np.int64)
     for _ in range(iterations):
-        r, dx, dy, s2 = S[0], S[1], S[2], S[3]
-        h00 = h01 = h11 = 0.0  # J^T J
-        g0 = g1 = 0.0  # J^T r
-        sg = 0.0  # sum_k r_k g_k
-        q00 = q01 = q11 = 0.0  # sum_k q_k d_k d_k^T
-        for k in range(n):
-            s2k = s2[k]
-            if s2k > s02:  # dr/dx = 2 c (x - p) / s^2 outside the clamp, 0 inside it
-                gk = 2.0 * c / s2k
-                jx = dx[k] * gk
-                jy = dy[k] * gk
-                h00 += jx * jx
-                h01 += jx * jy
-                h11 += jy * jy
-                rk = r[k]
-                g0 += rk * jx
-                g1 += rk * jy
-                sg += rk * gk
-                qk = rk * gk / s2k
-                q00 += qk * dx[k] * dx[k]
-                q01 += qk * dx[k] * dy[k]
-                q11 += qk * dy[k] * dy[k]
+        # J^T J, J^T r, sum_k r_k g_k, sum_k q_k d_k d_k^T
+        h00, h01, h11, g0, g1, sg, q00, q01, q11 = _newton_sums(S, n, c, s02)
         # Newton: add sum_k r_k Hess(r_k), Hess(r_k) = g_k (I - 2 d_k d_k^T / s_k^2); with
         # 5 dB residuals Gauss-Newton alone converges only linearly.
         n00 = h00 + sg - 2.0 * q00
@@ -332,17 +356,7 @@ def crlb_one(
     (a measurement closer than 1e-50 m to ``x`` has no direction and adds nothing), and
     ``C = J^-1`` in closed form.
     """
-    s02 = s0 * s0
-    j00 = j01 = j11 = 0.0
-    for k in range(n):
-        ddx = x[0] - pos[k, 0]
-        ddy = x[1] - pos[k, 1]
-        s2 = ddx * ddx + ddy * ddy
-        if s2 > 1e-100:
-            w = b / ((s2 if s2 > s02 else s02) * s2)
-            j00 += w * ddx * ddx
-            j01 += w * ddx * ddy
-            j11 += w * ddy * ddy
+    j00, j01, j11 = _fisher_sums(x[0], x[1], pos, n, b, s0 * s0)
     pr = 1.0 / (prior_std * prior_std)
     j00 += pr
     j11 += pr
@@ -351,6 +365,21 @@ def crlb_one(
     C[0, 0] = j11 / det
     C[1, 1] = j00 / det
     C[0, 1] = C[1, 0] = -j01 / det
+
+
+@njit(cache=True, error_model="numpy", fastmath={"reassoc"})
+def _fisher_sums(x: float, y: float, pos: np.ndarray, n: int, b: float, s02: float):
+    """``b sum_k d_k d_k^T / (s_k^2 max(s_k, s0)^2)`` (3 entries) at ``(x, y)``, branch-free."""
+    j00 = j01 = j11 = 0.0
+    for k in range(n):
+        ddx = x - pos[k, 0]
+        ddy = y - pos[k, 1]
+        s2 = ddx * ddx + ddy * ddy
+        w = b / ((s2 if s2 > s02 else s02) * s2) if s2 > 1e-100 else 0.0
+        j00 += w * ddx * ddx
+        j01 += w * ddx * ddy
+        j11 += w * ddy * ddy
+    return j00, j01, j11
 
 
 # ---------------------------------------------------------------- batches (one episode a row)

@@ -25,10 +25,11 @@ rejects: a coincident pair can put ``lambda_4`` exactly on a block eigenvalue): 
 step of inverse iteration with the Rayleigh quotient in edge form, which keeps the rows'
 relative accuracy. Collinear frameworks give exactly 0.
 
-Every kernel computes one framework serially (no ``fastmath``; ``error_model="numpy"``: a
-division by zero gives inf/NaN, which the certificate rejects, instead of raising), so a
-framework's result is bit-identical alone, in any batch and for any number of threads; batch
-kernels spread frameworks over threads with ``numba.prange``.
+Every kernel computes one framework serially (``fastmath`` off but for ``reassoc`` on the
+secular sums, see :mod:`rigid_env.kernels`; ``error_model="numpy"``: a division by zero gives
+inf/NaN, which the certificate rejects, instead of raising), so a framework's result is
+bit-identical alone, in any batch and for any number of threads; batch kernels spread
+frameworks over threads with ``numba.prange``.
 
 References
 ----------
@@ -363,10 +364,11 @@ def _laguerre_setup(p: np.ndarray, nj: int):
         RMS distance from the centroid; minor over major principal scatter.
     poles : ndarray (2V,)
         Low poles of every vertex, then the high ones; those in ``J`` set to inf.
-    qq : ndarray (2V, 3)
-        ``(qx^2, qx qy, qy^2)`` of each pole's eigenvector ``q``.
-    aff : ndarray (V, 6)
-        ``(1, x, y, x^2, x y, y^2)`` of every vertex.
+    qq : ndarray (3, 2V)
+        ``(qx^2, qx qy, qy^2)`` of each pole's eigenvector ``q`` (one row a product: the
+        secular sums run along contiguous rows).
+    aff : ndarray (6, V)
+        ``(1, x, y, x^2, x y, y^2)`` of every vertex, one row each.
     poles_j : ndarray (nj,)
         The ``nj`` smallest poles, ``J``.
     vecs_j : ndarray (nj, 6)
@@ -411,8 +413,8 @@ def _laguerre_setup(p: np.ndarray, nj: int):
         t01 += xy[i, 0] * xy[i, 1]
     flatness = t11 / t00 if t00 > 0.0 else 0.0
     poles = np.empty(2 * v)
-    qq = np.empty((2 * v, 3))
-    aff = np.empty((v, 6))
+    qq = np.empty((3, 2 * v))
+    aff = np.empty((6, v))
     dett = t00 * t11 - t01 * t01
     for i in range(v):
         x = xy[i, 0]
@@ -441,18 +443,18 @@ def _laguerre_setup(p: np.ndarray, nj: int):
             cc, ss = small, big
         poles[i] = dlo
         poles[v + i] = dhi
-        qq[i, 0] = ss
-        qq[i, 1] = -csn
-        qq[i, 2] = cc
-        qq[v + i, 0] = cc
-        qq[v + i, 1] = csn
-        qq[v + i, 2] = ss
-        aff[i, 0] = 1.0
-        aff[i, 1] = x
-        aff[i, 2] = y
-        aff[i, 3] = x * x
-        aff[i, 4] = x * y
-        aff[i, 5] = y * y
+        qq[0, i] = ss
+        qq[1, i] = -csn
+        qq[2, i] = cc
+        qq[0, v + i] = cc
+        qq[1, v + i] = csn
+        qq[2, v + i] = ss
+        aff[0, i] = 1.0
+        aff[1, i] = x
+        aff[2, i] = y
+        aff[3, i] = x * x
+        aff[4, i] = x * y
+        aff[5, i] = y * y
     # J: the nj smallest poles, then the next one (one pass keeping the nj + 1 smallest in
     # order; ties to the lower index, deterministic)
     sel = np.full(nj + 1, -1, dtype=np.int64)
@@ -497,10 +499,10 @@ def _pole_vector(qq: np.ndarray, k: int) -> tuple[float, float]:
     The high pole of vertex ``i`` (``k = v + i``) has ``(cos phi, sin phi)``, the low one
     ``(-sin phi, cos phi)``; ``cos^2, cos sin, sin^2`` are stored with full relative accuracy.
     """
-    v = qq.shape[0] // 2
+    v = qq.shape[1] // 2
     i = k % v
-    cphi = math.sqrt(qq[v + i, 0])
-    sphi = math.copysign(math.sqrt(qq[v + i, 2]), qq[v + i, 1])
+    cphi = math.sqrt(qq[0, v + i])
+    sphi = math.copysign(math.sqrt(qq[2, v + i]), qq[1, v + i])
     if k < v:
         return -sphi, cphi
     return cphi, sphi
@@ -509,13 +511,17 @@ def _pole_vector(qq: np.ndarray, k: int) -> tuple[float, float]:
 @numba.njit(cache=True, error_model="numpy")
 def _pole_vectors(qq: np.ndarray) -> np.ndarray:
     """Every pole's eigenvector ``(2V, 2)`` (:func:`_pole_vector`)."""
-    q = np.empty((qq.shape[0], 2))
-    for k in range(qq.shape[0]):
+    q = np.empty((qq.shape[1], 2))
+    for k in range(qq.shape[1]):
         q[k, 0], q[k, 1] = _pole_vector(qq, k)
     return q
 
 
-@numba.njit(cache=True, error_model="numpy")
+# The secular sums are the one place with reassociation allowed: LLVM then vectorises their
+# reductions over the vertices (3x faster than the ordered scalar sums). The order it picks is
+# fixed in the compiled code, the same for every framework, batch and thread count; it can
+# differ in the last bits between CPUs of other vector widths (AVX2 against AVX-512).
+@numba.njit(cache=True, error_model="numpy", fastmath={"reassoc"})
 def _secular_sums(
     poles: np.ndarray,
     qq: np.ndarray,
@@ -524,59 +530,34 @@ def _secular_sums(
     powers: int,
     Rs: np.ndarray,
     w: np.ndarray,
+    wm: np.ndarray,
 ) -> None:
     """``Rs[(p 3 + m) 6 + e] = sum_i F_i^(m)[p] aff_i[e]``, ``F_i^(m) = sum w^(m+1) q q^T``.
 
     ``w = 1 / (d - x)`` over the poles outside ``J`` (inf in ``poles``: weight 0); the sum runs
-    over both poles of every vertex. ``O(|V|)``: 18 products per vertex and power. ``w``:
-    scratch of ``2 |V|`` (the weights).
+    over both poles of every vertex. ``O(|V|)``: 18 products per vertex and power. ``w``,
+    ``wm``: scratch of ``2 |V|`` (the weights and their powers).
     """
-    v = aff.shape[0]
-    # the divisions once (they dominate a pass otherwise)
+    v = aff.shape[1]
     for k in range(2 * v):
         w[k] = 1.0 / (poles[k] - x)
-    # one pass per power with 18 scalar accumulators (registers): an accumulator array in
-    # memory makes the loop store-bound
+        wm[k] = w[k]
     for m in range(powers):
-        r00 = r01 = r02 = r03 = r04 = r05 = 0.0
-        r10 = r11 = r12 = r13 = r14 = r15 = 0.0
-        r20 = r21 = r22 = r23 = r24 = r25 = 0.0
-        for i in range(v):
-            wl = w[i]
-            wh = w[v + i]
-            wlm = wl
-            whm = wh
-            for _ in range(m):
-                wlm *= wl
-                whm *= wh
-            f0 = qq[i, 0] * wlm + qq[v + i, 0] * whm
-            f1 = qq[i, 1] * wlm + qq[v + i, 1] * whm
-            f2 = qq[i, 2] * wlm + qq[v + i, 2] * whm
-            a1, a2, a3, a4, a5 = aff[i, 1], aff[i, 2], aff[i, 3], aff[i, 4], aff[i, 5]
-            r00 += f0
-            r01 += f0 * a1
-            r02 += f0 * a2
-            r03 += f0 * a3
-            r04 += f0 * a4
-            r05 += f0 * a5
-            r10 += f1
-            r11 += f1 * a1
-            r12 += f1 * a2
-            r13 += f1 * a3
-            r14 += f1 * a4
-            r15 += f1 * a5
-            r20 += f2
-            r21 += f2 * a1
-            r22 += f2 * a2
-            r23 += f2 * a3
-            r24 += f2 * a4
-            r25 += f2 * a5
-        o = m * 6
-        Rs[o], Rs[o + 1], Rs[o + 2], Rs[o + 3], Rs[o + 4], Rs[o + 5] = r00, r01, r02, r03, r04, r05
-        o = (3 + m) * 6
-        Rs[o], Rs[o + 1], Rs[o + 2], Rs[o + 3], Rs[o + 4], Rs[o + 5] = r10, r11, r12, r13, r14, r15
-        o = (6 + m) * 6
-        Rs[o], Rs[o + 1], Rs[o + 2], Rs[o + 3], Rs[o + 4], Rs[o + 5] = r20, r21, r22, r23, r24, r25
+        if m > 0:
+            for k in range(2 * v):
+                wm[k] *= w[k]
+        for pp in range(3):
+            r0 = r1 = r2 = r3 = r4 = r5 = 0.0
+            for i in range(v):
+                f = qq[pp, i] * wm[i] + qq[pp, v + i] * wm[v + i]
+                r0 += f
+                r1 += f * aff[1, i]
+                r2 += f * aff[2, i]
+                r3 += f * aff[3, i]
+                r4 += f * aff[4, i]
+                r5 += f * aff[5, i]
+            o = (pp * 3 + m) * 6
+            Rs[o], Rs[o + 1], Rs[o + 2], Rs[o + 3], Rs[o + 4], Rs[o + 5] = r0, r1, r2, r3, r4, r5
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -637,6 +618,7 @@ def _workspace(nj: int, v: int):
         np.empty((6, 6)),
         np.empty((nj, 6)),
         np.empty(2 * v),
+        np.empty(2 * v),
     )
 
 
@@ -665,9 +647,9 @@ def _laguerre_eval(
     blocks of its inverse, with no pole near ``lambda_4`` (those of ``J`` sit in ``Phi``).
     ``ws``: :func:`_workspace`.
     """
-    Rs, N, N1, N2, Ni, Yt, Phi, Phii, S21, S11, A1, B1, wbuf = ws
+    Rs, N, N1, N2, Ni, Yt, Phi, Phii, S21, S11, A1, B1, wbuf, wmbuf = ws
     nj = poles_j.shape[0]
-    _secular_sums(poles, qq, aff, x, 3, Rs, wbuf)
+    _secular_sums(poles, qq, aff, x, 3, Rs, wbuf, wmbuf)
     # sum_k w_k^m = sum_i tr F_i^m (tr q q^T = 1): entries (qx^2, m, 1) + (qy^2, m, 1)
     wsum1 = Rs[0] + Rs[36]
     wsum2 = Rs[6] + Rs[42]
@@ -765,7 +747,7 @@ def _laguerre_lambda4(
     lam : float
         NaN where it did not converge (a pole outside ``J`` within ``1e-6`` of the root, say).
     """
-    v = aff.shape[0]
+    v = aff.shape[1]
     n = 2 * v - 3
     x = x0
     x_lo = np.nan
@@ -974,7 +956,7 @@ def fast_sigma_triplet(p: np.ndarray) -> tuple[float, np.ndarray, bool]:
     q = _pole_vectors(qq)
     nj = poles_j.shape[0]
     Rs = np.empty(54)
-    _secular_sums(poles, qq, aff, lam, 1, Rs, np.empty(2 * v))
+    _secular_sums(poles, qq, aff, lam, 1, Rs, np.empty(2 * v), np.empty(2 * v))
     N = np.empty((6, 6))
     _n_matrix(Rs, 0, N)
     N -= _GAMMA
