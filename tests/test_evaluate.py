@@ -466,3 +466,18 @@ def test_help_documents_exit_codes_and_security(capsys: pytest.CaptureFixture[st
     with pytest.raises(SystemExit):
         main(["evaluate", "--help"])
     assert "pickled" in capsys.readouterr().out
+
+
+def test_atomic_write_gives_the_mode_of_a_plain_open(tmp_path: Path) -> None:
+    """A result file written atomically is readable as any other (mkstemp alone makes 0600)."""
+    from rigid_env.fileio import atomic_write
+
+    old = os.umask(0o022)
+    try:
+        atomic_write(tmp_path / "a.json", b"{}")
+        (tmp_path / "b.json").write_bytes(b"{}")
+    finally:
+        os.umask(old)
+    mode = (tmp_path / "a.json").stat().st_mode & 0o777
+    assert mode == (tmp_path / "b.json").stat().st_mode & 0o777 == 0o644
+    assert (tmp_path / "a.json").read_bytes() == b"{}"
