@@ -5,12 +5,12 @@
 # Resumable: a finished run is skipped, an interrupted one continues from its last checkpoint;
 # the suite continues from its per-episode files (--resume).
 # Budget: STEPS (default 1,000,000) env steps per run on the search task, half of it on the
-# other scenarios; two runs train at a time, one per core, each with one kernel, torch and BLAS
-# thread. Training episodes run the whole horizon (--terminate-on-success false): the reward
-# then pays w_success for every epoch with the estimate within 50 m, which is what T80 and the
-# success-rate curve measure; ending at the first success (the env's training default) rewards
-# the first hit only. The two "-term" runs (seed 0, 500,000 steps) keep that default as the
-# comparison.
+# other scenarios (the "-3m" run: 3,000,000); JOBS (default 2) runs train at a time, one per
+# core, each with one kernel, torch and BLAS thread. Training episodes run the whole horizon
+# (--terminate-on-success false): the reward then pays w_success for every epoch with the estimate
+# within 50 m, which is what T80 and the success-rate curve measure; ending at the first success
+# (the env's training default) rewards the first hit only. The two "-term" runs (seed 0, 500,000
+# steps) keep that default as the comparison.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 export OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 NUMBA_NUM_THREADS=1
@@ -19,6 +19,10 @@ MODELS=$OUT/models
 STEPS=${STEPS:-1000000}
 stage=${1:-all}
 UNIFORM=(--target-sampling uniform)
+# the "-3m" run (one seed): the best shaping of the 1M-step ablation (FIM) with a wider network
+# and three times the steps; it did not lower T80 (results/suite/README.md)
+LONG=(--net-arch [128,128] --steps 3000000)
+JOBS=${JOBS:-2} # runs training at a time
 # folder(scenario slug)/name mode reward seed [options]: the search task's reward ablation
 # (3 seeds each), then one sparse-reward model per other scenario
 RUNS=(
@@ -33,6 +37,7 @@ RUNS=(
   "RSSSearch-v0/central-sparse-s2 central sparse 2 ${UNIFORM[*]}"
   "RSSSearch-v0/central-rigidity-s2 central rigidity 2 ${UNIFORM[*]}"
   "RSSSearch-v0/central-fim-s2 central fim 2 ${UNIFORM[*]}"
+  "RSSSearch-v0/central-fim-3m-s0 central fim 0 ${UNIFORM[*]} ${LONG[*]}"
   "RSSSearchHarsh-v0/central-sparse-s0 central sparse 0 ${UNIFORM[*]} --shadowing-std-db 8 --steps 500000"
   "RSSSearchSeparated-v0/central-sparse-s0 central sparse 0 ${UNIFORM[*]} --start-positions-m [[-125,-125],[125,-125]] --steps 500000"
   "RSSSearchTeam-v0/shared-sparse-s0 shared sparse 0 ${UNIFORM[*]} --num-uavs 4 --target-region-m [-400,400,-400,400] --steps 500000"
@@ -60,7 +65,7 @@ train_one() {
 export -f train_one
 export MODELS STEPS
 if [[ $stage == train || $stage == all ]]; then
-  printf '%s\n' "${RUNS[@]}" | xargs -P 2 -L 1 bash -c 'train_one "$@"' _
+  printf '%s\n' "${RUNS[@]}" | xargs -P "$JOBS" -L 1 bash -c 'train_one "$@"' _
 fi
 if [[ $stage == evaluate || $stage == all ]]; then
   if [[ -f $OUT/suite.json ]]; then resume=(--resume); else resume=(); fi
