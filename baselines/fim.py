@@ -14,8 +14,8 @@ import numpy as np
 from baselines.base import BasePolicy
 from rigid_env._types import FloatArray, IntArray
 from rigid_env.core.fim import planner_fisher_coefficient
+from rigid_env.core.kernels import fim as kfim
 from rigid_env.core.state import PlannerState
-from rigid_env.kernels import fim as kfim
 
 if TYPE_CHECKING:
     from rigid_env.core.config import ScenarioConfig
@@ -68,7 +68,8 @@ class FIMPolicy(BasePolicy):
     -----
     Ties go to the lowest candidate index (``numpy.argmax``). A noise-free channel uses
     ``b = 1`` (ranking is unchanged by ``b``). Scoring is the numba kernel
-    :mod:`rigid_env.kernels.fim` (its oracle: :func:`rigid_env.core.fim.fim_det_with_candidates`).
+    :mod:`rigid_env.core.kernels.fim` (its oracle:
+    :func:`rigid_env.core.fim.fim_det_with_candidates`).
     """
 
     name = "fim"

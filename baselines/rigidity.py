@@ -19,7 +19,7 @@ rsv        randomized  smooth       K = 20, RSS
 Any option can be overridden, e.g. ``make_policy("full_svd", solver="exact")`` decides as the
 literal Full SVD does (same ``sigma_k`` up to rounding) at ``O(|V|)`` per candidate. With
 ``solver="exact"`` a sequential decision is one numba call for complete edges
-(:func:`rigid_env.kernels.rigidity.decide_sequential`: every UAV's 41 candidates, exact or
+(:func:`rigid_env.core.kernels.rigidity.decide_sequential`: every UAV's 41 candidates, exact or
 smooth scoring), one per UAV for sparse edges; the literal solvers ("svd", "randomized") stay
 numpy/LAPACK, since their cost is what the paper's decision-time figure measures.
 """
@@ -38,6 +38,7 @@ from baselines.fim import all_candidates, check_joint_size, joint_combinations
 from rigid_env._types import FloatArray, IntArray
 from rigid_env.core.config import ScenarioConfig
 from rigid_env.core.fim import fisher_weights, planner_fisher_coefficient
+from rigid_env.core.kernels import rigidity as kr
 from rigid_env.core.rigidity import (
     PruningQueue,
     complete_edges,
@@ -56,7 +57,6 @@ from rigid_env.core.rigidity import (
     top_k,
 )
 from rigid_env.core.state import PlannerState
-from rigid_env.kernels import rigidity as kr
 
 __all__ = ["PRESETS", "RigidityConfig", "RigidityPolicy"]
 
@@ -83,7 +83,7 @@ class RigidityConfig:
 
     solver: Solver = "exact"
     """how ``sigma_k`` is computed: "svd" (numpy.linalg.svd of R), "randomized" (Halko et al.
-    2011), "exact" (the numba solver of rigid_env.kernels.rigidity: certified Laguerre for
+    2011), "exact" (the numba solver of rigid_env.core.kernels.rigidity: certified Laguerre for
     complete raw rows, deflated eigvalsh otherwise; all candidates of a UAV in one call)"""
     scoring: Scoring = "exact"
     """"exact": ``sigma_k`` of every candidate by ``solver``; "smooth": one decomposition at the
@@ -394,9 +394,9 @@ class RigidityPolicy(BasePolicy):
     ) -> IntArray:
         """Sequential search with the exact solver: one numba call per UAV (or per decision).
 
-        Complete edges: :func:`~rigid_env.kernels.rigidity.decide_sequential` scores every
+        Complete edges: :func:`~rigid_env.core.kernels.rigidity.decide_sequential` scores every
         UAV's candidates in one call; sparse edges: one
-        :func:`~rigid_env.kernels.rigidity.score_candidates` call per UAV on its edge list.
+        :func:`~rigid_env.core.kernels.rigidity.score_candidates` call per UAV on its edge list.
         Same objective and ties (lowest index) as the generic path.
         """
         cfg = self.config

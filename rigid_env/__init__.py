@@ -11,9 +11,10 @@ other scenarios of the suite (``rigid_env.SCENARIOS``) with Gymnasium::
 
 The package is grouped by layer, each importing only those above it::
 
-    kernels/     the numba kernels that core/ calls (plain arrays in and out)
     core/        the simulation: config, channel, kinematics, estimator, fim, rigidity (the
                  literal solvers), observation, info, state, simulation
+      kernels/   the numba kernels that core/ calls (plain arrays in and out; numpy, math and
+                 numba only)
     envs/        the views of the simulation: Gymnasium, batched vector, PettingZoo, render,
                  and the scenarios of the suite
     evaluation/  the Monte Carlo harness (one module per concern), metrics, figures, the

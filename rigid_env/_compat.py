@@ -40,6 +40,8 @@ MOVED: dict[str, str] = {
     "rigid_env.config": "rigid_env.core.config",
     "rigid_env.estimator": "rigid_env.core.estimator",
     "rigid_env.fim": "rigid_env.core.fim",
+    # the numba kernels (their modules follow: rigid_env.kernels.epoch, ...)
+    "rigid_env.kernels": "rigid_env.core.kernels",
     "rigid_env.info": "rigid_env.core.info",
     "rigid_env.kinematics": "rigid_env.core.kinematics",
     "rigid_env.observation": "rigid_env.core.observation",

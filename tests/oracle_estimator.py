@@ -1,4 +1,4 @@
-"""Oracle: the numpy estimator that the numba kernels of rigid_env.kernels.estimator replaced.
+"""Oracle: the numpy estimator that the numba kernels of rigid_env.core.kernels.estimator replaced.
 
 Kept verbatim (as it was in rigid_env/estimator.py) for the tests to compare the kernels
 against. Maximum-likelihood target estimator: incremental likelihood grid plus local

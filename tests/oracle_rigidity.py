@@ -1,4 +1,4 @@
-"""Numpy oracles of the exact sigma_k kernels (rigid_env/kernels/rigidity.py).
+"""Numpy oracles of the exact sigma_k kernels (rigid_env/core/kernels/rigidity.py).
 
 Imported by the tests as ``oracle_rigidity`` (tests/ is on sys.path, as for oracle_estimator).
 

@@ -57,7 +57,8 @@ def test_old_name_is_the_new_module_with_a_warning(old: str, fresh: None) -> Non
 @pytest.mark.parametrize("old", sorted(MOVED))
 def test_old_file_is_gone(old: str) -> None:
     """No shim files: the old names exist only in the alias table."""
-    assert not (PACKAGE / (old.removeprefix("rigid_env.") + ".py")).exists()
+    rel = old.removeprefix("rigid_env.")
+    assert not (PACKAGE / (rel + ".py")).exists() and not (PACKAGE / rel).exists()
 
 
 def test_from_import_isinstance_and_monkeypatch(

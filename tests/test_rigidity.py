@@ -609,7 +609,7 @@ def test_randomized_svd_exact_from_sketch_k(family: str) -> None:
 
 def test_fim_kernel_matches_numpy() -> None:
     from rigid_env.core.fim import fim_det_with_candidates, fisher_information
-    from rigid_env.kernels import fim as kfim
+    from rigid_env.core.kernels import fim as kfim
 
     rng = np.random.default_rng(805)
     meas = rng.uniform(-200, 200, (50, 2))

@@ -97,9 +97,9 @@ def test_reward_queue_keeps_the_heap_set_alone_and_batched(priority: str) -> Non
     """The reward's size-K queue (the epoch kernel's) keeps exactly what a heap keeps, also with
     many tied priorities; and a batched env's queues are those of single envs."""
     from rigid_env.core.config import EstimatorConfig, RewardConfig, ScenarioConfig
+    from rigid_env.core.kernels.epoch import queue_push
     from rigid_env.core.rigidity import PruningQueue
     from rigid_env.core.simulation import Simulation
-    from rigid_env.kernels.epoch import queue_push
 
     K, I, B = 5, 2, 4
     rng = np.random.default_rng(7)
@@ -201,8 +201,8 @@ def test_vector_flags_must_be_bools(name: str) -> None:
 
 def test_epoch_kernel_state_is_in_the_documented_order() -> None:
     from rigid_env.core.config import EstimatorConfig, RewardConfig, ScenarioConfig
+    from rigid_env.core.kernels.epoch import STATE_FIELDS
     from rigid_env.core.simulation import Simulation
-    from rigid_env.kernels.epoch import STATE_FIELDS
 
     sim = Simulation(ScenarioConfig(), EstimatorConfig(), RewardConfig(), batch=2)
     state = sim._state()

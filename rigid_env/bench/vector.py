@@ -24,8 +24,8 @@ import numba
 import numpy as np
 
 from rigid_env.bench.planners import blas_threads
+from rigid_env.core.kernels import numba_threads_available
 from rigid_env.fileio import atomic_write
-from rigid_env.kernels import numba_threads_available
 
 __all__ = ["run_vector_bench", "step_breakdown"]
 

@@ -7,6 +7,6 @@ Fisher information (:mod:`~rigid_env.core.fim`), the rigidity value with its lit
 (:mod:`~rigid_env.core.rigidity`), the observation vector (:mod:`~rigid_env.core.observation`),
 the info keys (:mod:`~rigid_env.core.info`), the planner-facing state
 (:mod:`~rigid_env.core.state`) and the batched episode state that steps them all
-(:mod:`~rigid_env.core.simulation`). They call the numba kernels of :mod:`rigid_env.kernels`
+(:mod:`~rigid_env.core.simulation`). They call the numba kernels of :mod:`rigid_env.core.kernels`
 and never import gymnasium or pettingzoo.
 """

@@ -12,7 +12,7 @@ the accuracy. The uncertainty is the Cramer-Rao bound at the estimate, ``C = (J(
 sigma_p^2)^-1``, with a weak prior ``sigma_p`` that keeps ``C`` finite while the measurements
 cannot yet fix both coordinates.
 
-The arithmetic is in :mod:`rigid_env.kernels.estimator` (numba); this module holds the grid
+The arithmetic is in :mod:`rigid_env.core.kernels.estimator` (numba); this module holds the grid
 and the configuration and adapts padded, masked batches to the kernels' per-episode counts.
 Everything is batched over a leading episode axis ``B`` (``B = 1`` for a single env); each
 episode's result is its own (no operation mixes episodes).
@@ -26,7 +26,7 @@ from rigid_env._types import BoolArray, FloatArray, IntArray
 from rigid_env.core.channel import log_range_coefficient
 from rigid_env.core.config import EstimatorConfig, ScenarioConfig
 from rigid_env.core.fim import fisher_coefficient
-from rigid_env.kernels import estimator as K
+from rigid_env.core.kernels import estimator as K
 
 __all__ = ["GridEstimator", "covariance_crlb", "refine_gauss_newton", "sse_at"]
 

@@ -28,8 +28,8 @@ import numpy as np
 
 from rigid_env._types import FloatArray, IntArray
 from rigid_env.core.config import EstimatorConfig, ScenarioConfig
+from rigid_env.core.kernels.epoch import observe_batch
 from rigid_env.core.state import PlannerState
-from rigid_env.kernels.epoch import observe_batch
 
 __all__ = ["OBS_GLOBAL", "OBS_PER_UAV", "ObservationBuilder", "obs_bounds", "obs_size"]
 

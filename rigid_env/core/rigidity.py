@@ -1,6 +1,6 @@
 """Rigidity of a framework: rigidity matrix, its smallest non-trivial singular value, pruning.
 
-Numpy, plus the numba kernels of :mod:`rigid_env.kernels.rigidity` for the exact solver;
+Numpy, plus the numba kernels of :mod:`rigid_env.core.kernels.rigidity` for the exact solver;
 nothing here knows about environments (method.md section 3).
 
 A *framework* is a set of vertices ``p_i`` in ``R^d`` joined by edges ``(i, j)``. Its rigidity
@@ -21,7 +21,7 @@ Solvers
   Algorithm 4.1 (+ 4.4 power iterations) and 5.1, sketch size ``p = min(2k, n)``.
 * :func:`sigma_k_exact`, :func:`sigma_k_batch` (the env's reward), :func:`sigma_k_sizes`,
   :func:`sigma_k_sparse_batch`, :func:`exact_triplet` - thin wrappers over the one exact solver,
-  the numba kernels of :mod:`rigid_env.kernels.rigidity`: complete edges with raw rows by
+  the numba kernels of :mod:`rigid_env.core.kernels.rigidity`: complete edges with raw rows by
   Laguerre's iteration on the constrained Gram matrix, certified by inertia counts
   (``O(|V|)`` per evaluation); other edge sets, unit rows and small frameworks by a dense
   deflated ``eigh`` of ``R^T R``.
@@ -56,7 +56,7 @@ from functools import lru_cache
 import numpy as np
 
 from rigid_env._types import FloatArray, IntArray
-from rigid_env.kernels import rigidity as _kr
+from rigid_env.core.kernels import rigidity as _kr
 
 __all__ = [
     "PruningQueue",
@@ -445,7 +445,7 @@ def sigma_k_randomized(
 
 
 # ---------------------------------------------------------------------------------------------
-# The exact solver (numba kernels, rigid_env/kernels/rigidity.py)
+# The exact solver (numba kernels, rigid_env/core/kernels/rigidity.py)
 # ---------------------------------------------------------------------------------------------
 
 _NO_EDGES = np.zeros((0, 2), dtype=np.int64)
@@ -464,7 +464,7 @@ def sigma_k_exact(
 ) -> FloatArray:
     """Exact ``sigma_k`` of 2-D frameworks, batched over the leading axes.
 
-    The one exact solver (:mod:`rigid_env.kernels.rigidity`): complete edges (``edges=None``)
+    The one exact solver (:mod:`rigid_env.core.kernels.rigidity`): complete edges (``edges=None``)
     with raw rows and at least 11 vertices by Laguerre's iteration certified by inertia counts
     (``O(|V|)`` per iteration), everything else by a dense deflated ``eigvalsh`` of ``R^T R``.
 
@@ -551,7 +551,7 @@ def exact_triplet(
     ``v_k`` is the eigenvector of ``R^T R`` for ``sigma_k^2`` (orthogonal to the trivial
     motions). Complete edges with raw rows: from the Laguerre route's secular elimination at
     the root, checked by its residual (``O(|V|)``); otherwise, or if the residual is poor, a
-    dense ``eigh`` (:func:`rigid_env.kernels.rigidity.sigma_triplet`).
+    dense ``eigh`` (:func:`rigid_env.core.kernels.rigidity.sigma_triplet`).
 
     Parameters
     ----------

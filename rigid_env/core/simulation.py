@@ -30,11 +30,11 @@ from rigid_env.core.config import (
 from rigid_env.core.estimator import GridEstimator
 from rigid_env.core.fim import fim_logdet, fisher_weights
 from rigid_env.core.info import REWARD_TERMS
+from rigid_env.core.kernels import epoch as kernels
 from rigid_env.core.kinematics import turn_offsets
 from rigid_env.core.observation import ObservationBuilder
 from rigid_env.core.rigidity import sigma_k_batch, sigma_k_sparse_batch
 from rigid_env.core.state import PlannerState, _frozen
-from rigid_env.kernels import epoch as kernels
 
 __all__ = ["Simulation", "StepResult", "build_simulation"]
 

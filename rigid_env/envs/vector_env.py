@@ -42,11 +42,11 @@ from gymnasium.vector.utils import batch_space
 
 from rigid_env.core.config import EstimatorConfig, RewardConfig, ScenarioConfig, resolve_env_configs
 from rigid_env.core.info import REWARD_TERMS
+from rigid_env.core.kernels import check_num_threads, kernel_threads
 from rigid_env.core.observation import obs_bounds
 from rigid_env.core.simulation import build_simulation
 from rigid_env.core.state import PlannerState
 from rigid_env.envs.gym_env import check_action, check_flag
-from rigid_env.kernels import check_num_threads, kernel_threads
 
 __all__ = ["RSSLocalizationVectorEnv"]
 

@@ -1,11 +1,11 @@
 """Kernels of the ML target estimator: likelihood grid, best cell, Levenberg-Marquardt, CRLB.
 
-One episode per call (``*_one``), serial; :mod:`rigid_env.kernels.epoch` runs them over a
+One episode per call (``*_one``), serial; :mod:`rigid_env.core.kernels.epoch` runs them over a
 batch with ``numba.prange``. The residual of measurement ``k`` at a point ``x`` is
 
 ``r_k(x) = a_k + c ln(max(||x - p_k||^2, s0^2))``,  ``a_k = P_k - P0 - c ln s0^2``
 
-with ``c = 5 beta / ln 10`` (:func:`rigid_env.channel.log_range_coefficient`), so that the
+with ``c = 5 beta / ln 10`` (:func:`rigid_env.core.channel.log_range_coefficient`), so that the
 maximum-likelihood estimate minimises ``sum_k r_k^2`` (method.md section 2). The numpy
 implementation these replace is kept in ``tests/oracle_estimator.py`` as their oracle.
 """

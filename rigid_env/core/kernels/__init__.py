@@ -54,7 +54,7 @@ def kernel_cache_dir() -> Path:
     """Where numba caches the kernels: a folder per version of the kernel sources.
 
     ``<NUMBA_CACHE_DIR>/rigid-env-<hash>`` when the user set ``NUMBA_CACHE_DIR``; else
-    ``rigid_env/kernels/__pycache__/numba-<hash>`` (numba's own default place) when writable;
+    ``rigid_env/core/kernels/__pycache__/numba-<hash>`` (numba's own default place) when writable;
     else ``~/.cache/rigid-env/numba-<hash>`` (``XDG_CACHE_HOME`` is honoured).
     """
     tag = _source_hash(list(_HERE.glob("*.py")))
@@ -126,6 +126,6 @@ _config: Any = numba.config  # attributes set at import from the environment (un
 _saved = _config.CACHE_DIR
 _config.CACHE_DIR = str(_CACHE)
 try:
-    from rigid_env.kernels import epoch, estimator, fim, rigidity  # noqa: F401
+    from rigid_env.core.kernels import epoch, estimator, fim, rigidity  # noqa: F401
 finally:
     _config.CACHE_DIR = _saved

@@ -1,8 +1,8 @@
 """The FIM-determinant planner's candidate scoring (numba).
 
 ``J(x) = b sum_k d_k d_k^T / (s_k^2 max(s_k, s0)^2)``, ``d_k = x - p_k``, ``s_k = ||d_k||`` (as
-:func:`rigid_env.fim.fisher_information`, its numpy oracle); a measurement closer than 1e-50 m to
-``x`` has no direction and contributes 0. Plain arrays in and out, serial (one decision).
+:func:`rigid_env.core.fim.fisher_information`, its numpy oracle); a measurement closer than
+1e-50 m to ``x`` has no direction and contributes 0. Plain arrays in and out, serial (one decision).
 """
 
 from __future__ import annotations

@@ -26,7 +26,7 @@ step of inverse iteration with the Rayleigh quotient in edge form, which keeps t
 relative accuracy. Collinear frameworks give exactly 0.
 
 Every kernel computes one framework serially (``fastmath`` off but for ``reassoc`` on the
-secular sums, see :mod:`rigid_env.kernels`; ``error_model="numpy"``: a division by zero gives
+secular sums, see :mod:`rigid_env.core.kernels`; ``error_model="numpy"``: a division by zero gives
 inf/NaN, which the certificate rejects, instead of raising), so a framework's result is
 bit-identical alone, in any batch and for any number of threads; batch kernels spread
 frameworks over threads with ``numba.prange``.

@@ -8,7 +8,7 @@ the gather of the reward's framework. Episodes run in parallel over ``numba.pran
 computed serially, so its result does not depend on the batch or the thread count.
 
 :func:`observe_batch` writes the normalised float32 observations (the table in
-:mod:`rigid_env.observation`).
+:mod:`rigid_env.core.observation`).
 """
 
 from __future__ import annotations
@@ -18,8 +18,8 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from rigid_env.kernels.estimator import crlb_one, estimate_one, grid_add_one
-from rigid_env.kernels.rigidity import sigma_k_one
+from rigid_env.core.kernels.estimator import crlb_one, estimate_one, grid_add_one
+from rigid_env.core.kernels.rigidity import sigma_k_one
 
 __all__ = [
     "QUEUE_NONE",
