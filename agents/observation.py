@@ -8,15 +8,17 @@ ObservationBuilder` on batch-of-one arrays, so it equals their observations bit 
 
 Everything the observation uses is in the state (positions, headings, estimate, covariance, the
 latest RSS of each UAV = the last ``I`` measurements, the epoch, the scenario's starts and
-horizon) except the estimator's search region, which sets the length scale ``L``: hence the
-``estimator`` argument.
+horizon; for the ``"likelihood"`` observation the estimator's grid ``PlannerState.grid_sse``
+and the scenario's shadowing std) except the estimator's search region, which sets the length
+scale ``L``: hence the ``estimator`` argument; and the option itself: the ``observation``
+argument.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from rigid_env.core.config import EstimatorConfig
+from rigid_env.core.config import EstimatorConfig, ObservationConfig, ObservationKind
 from rigid_env.core.observation import ObservationBuilder
 from rigid_env.core.state import PlannerState
 
@@ -24,7 +26,9 @@ __all__ = ["observation_from_state"]
 
 
 def observation_from_state(
-    state: PlannerState, estimator: EstimatorConfig | None = None
+    state: PlannerState,
+    estimator: EstimatorConfig | None = None,
+    observation: ObservationConfig | ObservationKind | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The central and the per-UAV observation of the episode in ``state``.
 
@@ -35,15 +39,24 @@ def observation_from_state(
     estimator : EstimatorConfig, optional
         The estimator configuration of the env that produced ``state`` (its region sets the
         normalisation); default ``EstimatorConfig()``.
+    observation : ObservationConfig or "vector" or "likelihood", optional
+        The env's observation option (a string: that layout with the default
+        ``likelihood_cells``); default the vector.
 
     Returns
     -------
-    central : ndarray of shape (6 I + 7,), float32
-        The Gymnasium env's observation (layout: :meth:`rigid_env.core.simulation.Simulation.
-        central_observations`).
-    per_agent : ndarray of shape (I, 6 I + 7), float32
+    central : ndarray of shape (D,), float32
+        The Gymnasium env's observation, ``D = 6 I + 7`` (``+ G^2`` with the likelihood image;
+        layout: :mod:`rigid_env.core.observation`).
+    per_agent : ndarray of shape (I, D), float32
         Row ``i`` is the PettingZoo observation of ``uav_i``: its own block first, then the
-        other UAVs in cyclic order ``i + 1, ..., i - 1``, then the global block.
+        other UAVs in cyclic order ``i + 1, ..., i - 1``, then the global block (and image).
+
+    Raises
+    ------
+    ValueError
+        For the likelihood image, when ``state.grid_sse`` is missing or not of the
+        estimator's grid shape.
 
     Examples
     --------
@@ -55,4 +68,6 @@ def observation_from_state(
     (True, (2, 19))
     """
     est = estimator if estimator is not None else EstimatorConfig()
-    return ObservationBuilder(state.config, est).from_state(state)
+    if isinstance(observation, str):
+        observation = ObservationConfig(observation=observation)
+    return ObservationBuilder(state.config, est, observation).from_state(state)

@@ -45,7 +45,15 @@ from typing import Any, Literal
 
 import numpy as np
 
-from rigid_env.core.config import EstimatorConfig, RewardConfig, ScenarioConfig, check_compatible
+from rigid_env.core.config import (
+    EstimatorConfig,
+    ObservationConfig,
+    ObservationKind,
+    RewardConfig,
+    ScenarioConfig,
+    check_compatible,
+    check_observation,
+)
 from rigid_env.fileio import FolderLock, atomic_write
 
 __all__ = [
@@ -86,6 +94,13 @@ class TrainConfig:
     process per copy); the shared mode always uses the PettingZoo adapter ("auto")"""
     terminate_on_success: bool = True
     """end a training episode at its first success (method.md section 6)"""
+    observation: ObservationKind = "vector"
+    """the env observation (rigid_env.core.config.ObservationConfig): "vector" (6 I + 7
+    features) or "likelihood" (the vector followed by a likelihood_cells^2 image of the
+    estimator's likelihood grid); saved in config.json, so that --resume and the evaluation of
+    the model build the same (a config.json without it: "vector")"""
+    likelihood_cells: int = 10
+    """cells per side of the likelihood image (observation "likelihood" only)"""
     learning_rate: float = 3e-4
     """Adam step size"""
     n_steps: int = 256
@@ -152,6 +167,15 @@ class TrainConfig:
         object.__setattr__(self, "net_arch", arch)
         if not isinstance(self.terminate_on_success, bool):
             fail("terminate_on_success", "must be a bool")
+        # a bad observation option: ObservationConfig's ValueError, naming the field
+        ObservationConfig(observation=self.observation, likelihood_cells=self.likelihood_cells)
+
+    @property
+    def observation_config(self) -> ObservationConfig:
+        """The env observation of the run (``observation``, ``likelihood_cells``)."""
+        return ObservationConfig(
+            observation=self.observation, likelihood_cells=self.likelihood_cells
+        )
 
 
 @dataclass(frozen=True)
@@ -191,6 +215,8 @@ def make_vec_env(
         "estimator": estimator,
         "reward": reward,
         "terminate_on_success": cfg.terminate_on_success,
+        "observation": cfg.observation,
+        "likelihood_cells": cfg.likelihood_cells,
     }
     if cfg.mode == "shared":
         from agents.sb3_adapters import ParallelEnvVecEnv
@@ -320,7 +346,7 @@ def _safe_objects(path: Path, cfg: TrainConfig, scenario: ScenarioConfig) -> dic
             data = json.loads(z.read("data"))
     except (zipfile.BadZipFile, KeyError, ValueError, OSError) as exc:
         raise ValueError(f"{path} is not a stable-baselines3 model archive: {exc}") from exc
-    lo, hi = obs_bounds(scenario.num_uavs)
+    lo, hi = obs_bounds(scenario.num_uavs, cfg.observation_config)
     known: dict[str, Any] = {
         "policy_class": ActorCriticPolicy,  # what PPO("MlpPolicy") uses
         "observation_space": spaces.Box(lo, hi, dtype=np.float32),
@@ -514,6 +540,7 @@ def _train_locked(
         estimator = estimator if estimator is not None else EstimatorConfig()
         reward = reward if reward is not None else RewardConfig()
         check_compatible(scenario, estimator)
+        check_observation(cfg.observation_config, estimator)
         if (out / "config.json").exists() or latest_checkpoint(ckpt_dir) is not None:
             if not force:
                 raise FileExistsError(

@@ -2,9 +2,10 @@
 
 The harness hands a policy a :class:`~rigid_env.core.state.PlannerState`, not an observation:
 :class:`PPOPolicy` rebuilds the observation the model was trained on
-(:func:`agents.observation.observation_from_state`, with the run's estimator region) and maps
-it to one heading index per UAV. The mode (``central`` or ``shared``) and the configs are read
-from the ``config.json`` of the run folder that holds the model (``model.zip`` in it, or a
+(:func:`agents.observation.observation_from_state`, with the run's estimator region and
+observation option, ``TrainConfig.observation``) and maps it to one heading index per UAV. The
+mode (``central`` or ``shared``), the observation and the configs are read from the
+``config.json`` of the run folder that holds the model (``model.zip`` in it, or a
 checkpoint in its ``checkpoints/``). Usage::
 
     policy = PPOPolicy("results/ppo/central-rigidity-s0/model.zip")
@@ -78,7 +79,9 @@ class PPOPolicy(BasePolicy):
         the first decision, when the scenario has another number of UAVs or of candidate
         headings than the training scenario (the observation or action would not fit). Other
         scenario differences (target sampling, horizon, channel) are allowed: the evaluation
-        may test a policy off its training distribution.
+        may test a policy off its training distribution. In :meth:`check_estimator`, for a
+        model trained on the likelihood observation, when the estimator's grid has another
+        shape than in training.
 
     Notes
     -----
@@ -130,10 +133,28 @@ class PPOPolicy(BasePolicy):
                 "and action sizes depend on both): evaluate it with the training values"
             )
 
+    def check_estimator(self, estimator: EstimatorConfig) -> None:
+        """``ValueError`` when the model reads the likelihood image and ``estimator``'s grid
+        has another shape than the training grid (the evaluation calls it before its first
+        episode; the image pools the evaluation env's grid, ``PlannerState.grid_sse``)."""
+        if self.train_config.observation != "likelihood":
+            return
+        want, got = self.estimator.grid_shape, estimator.grid_shape
+        if got != want:
+            raise ValueError(
+                f"the PPO model at {self.path} was trained on the likelihood observation of a "
+                f"{want[0]} x {want[1]} estimator grid (region_m={self.estimator.region_m!r}, "
+                f"grid_spacing_m={self.estimator.grid_spacing_m!r}); the evaluation's grid is "
+                f"{got[0]} x {got[1]}: evaluate it with the training estimator"
+            )
+
     def observation(self, state: PlannerState) -> np.ndarray:
-        """The model's input: ``(6 I + 7,)`` (central) or ``(I, 6 I + 7)`` (shared)."""
+        """The model's input: ``(D,)`` (central) or ``(I, D)`` (shared), ``D = 6 I + 7``
+        (``+ G^2`` for a model trained with ``observation="likelihood"``)."""
         self.check_scenario(state.config)
-        central, per_agent = observation_from_state(state, self.estimator)
+        central, per_agent = observation_from_state(
+            state, self.estimator, self.train_config.observation_config
+        )
         return central if self.mode == "central" else per_agent
 
     def _decide(self, state: PlannerState) -> IntArray:

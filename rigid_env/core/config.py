@@ -20,10 +20,13 @@ from typing import Any, Literal, NoReturn, TypeVar
 
 __all__ = [
     "EstimatorConfig",
+    "ObservationConfig",
+    "ObservationKind",
     "Region",
     "RewardConfig",
     "ScenarioConfig",
     "check_compatible",
+    "check_observation",
     "coerce_config",
     "resolve_env_configs",
     "split_overrides",
@@ -31,6 +34,9 @@ __all__ = [
 
 Region = tuple[float, float, float, float]
 """An axis-aligned rectangle ``(x_min, x_max, y_min, y_max)`` in metres."""
+
+ObservationKind = Literal["vector", "likelihood"]
+"""The observation layouts (:class:`ObservationConfig`)."""
 
 
 def _fail(name: str, value: object, why: str) -> NoReturn:
@@ -214,6 +220,19 @@ class EstimatorConfig:
             _positive("prior_std_m", self.prior_std_m)
 
     @property
+    def grid_shape(self) -> tuple[int, int]:
+        """``(ny, nx)``: cells of the likelihood grid along y and x (51 x 51 by default).
+
+        The lattice has the spacing ``grid_spacing_m`` and is centred in the region
+        (:class:`rigid_env.core.estimator.GridEstimator` places the cells).
+        """
+        x0, x1, y0, y1 = self.region_m
+        h = self.grid_spacing_m
+        nx = math.floor((x1 - x0) / h + 1e-9) + 1
+        ny = math.floor((y1 - y0) / h + 1e-9) + 1
+        return ny, nx
+
+    @property
     def prior_std(self) -> float:
         """The prior's standard deviation [m] with the default resolved."""
         if self.prior_std_m is not None:
@@ -271,6 +290,54 @@ class RewardConfig:
         _choice("rigidity_edges", self.rigidity_edges, ("complete", "sparse"))
         if not isinstance(self.rigidity_unit_rows, bool):
             _fail("rigidity_unit_rows", self.rigidity_unit_rows, "must be a bool")
+
+
+@dataclass(frozen=True, kw_only=True)
+class ObservationConfig:
+    """What the learner observes (:mod:`rigid_env.core.observation`); the envs' ``observation``
+    and ``likelihood_cells`` keywords, and the fields of the same names of ``TrainConfig``.
+
+    Its own small dataclass rather than a field of :class:`ScenarioConfig`: the observation is a
+    view of the episode for a learned policy, not part of the task. The scenario is what the
+    planners, the oracle and the evaluation harness see (``PlannerState.config``, the scenario
+    of every stored result); an observation option there would be part of every scenario's
+    identity without changing its physics. Nor does it belong to :class:`EstimatorConfig`: it
+    leaves the estimate unchanged, it only shows more of the estimator's grid.
+    """
+
+    observation: ObservationKind = "vector"
+    """"vector": the ``6 I + 7`` features; "likelihood": the same vector followed by a
+    ``likelihood_cells x likelihood_cells`` image of the estimator's normalised likelihood grid
+    (max-pooled; values in [0, 1])"""
+    likelihood_cells: int = 10
+    """cells per side ``G`` of the likelihood image (``"likelihood"`` only); at most the grid's
+    cells per axis (:attr:`EstimatorConfig.grid_shape`)"""
+
+    def __post_init__(self) -> None:
+        _choice("observation", self.observation, ("vector", "likelihood"))
+        _int_at_least("likelihood_cells", self.likelihood_cells, 1)
+
+    @property
+    def image_cells(self) -> int:
+        """Values the image adds to the vector: ``G^2`` for "likelihood", else 0."""
+        return self.likelihood_cells**2 if self.observation == "likelihood" else 0
+
+
+def check_observation(observation: ObservationConfig, estimator: EstimatorConfig) -> None:
+    """Raise ``ValueError`` when the likelihood image does not fit the estimator's grid.
+
+    Each side of the ``G x G`` image pools whole grid cells, so ``G`` (``likelihood_cells``) may
+    not exceed the grid's cells along x or y. Nothing to check for ``"vector"``.
+    """
+    if observation.observation != "likelihood":
+        return
+    ny, nx = estimator.grid_shape
+    if observation.likelihood_cells > min(ny, nx):
+        raise ValueError(
+            f"likelihood_cells must not exceed the estimator grid's cells per axis "
+            f"(ny x nx = {ny} x {nx} for region_m={estimator.region_m!r}, grid_spacing_m="
+            f"{estimator.grid_spacing_m!r}), got {observation.likelihood_cells!r}"
+        )
 
 
 def check_compatible(scenario: ScenarioConfig, estimator: EstimatorConfig) -> None:

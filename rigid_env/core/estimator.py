@@ -186,8 +186,7 @@ class GridEstimator:
         self.config = config
         x0, x1, y0, y1 = config.region_m
         h = config.grid_spacing_m
-        nx = int(np.floor((x1 - x0) / h + 1e-9)) + 1
-        ny = int(np.floor((y1 - y0) / h + 1e-9)) + 1
+        ny, nx = config.grid_shape
         # Centre the lattice in the region so that it is symmetric when the region is.
         self.grid_x = x0 + 0.5 * ((x1 - x0) - (nx - 1) * h) + h * np.arange(nx)
         self.grid_y = y0 + 0.5 * ((y1 - y0) - (ny - 1) * h) + h * np.arange(ny)

@@ -22,6 +22,7 @@ import numpy as np
 from rigid_env._types import BoolArray, FloatArray, IntArray
 from rigid_env.core.config import (
     EstimatorConfig,
+    ObservationConfig,
     RewardConfig,
     ScenarioConfig,
     check_compatible,
@@ -65,6 +66,7 @@ def build_simulation(
     render_mode: str | None,
     render_modes: Sequence[str],
     batch: int = 1,
+    observation: ObservationConfig | None = None,
 ) -> Simulation:
     """The simulation behind an env view, from the view's constructor arguments.
 
@@ -88,6 +90,7 @@ def build_simulation(
         reward if reward is not None else RewardConfig(),
         batch=batch,
         terminate_on_success=terminate_on_success,
+        observation=observation,
     )
 
 
@@ -101,6 +104,8 @@ class Simulation:
         Number of episodes ``B``.
     terminate_on_success : bool
         End an episode at its first success (training); otherwise run the whole horizon.
+    observation : ObservationConfig, optional
+        The observation layout of :meth:`central_observations` (default: the vector).
     """
 
     def __init__(
@@ -111,6 +116,7 @@ class Simulation:
         *,
         batch: int = 1,
         terminate_on_success: bool = False,
+        observation: ObservationConfig | None = None,
     ) -> None:
         if isinstance(batch, bool) or not isinstance(batch, (int, np.integer)) or batch < 1:
             raise ValueError(f"batch must be an integer >= 1, got {batch!r}")
@@ -123,7 +129,8 @@ class Simulation:
         self.offsets = turn_offsets(scenario.turn_limit_deg, scenario.num_headings)
         self.estimator = GridEstimator(scenario, estimator, B)
         self._starts = np.array(scenario.starts(), dtype=np.float64)
-        self.obs = ObservationBuilder(scenario, estimator)
+        self.obs = ObservationBuilder(scenario, estimator, observation)
+        self.observation_config = self.obs.observation
 
         self.rngs: list[np.random.Generator] = [np.random.default_rng(0) for _ in range(B)]
         self.target = np.zeros((B, 2))
@@ -361,13 +368,15 @@ class Simulation:
 
     # ------------------------------------------------------------------ views
     def central_observations(self) -> FloatArray:
-        """Central observations, ``ndarray of shape (B, 6 I + 7)``, float32."""
+        """Central observations, ``ndarray of shape (B, D)``, float32 (``D = 6 I + 7``, plus
+        ``G^2`` with the likelihood image; :mod:`rigid_env.core.observation`)."""
         return self.obs.central(
-            self.positions, self.headings, self.estimate, self.covariance, self.last_rss, self.epoch
-        )
+            self.positions, self.headings, self.estimate, self.covariance, self.last_rss,
+            self.epoch, self.estimator.sse,
+        )  # fmt: skip
 
     def agent_observations(self, central: FloatArray | None = None) -> FloatArray:
-        """Per-UAV observations, ``ndarray of shape (B, I, 6 I + 7)``, float32."""
+        """Per-UAV observations, ``ndarray of shape (B, I, D)``, float32."""
         return self.obs.per_agent(self.central_observations() if central is None else central)
 
     def info(self, b: int, terms: dict[str, FloatArray] | None = None) -> dict[str, object]:
@@ -438,4 +447,5 @@ class Simulation:
             estimate=_frozen(self.estimate[b]),
             covariance=_frozen(self.covariance[b]),
             config=self.scenario,
+            grid_sse=_frozen(self.estimator.sse[b]),
         )

@@ -43,6 +43,14 @@ class PlannerState:
         Its Cramer-Rao covariance ``J(x_hat)^-1`` (with the estimator's weak prior) [m^2].
     config : ScenarioConfig
         The scenario (speed, epoch, turn limit, channel parameters).
+    grid_sse : ndarray of shape (ny, nx) or None
+        The estimator's likelihood grid: each cell's sum of squared dB residuals over every
+        measurement so far (:attr:`rigid_env.core.estimator.GridEstimator.sse`; row ``iy`` at
+        the ``iy``-th cell centre from the south, column ``ix`` from the west;
+        ``sse / (2 sigma^2)`` is the negative log-likelihood up to a constant). A function of
+        the measurements only, kept so that the ``"likelihood"`` observation can be rebuilt
+        from the state (:mod:`rigid_env.core.observation`); no planner reads it. None in states
+        not made by a :class:`~rigid_env.core.simulation.Simulation`.
     """
 
     epoch: int
@@ -55,6 +63,7 @@ class PlannerState:
     estimate: FloatArray
     covariance: FloatArray
     config: ScenarioConfig
+    grid_sse: FloatArray | None = None
 
     @property
     def num_uavs(self) -> int:

@@ -9,7 +9,14 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from rigid_env.core.config import EstimatorConfig, RewardConfig, ScenarioConfig, resolve_env_configs
+from rigid_env.core.config import (
+    EstimatorConfig,
+    ObservationConfig,
+    ObservationKind,
+    RewardConfig,
+    ScenarioConfig,
+    resolve_env_configs,
+)
 from rigid_env.core.observation import obs_bounds
 from rigid_env.core.simulation import build_simulation
 from rigid_env.core.state import PlannerState
@@ -101,6 +108,17 @@ class RSSLocalizationEnv(gym.Env[np.ndarray, np.ndarray]):
     | 6I+4, 6I+5 | cos 2θ, sin 2θ of the major axis | -1 | 1 |
     | 6I+6 | elapsed fraction of the horizon ``t / T`` | 0 | 1 |
 
+    With ``observation="likelihood"`` the vector is followed by a ``G x G`` image
+    (``G = likelihood_cells``, 10): ``Box(low, high, (6 I + 7 + G^2,), float32)``.
+
+    | Num | Observation | Min | Max |
+    |---|---|---|---|
+    | 6I+7+jG+i | max of ``exp(-(sse - min sse) / (2 sigma^2))`` over y-block j, x-block i | 0 | 1 |
+
+    ``sse``: a cell's sum of squared dB residuals on the estimator's grid, ``sigma`` the
+    shadowing std [dB]; blocks from the south-west corner (:mod:`rigid_env.core.observation`:
+    the block rule and the layout).
+
     ## Rewards
     ``r_t = w_shaping (gamma Phi(s_{t+1}) - Phi(s_t)) + w_success [e_t <= 50 m] - w_time``
     (:class:`~rigid_env.core.config.RewardConfig`). ``Phi = sigma_k / rigidity_scale`` of the
@@ -122,7 +140,9 @@ class RSSLocalizationEnv(gym.Env[np.ndarray, np.ndarray]):
     ``config`` (:class:`~rigid_env.core.config.ScenarioConfig`), any of its fields by keyword
     (applied on top of ``config``), ``estimator`` (:class:`~rigid_env.core.config.EstimatorConfig`),
     ``reward`` (:class:`~rigid_env.core.config.RewardConfig`), ``continuous_actions``,
-    ``terminate_on_success``, ``render_mode`` ("rgb_array" or "human") and
+    ``terminate_on_success``, ``observation`` ("vector", the default, or "likelihood": the
+    vector followed by the likelihood image), ``likelihood_cells`` (``G``, 10; at most the
+    estimator grid's cells per axis), ``render_mode`` ("rgb_array" or "human") and
     ``render_likelihood`` (draw the likelihood surface).
 
     ``config``, ``estimator`` and ``reward`` also accept a dict of the dataclass's fields
@@ -153,7 +173,8 @@ class RSSLocalizationEnv(gym.Env[np.ndarray, np.ndarray]):
     ## Version History
     * v0: initial release. Later, without changing any result: flat, fixed info keys
       (``reward_<term>`` for the former nested ``reward_terms``, ``search_time_s`` +inf until
-      reached, ``is_success``); configs accepted as dicts.
+      reached, ``is_success``); configs accepted as dicts; the ``observation`` option
+      (default "vector", the observation unchanged).
     """
 
     metadata: dict[str, Any] = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
@@ -168,11 +189,14 @@ class RSSLocalizationEnv(gym.Env[np.ndarray, np.ndarray]):
         terminate_on_success: bool = False,
         render_mode: str | None = None,
         render_likelihood: bool = False,
+        observation: ObservationKind = "vector",
+        likelihood_cells: int = 10,
         **overrides: Any,
     ) -> None:
         scenario_cfg, estimator_cfg, reward_cfg = resolve_env_configs(
             "RSSLocalizationEnv.__init__", config, estimator, reward, overrides
         )
+        obs_cfg = ObservationConfig(observation=observation, likelihood_cells=likelihood_cells)
         self.sim = build_simulation(
             scenario_cfg,
             {},
@@ -181,13 +205,15 @@ class RSSLocalizationEnv(gym.Env[np.ndarray, np.ndarray]):
             terminate_on_success=check_flag("terminate_on_success", terminate_on_success),
             render_mode=render_mode,
             render_modes=self.metadata["render_modes"],
+            observation=obs_cfg,
         )
+        self.observation_config = obs_cfg
         self.config = scenario = self.sim.scenario
         self.continuous_actions = check_flag("continuous_actions", continuous_actions)
         self.render_mode = render_mode
         self.render_likelihood = check_flag("render_likelihood", render_likelihood)
         I = scenario.num_uavs
-        lo, hi = obs_bounds(I)
+        lo, hi = obs_bounds(I, obs_cfg)
         self.observation_space = spaces.Box(lo, hi, dtype=np.float32)
         if self.continuous_actions:
             self.action_space: spaces.Space[np.ndarray] = spaces.Box(

@@ -9,17 +9,18 @@
 | Number of agents   | `num_uavs` (2)                                                 |
 | Action shape       | `()` (`(1,)` continuous)                                       |
 | Action values      | `Discrete(41)`: candidate heading, 20 keeps it (`[-1, 1]`)     |
-| Observation shape  | `(6 I + 7,)`                                                   |
+| Observation shape  | `(6 I + 7,)`; `(6 I + 7 + G^2,)` with `observation="likelihood"` |
 | Observation values | normalised, see :class:`rigid_env.envs.gym_env.RSSLocalizationEnv`   |
-| State shape        | `(6 I + 7,)`: the Gymnasium env's observation                  |
+| State shape        | the Gymnasium env's observation                                |
 
 Each UAV observes the same features as the Gymnasium observation, with its own block first and
 the other UAVs in cyclic order after it, so a policy shared by all UAVs sees "itself" in the
-same place. Every agent gets the team reward (the Gymnasium env's reward), the same
-``terminations`` / ``truncations``, and the Gymnasium env's info: the same flat keys at
-``reset`` and every ``step`` (:data:`rigid_env.core.info.INFO_KEYS`, each a number or a ``(2,)``
-array), so TorchRL's and BenchMARL's ``PettingZooWrapper`` can give them specs.
-``observation_spaces`` / ``action_spaces`` dicts sit beside the methods.
+same place; with ``observation="likelihood"`` the ``G x G`` likelihood image (global, the same
+for every UAV) follows each agent's vector. Every agent gets the team reward (the Gymnasium
+env's reward), the same ``terminations`` / ``truncations``, and the Gymnasium env's info: the
+same flat keys at ``reset`` and every ``step`` (:data:`rigid_env.core.info.INFO_KEYS`, each a
+number or a ``(2,)`` array), so TorchRL's and BenchMARL's ``PettingZooWrapper`` can give them
+specs. ``observation_spaces`` / ``action_spaces`` dicts sit beside the methods.
 ``max_cycles`` is the horizon in epochs (``horizon_epochs``). The simulation is the Gymnasium
 env's (:class:`rigid_env.core.simulation.Simulation`): there is one implementation of the physics.
 """
@@ -35,7 +36,14 @@ from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 from pettingzoo.utils import parallel_to_aec, wrappers
 
-from rigid_env.core.config import EstimatorConfig, RewardConfig, ScenarioConfig, resolve_env_configs
+from rigid_env.core.config import (
+    EstimatorConfig,
+    ObservationConfig,
+    ObservationKind,
+    RewardConfig,
+    ScenarioConfig,
+    resolve_env_configs,
+)
 from rigid_env.core.observation import obs_bounds
 from rigid_env.core.simulation import build_simulation
 from rigid_env.core.state import PlannerState
@@ -78,6 +86,8 @@ class RSSLocalizationParallelEnv(ParallelEnv[str, np.ndarray, Any]):
         max_cycles: int | None = None,
         render_mode: str | None = None,
         render_likelihood: bool = False,
+        observation: ObservationKind = "vector",
+        likelihood_cells: int = 10,
         **overrides: Any,
     ) -> None:
         if max_cycles is not None:
@@ -85,6 +95,8 @@ class RSSLocalizationParallelEnv(ParallelEnv[str, np.ndarray, Any]):
         scenario_cfg, estimator_cfg, reward_cfg = resolve_env_configs(
             "RSSLocalizationParallelEnv.__init__", config, estimator, reward, overrides
         )
+        obs_cfg = ObservationConfig(observation=observation, likelihood_cells=likelihood_cells)
+        self.observation_config = obs_cfg
         self.sim = build_simulation(
             scenario_cfg,
             {},
@@ -93,6 +105,7 @@ class RSSLocalizationParallelEnv(ParallelEnv[str, np.ndarray, Any]):
             terminate_on_success=check_flag("terminate_on_success", terminate_on_success),
             render_mode=render_mode,
             render_modes=self.metadata["render_modes"],
+            observation=obs_cfg,
         )
         self.config = scenario = self.sim.scenario
         self.continuous_actions = check_flag("continuous_actions", continuous_actions)
@@ -101,7 +114,7 @@ class RSSLocalizationParallelEnv(ParallelEnv[str, np.ndarray, Any]):
         self.possible_agents = [f"uav_{i}" for i in range(scenario.num_uavs)]
         self.agents: list[str] = []
         self.max_cycles = scenario.horizon_epochs
-        lo, hi = obs_bounds(scenario.num_uavs)
+        lo, hi = obs_bounds(scenario.num_uavs, obs_cfg)
         self._obs_space = spaces.Box(lo, hi, dtype=np.float32)
         self.state_space = spaces.Box(lo, hi, dtype=np.float32)
         self._act_space: spaces.Space[Any] = (

@@ -40,7 +40,14 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from rigid_env.core.config import EstimatorConfig, RewardConfig, ScenarioConfig, resolve_env_configs
+from rigid_env.core.config import (
+    EstimatorConfig,
+    ObservationConfig,
+    ObservationKind,
+    RewardConfig,
+    ScenarioConfig,
+    resolve_env_configs,
+)
 from rigid_env.core.info import REWARD_TERMS
 from rigid_env.core.kernels import check_num_threads, kernel_threads
 from rigid_env.core.observation import obs_bounds
@@ -60,6 +67,10 @@ class RSSLocalizationVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         Number of sub-envs (episodes stepped together), >= 1.
     config, estimator, reward, continuous_actions, terminate_on_success, **overrides
         As :class:`~rigid_env.envs.gym_env.RSSLocalizationEnv`.
+    observation, likelihood_cells
+        As :class:`~rigid_env.envs.gym_env.RSSLocalizationEnv`: ``"vector"`` (default) or
+        ``"likelihood"`` (the vector followed by a ``G x G`` likelihood image, ``G =
+        likelihood_cells``; :mod:`rigid_env.core.observation`).
     render_mode : "rgb_array" or None
         ``render()`` returns one picture per sub-env.
     num_threads : int, optional
@@ -88,6 +99,8 @@ class RSSLocalizationVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         render_mode: str | None = None,
         num_threads: int | None = None,
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+        observation: ObservationKind = "vector",
+        likelihood_cells: int = 10,
         **overrides: Any,
     ) -> None:
         self.num_threads = check_num_threads(num_threads)
@@ -107,6 +120,8 @@ class RSSLocalizationVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         scenario_cfg, estimator_cfg, reward_cfg = resolve_env_configs(
             "RSSLocalizationVectorEnv.__init__", config, estimator, reward, overrides
         )
+        obs_cfg = ObservationConfig(observation=observation, likelihood_cells=likelihood_cells)
+        self.observation_config = obs_cfg
         self.sim = build_simulation(
             scenario_cfg,
             {},
@@ -116,13 +131,14 @@ class RSSLocalizationVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
             render_mode=render_mode,
             render_modes=self.metadata["render_modes"],
             batch=int(num_envs),
+            observation=obs_cfg,
         )
         self.config = scenario = self.sim.scenario
         self.num_envs = int(num_envs)
         self.render_mode = render_mode
         self.continuous_actions = check_flag("continuous_actions", continuous_actions)
         I = scenario.num_uavs
-        lo, hi = obs_bounds(I)
+        lo, hi = obs_bounds(I, obs_cfg)
         self.single_observation_space = spaces.Box(lo, hi, dtype=np.float32)
         if self.continuous_actions:
             self.single_action_space: spaces.Space[Any] = spaces.Box(

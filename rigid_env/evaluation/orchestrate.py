@@ -140,7 +140,8 @@ def run_evaluation(
     ValueError
         A bad option; ``resume`` with nothing to resume in ``out`` or with a ``config`` that
         differs from the stored one; a policy that cannot run the scenario (its
-        ``check_scenario`` refuses it, e.g. a PPO model trained for another team size).
+        ``check_scenario`` or ``check_estimator`` refuses it, e.g. a PPO model trained for
+        another team size, or on the likelihood image of another grid).
     OSError
         ``out`` cannot be written (read-only, disk full); ``--resume`` continues once fixed.
 
@@ -187,11 +188,16 @@ def _check_policies(config: EvaluationConfig) -> None:
             except (TypeError, ImportError, AttributeError) as exc:
                 raise ValueError(f"--policy {spec.label!r}: {exc}") from exc
             check = getattr(policy, "check_scenario", None)
-            if callable(check):
-                try:
+            # optional: a policy that reads the estimator's grid (a PPO model trained on the
+            # likelihood observation) asks whether the estimator's grid fits it
+            check_est = getattr(policy, "check_estimator", None)
+            try:
+                if callable(check):
                     check(config.phase_scenario(phase))
-                except ValueError as exc:
-                    raise ValueError(f"--policy {spec.label!r} cannot run: {exc}") from exc
+                if callable(check_est):
+                    check_est(config.estimator)
+            except ValueError as exc:
+                raise ValueError(f"--policy {spec.label!r} cannot run: {exc}") from exc
 
 
 def _run_locked(
