@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Reproduce results/suite: train the suite's PPO models, then evaluate every reference policy
 # and the models on every scenario and write the leaderboard (rigid-env suite).
-# Usage: bash results/suite/make.sh [train|evaluate|all]   (default: all)
+# Usage: bash results/suite/make.sh [train|evaluate|ablation|all]   (default: all)
 # Resumable: a finished run is skipped, an interrupted one continues from its last checkpoint;
 # the suite continues from its per-episode files (--resume).
 # Budget: STEPS (default 1,000,000) env steps per run on the search task, half of it on the
@@ -22,28 +22,38 @@ UNIFORM=(--target-sampling uniform)
 # the "-3m" run (one seed): the best shaping of the 1M-step ablation (FIM) with a wider network
 # and three times the steps; it did not lower T80 (results/suite/README.md)
 LONG=(--net-arch [128,128] --steps 3000000)
+# the observation ablation (ablation/models/, not on the leaderboard: the suite evaluates only
+# --models): the same FIM shaping and budget as central-fim-s*, the observation followed by the
+# 10 x 10 likelihood image of the estimator's grid (--observation likelihood). The three models
+# committed there were trained under models/RSSSearch-v0/ (their config.json says so) and moved.
+ABLATION=$OUT/ablation
+LIKELIHOOD=(--observation likelihood)
 JOBS=${JOBS:-2} # runs training at a time
-# folder(scenario slug)/name mode reward seed [options]: the search task's reward ablation
-# (3 seeds each), then one sparse-reward model per other scenario
+# folder (under results/suite)/name mode reward seed [options]: the search task's reward
+# ablation (3 seeds each), then one sparse-reward model per other scenario, then the
+# observation ablation
 RUNS=(
-  "RSSSearch-v0/central-sparse-term-s0 central sparse 0 ${UNIFORM[*]} --terminate-on-success true --steps 500000"
-  "RSSSearch-v0/central-rigidity-term-s0 central rigidity 0 ${UNIFORM[*]} --terminate-on-success true --steps 500000"
-  "RSSSearch-v0/central-sparse-s0 central sparse 0 ${UNIFORM[*]}"
-  "RSSSearch-v0/central-rigidity-s0 central rigidity 0 ${UNIFORM[*]}"
-  "RSSSearch-v0/central-fim-s0 central fim 0 ${UNIFORM[*]}"
-  "RSSSearch-v0/central-sparse-s1 central sparse 1 ${UNIFORM[*]}"
-  "RSSSearch-v0/central-rigidity-s1 central rigidity 1 ${UNIFORM[*]}"
-  "RSSSearch-v0/central-fim-s1 central fim 1 ${UNIFORM[*]}"
-  "RSSSearch-v0/central-sparse-s2 central sparse 2 ${UNIFORM[*]}"
-  "RSSSearch-v0/central-rigidity-s2 central rigidity 2 ${UNIFORM[*]}"
-  "RSSSearch-v0/central-fim-s2 central fim 2 ${UNIFORM[*]}"
-  "RSSSearch-v0/central-fim-3m-s0 central fim 0 ${UNIFORM[*]} ${LONG[*]}"
-  "RSSSearchHarsh-v0/central-sparse-s0 central sparse 0 ${UNIFORM[*]} --shadowing-std-db 8 --steps 500000"
-  "RSSSearchSeparated-v0/central-sparse-s0 central sparse 0 ${UNIFORM[*]} --start-positions-m [[-125,-125],[125,-125]] --steps 500000"
-  "RSSSearchTeam-v0/shared-sparse-s0 shared sparse 0 ${UNIFORM[*]} --num-uavs 4 --target-region-m [-400,400,-400,400] --steps 500000"
+  "models/RSSSearch-v0/central-sparse-term-s0 central sparse 0 ${UNIFORM[*]} --terminate-on-success true --steps 500000"
+  "models/RSSSearch-v0/central-rigidity-term-s0 central rigidity 0 ${UNIFORM[*]} --terminate-on-success true --steps 500000"
+  "models/RSSSearch-v0/central-sparse-s0 central sparse 0 ${UNIFORM[*]}"
+  "models/RSSSearch-v0/central-rigidity-s0 central rigidity 0 ${UNIFORM[*]}"
+  "models/RSSSearch-v0/central-fim-s0 central fim 0 ${UNIFORM[*]}"
+  "models/RSSSearch-v0/central-sparse-s1 central sparse 1 ${UNIFORM[*]}"
+  "models/RSSSearch-v0/central-rigidity-s1 central rigidity 1 ${UNIFORM[*]}"
+  "models/RSSSearch-v0/central-fim-s1 central fim 1 ${UNIFORM[*]}"
+  "models/RSSSearch-v0/central-sparse-s2 central sparse 2 ${UNIFORM[*]}"
+  "models/RSSSearch-v0/central-rigidity-s2 central rigidity 2 ${UNIFORM[*]}"
+  "models/RSSSearch-v0/central-fim-s2 central fim 2 ${UNIFORM[*]}"
+  "models/RSSSearch-v0/central-fim-3m-s0 central fim 0 ${UNIFORM[*]} ${LONG[*]}"
+  "models/RSSSearchHarsh-v0/central-sparse-s0 central sparse 0 ${UNIFORM[*]} --shadowing-std-db 8 --steps 500000"
+  "models/RSSSearchSeparated-v0/central-sparse-s0 central sparse 0 ${UNIFORM[*]} --start-positions-m [[-125,-125],[125,-125]] --steps 500000"
+  "models/RSSSearchTeam-v0/shared-sparse-s0 shared sparse 0 ${UNIFORM[*]} --num-uavs 4 --target-region-m [-400,400,-400,400] --steps 500000"
+  "ablation/models/central-fim-likelihood-s0 central fim 0 ${UNIFORM[*]} ${LIKELIHOOD[*]}"
+  "ablation/models/central-fim-likelihood-s1 central fim 1 ${UNIFORM[*]} ${LIKELIHOOD[*]}"
+  "ablation/models/central-fim-likelihood-s2 central fim 2 ${UNIFORM[*]} ${LIKELIHOOD[*]}"
 )
 train_one() {
-  local name=$1 mode=$2 reward=$3 seed=$4 dir=$MODELS/$1
+  local name=$1 mode=$2 reward=$3 seed=$4 dir=$OUT/$1
   shift 4
   if [[ -f $dir/model.zip ]]; then echo "done: $name"; return; fi
   mkdir -p "$(dirname "$dir")"
@@ -63,11 +73,26 @@ train_one() {
   echo "trained: $name"
 }
 export -f train_one
-export MODELS STEPS
+export OUT STEPS
 if [[ $stage == train || $stage == all ]]; then
   printf '%s\n' "${RUNS[@]}" | xargs -P "$JOBS" -L 1 bash -c 'train_one "$@"' _
 fi
 if [[ $stage == evaluate || $stage == all ]]; then
   if [[ -f $OUT/suite.json ]]; then resume=(--resume); else resume=(); fi
   rigid-env suite --out $OUT --models $MODELS --episodes 250 --workers 2 --no-progress "${resume[@]}"
+fi
+if [[ $stage == ablation || $stage == all ]]; then
+  # the observation ablation on the search task: the likelihood-image models beside the vector
+  # ones of the same shaping and budget, on the suite's episode seeds (the same episodes)
+  if [[ -d $ABLATION/episodes ]]; then
+    rigid-env evaluate --resume --out "$ABLATION" --no-progress
+  else
+    pol=()
+    for s in 0 1 2; do
+      pol+=(--policy "fim-s$s=ppo:$MODELS/RSSSearch-v0/central-fim-s$s/model.zip")
+      pol+=(--policy "fim-likelihood-s$s=ppo:$ABLATION/models/central-fim-likelihood-s$s/model.zip")
+    done
+    rigid-env evaluate "${pol[@]}" ${UNIFORM[*]} --episodes 250 --timing-episodes 0 \
+      --workers 2 --no-progress --force --out "$ABLATION"
+  fi
 fi
