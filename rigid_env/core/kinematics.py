@@ -8,6 +8,8 @@ candidate headings evenly spaced over ``[h - turn_limit, h + turn_limit]`` (``l 
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from rigid_env._types import FloatArray
@@ -16,14 +18,24 @@ __all__ = ["advance", "candidate_positions", "turn_offsets", "wrap_angle"]
 
 
 def turn_offsets(turn_limit_deg: float, num_headings: int) -> FloatArray:
-    """Heading changes of the candidates [rad], ``ndarray of shape (num_headings,)``.
+    """Heading changes of the candidates [rad], ``ndarray of shape (num_headings,)``, read-only.
+
+    Cached: the planners ask for them at every decision.
 
     >>> np.degrees(turn_offsets(20.0, 41))[[0, 20, 40]].round(6).tolist()
     [-20.0, 0.0, 20.0]
     """
+    return _turn_offsets(float(turn_limit_deg), int(num_headings))
+
+
+@functools.lru_cache(maxsize=64)
+def _turn_offsets(turn_limit_deg: float, num_headings: int) -> FloatArray:
     if num_headings == 1:
-        return np.zeros(1)
-    return np.radians(np.linspace(-turn_limit_deg, turn_limit_deg, num_headings))
+        out = np.zeros(1)
+    else:
+        out = np.radians(np.linspace(-turn_limit_deg, turn_limit_deg, num_headings))
+    out.setflags(write=False)
+    return out
 
 
 def wrap_angle(a: FloatArray | float) -> FloatArray:
