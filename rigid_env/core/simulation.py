@@ -130,7 +130,6 @@ class Simulation:
         self.estimator = GridEstimator(scenario, estimator, B)
         self._starts = np.array(scenario.starts(), dtype=np.float64)
         self.obs = ObservationBuilder(scenario, estimator, observation)
-        self.observation_config = self.obs.observation
 
         self.rngs: list[np.random.Generator] = [np.random.default_rng(0) for _ in range(B)]
         self.target = np.zeros((B, 2))

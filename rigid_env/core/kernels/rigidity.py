@@ -517,8 +517,9 @@ def _pole_vectors(qq: np.ndarray) -> np.ndarray:
     return q
 
 
-# The secular sums are the one place with reassociation allowed: LLVM then vectorises their
-# reductions over the vertices (3x faster than the ordered scalar sums). The order it picks is
+# The secular sums are the one place in this module with reassociation allowed: LLVM then
+# vectorises their reductions over the vertices (4x faster than the ordered scalar sums, as
+# timed at 202 vertices; the estimator's sums are the others). The order it picks is
 # fixed in the compiled code, the same for every framework, batch and thread count; it can
 # differ in the last bits between CPUs of other vector widths (AVX2 against AVX-512).
 @numba.njit(cache=True, error_model="numpy", fastmath={"reassoc"})
