@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from rigid_env.cliargs import add_dataclass_options, dataclass_from_options
-from rigid_env.core.config import EstimatorConfig, RewardConfig, ScenarioConfig
+from rigid_env.core.config import REWARD_KINDS, EstimatorConfig, RewardConfig, ScenarioConfig
 from rigid_env.core.info import search_time
 from rigid_env.envs.scenarios import SCENARIOS
 
@@ -258,8 +258,9 @@ modes: central  one policy steers every UAV (Gymnasium env, MultiDiscrete([41] *
        shared   one policy shared by every UAV, each on its own observation (PettingZoo env);
                 timesteps count UAV steps (I per epoch)
 rewards (--reward, or --reward-kind): rigidity (sigma_k shaping), sparse, fim (log det J
-  shaping); weights --reward-w-shaping, --reward-w-success, --reward-w-time; --reward-gamma is
-  also PPO's discount
+  shaping), error (the estimate's error against the true target: a privileged potential);
+  weights --reward-w-shaping, --reward-w-success, --reward-w-time; --reward-gamma is also
+  PPO's discount
 outputs (in --out): config.json, tb/ (TensorBoard: tensorboard --logdir <out>/tb),
   curves.csv (one row per rollout), checkpoints/model_<timesteps>_steps.zip, model.zip
 resume: rigid-env train --out <folder> --resume [--timesteps <new total>] continues from the
@@ -552,7 +553,7 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument(
         "--reward",
         dest="reward_kind",
-        choices=["rigidity", "sparse", "fim"],
+        choices=list(REWARD_KINDS),
         default=argparse.SUPPRESS,
         help="the reward's kind (short for --reward-kind; default: 'rigidity')",
     )

@@ -90,6 +90,8 @@ BAD_REWARD = [
     ("gamma", 0.0),
     ("gamma", 1.5),
     ("rigidity_scale", 0.0),
+    ("error_scale", 0.0),
+    ("error_scale", float("nan")),
     ("rigidity_prune_k", 0),
     ("rigidity_priority", "oldest"),
     ("rigidity_edges", "star"),

@@ -1,5 +1,7 @@
 from __future__ import annotations
 
+import math
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -119,7 +121,44 @@ def test_shaping_is_potential_based() -> None:
     assert env.sim.sigma_k[0] > 0.0
 
 
-@pytest.mark.parametrize("kind", ["sparse", "fim", "rigidity"])
+@pytest.mark.parametrize("terminate", [False, True])
+def test_error_shaping_is_the_privileged_error_potential(terminate: bool) -> None:
+    """kind="error": Phi = -log(1 + e / error_scale) of the estimate's true error (info's
+    error_m), Phi(terminal) = 0, and the shaping telescopes over an episode."""
+    rc = RewardConfig(kind="error", gamma=0.97, w_shaping=2.0, error_scale=30.0)
+    env = rigid_env.RSSLocalizationEnv(
+        reward=rc, target_sampling="uniform", terminate_on_success=terminate, horizon_epochs=80
+    )
+    _, info = env.reset(seed=4)
+
+    def phi(e: float) -> float:
+        return -math.log1p(e / 30.0)
+
+    rng = np.random.default_rng(2)
+    prev, total, disc, n = phi(info["error_m"]), 0.0, 1.0, 0
+    first = prev
+    assert env.sim.potential[0] == pytest.approx(prev, rel=1e-12)
+    while True:
+        _, r, te, tr, info = env.step(rng.integers(0, 41, 2))
+        now = 0.0 if te else phi(info["error_m"])
+        want = 2.0 * (0.97 * now - prev)
+        assert info["reward_shaping"] == pytest.approx(want, rel=1e-12, abs=1e-12)
+        assert r == pytest.approx(want + info["reward_success"] + info["reward_time"])
+        assert info["reward_success"] == (1.0 if info["error_m"] <= 50.0 else 0.0)
+        total += disc * info["reward_shaping"]
+        disc *= 0.97
+        prev = phi(info["error_m"])
+        n += 1
+        if te or tr:
+            break
+    # potential-based: the discounted shaping sums to gamma^n Phi(s_n) - Phi(s_0) (times w)
+    last = 0.0 if te else prev
+    assert total == pytest.approx(2.0 * (disc * last - first), rel=1e-9, abs=1e-9)
+    assert te == terminate or tr
+    assert first < -0.5  # the first estimate is far off: the potential has something to pay
+
+
+@pytest.mark.parametrize("kind", ["sparse", "fim", "rigidity", "error"])
 def test_reward_kinds(kind: str) -> None:
     env = rigid_env.RSSLocalizationEnv(reward=RewardConfig(kind=kind))  # type: ignore[arg-type]
     env.reset(seed=1)

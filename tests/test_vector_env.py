@@ -142,11 +142,12 @@ def test_reward_queue_keeps_the_heap_set_alone_and_batched(priority: str) -> Non
         {},
         {"kind": "fim"},
         {"kind": "sparse"},
+        {"kind": "error"},
         {"rigidity_priority": "recent", "rigidity_unit_rows": True},
         {"rigidity_priority": "fisher"},
         {"rigidity_edges": "sparse"},
     ],
-    ids=["rigidity", "fim", "sparse", "recent-unit", "fisher", "sparse-edges"],
+    ids=["rigidity", "fim", "sparse", "error", "recent-unit", "fisher", "sparse-edges"],
 )
 def test_episodes_are_bit_identical_alone_batched_and_on_any_thread_count(
     reward: dict[str, object],

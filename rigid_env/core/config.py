@@ -22,6 +22,7 @@ __all__ = [
     "EstimatorConfig",
     "ObservationConfig",
     "ObservationKind",
+    "REWARD_KINDS",
     "Region",
     "RewardConfig",
     "ScenarioConfig",
@@ -37,6 +38,9 @@ Region = tuple[float, float, float, float]
 
 ObservationKind = Literal["vector", "likelihood"]
 """The observation layouts (:class:`ObservationConfig`)."""
+
+REWARD_KINDS = ("rigidity", "sparse", "fim", "error")
+"""The shaping potentials of :class:`RewardConfig` (its ``kind``)."""
 
 
 def _fail(name: str, value: object, why: str) -> NoReturn:
@@ -246,13 +250,17 @@ class RewardConfig:
     """The per-epoch reward (method.md section 6).
 
     ``r_t = w_shaping (gamma Phi(s_{t+1}) - Phi(s_t)) + w_success [e_t <= radius] - w_time``
-    with ``Phi = sigma_k / rigidity_scale`` ("rigidity"), ``Phi = log det J / fim_scale`` ("fim")
-    or no shaping ("sparse"). ``Phi`` of a terminal state is 0, which keeps the shaping
-    potential-based (Ng et al. 1999) also when an episode ends on success.
+    with ``Phi = sigma_k / rigidity_scale`` ("rigidity"), ``Phi = log det J / fim_scale`` ("fim"),
+    ``Phi = -log(1 + e_t / error_scale)`` ("error": the estimate's error ``e_t`` against the
+    true target, a privileged potential that only the simulator can compute, like the success
+    term; the policy's observation is unchanged) or no shaping ("sparse"). ``Phi`` of a
+    terminal state is 0, which keeps the shaping potential-based (Ng et al. 1999) also when an
+    episode ends on success.
     """
 
-    kind: Literal["rigidity", "sparse", "fim"] = "rigidity"
-    """which shaping potential: rigidity value, none, or log det of the Fisher information"""
+    kind: Literal["rigidity", "sparse", "fim", "error"] = "rigidity"
+    """which shaping potential: rigidity value, none, log det of the Fisher information, or
+    the estimate's error against the true target (privileged: computed by the simulator)"""
     w_shaping: float = 1.0
     """weight of the potential-based shaping term"""
     w_success: float = 1.0
@@ -266,6 +274,10 @@ class RewardConfig:
     episode with the default pruning, so that ``Phi`` is of order 1"""
     fim_scale: float = 10.0
     """``log det J`` is divided by this"""
+    error_scale: float = 50.0
+    """[m] the "error" potential is ``-log(1 + e / error_scale)``: about linear in the error
+    below this (the success radius by default), logarithmic beyond, so that a mirror estimate
+    500 m off does not dwarf the success term"""
     rigidity_prune_k: int | None = 20
     """UAV vertices kept in the reward's framework (highest priority first); None keeps all"""
     rigidity_priority: Literal["rss", "recent", "fisher"] = "rss"
@@ -276,7 +288,7 @@ class RewardConfig:
     """normalise each rigidity-matrix row to unit length"""
 
     def __post_init__(self) -> None:
-        _choice("kind", self.kind, ("rigidity", "sparse", "fim"))
+        _choice("kind", self.kind, REWARD_KINDS)
         for name in ("w_shaping", "w_success", "w_time"):
             _non_negative(name, getattr(self, name))
         g = _finite("gamma", self.gamma)
@@ -284,6 +296,7 @@ class RewardConfig:
             _fail("gamma", self.gamma, "must lie in (0, 1]")
         _positive("rigidity_scale", self.rigidity_scale)
         _positive("fim_scale", self.fim_scale)
+        _positive("error_scale", self.error_scale)
         if self.rigidity_prune_k is not None:
             _int_at_least("rigidity_prune_k", self.rigidity_prune_k, 1)
         _choice("rigidity_priority", self.rigidity_priority, ("rss", "recent", "fisher"))

@@ -189,6 +189,8 @@ class Simulation:
             self._reward_kind = kernels.REWARD_SPARSE
         elif reward.kind == "fim":
             self._reward_kind = kernels.REWARD_FIM
+        elif reward.kind == "error":
+            self._reward_kind = kernels.REWARD_ERROR
         elif self._queue != kernels.QUEUE_NONE and reward.rigidity_edges == "complete":
             self._reward_kind = kernels.REWARD_RIGIDITY
         else:
@@ -200,7 +202,9 @@ class Simulation:
                 reward.gamma,
                 reward.w_success,
                 reward.w_time,
-                reward.fim_scale if reward.kind == "fim" else reward.rigidity_scale,
+                {"fim": reward.fim_scale, "error": reward.error_scale}.get(
+                    reward.kind, reward.rigidity_scale
+                ),
                 1.0 if reward.rigidity_unit_rows else 0.0,
                 1.0 if terminate_on_success else 0.0,
                 float(scenario.horizon_epochs),

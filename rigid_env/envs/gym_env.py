@@ -123,8 +123,10 @@ class RSSLocalizationEnv(gym.Env[np.ndarray, np.ndarray]):
     ``r_t = w_shaping (gamma Phi(s_{t+1}) - Phi(s_t)) + w_success [e_t <= 50 m] - w_time``
     (:class:`~rigid_env.core.config.RewardConfig`). ``Phi = sigma_k / rigidity_scale`` of the
     pruned rigidity framework (the ``rigidity_prune_k`` highest-RSS measurement positions plus
-    a target vertex at the estimate), ``log det J / fim_scale`` for ``kind="fim"``, or 0 for
-    ``kind="sparse"``; ``Phi`` of a terminal state is 0. Each weighted term is in the info as
+    a target vertex at the estimate), ``log det J / fim_scale`` for ``kind="fim"``,
+    ``-log(1 + e_t / error_scale)`` for ``kind="error"`` (privileged: the estimate's error
+    against the true target, which the simulator knows and the observation does not show), or
+    0 for ``kind="sparse"``; ``Phi`` of a terminal state is 0. Each weighted term is in the info as
     ``reward_shaping``, ``reward_success`` and ``reward_time``.
 
     ## Starting State

@@ -25,6 +25,7 @@ __all__ = [
     "QUEUE_NONE",
     "QUEUE_RECENT",
     "QUEUE_RSS",
+    "REWARD_ERROR",
     "REWARD_FIM",
     "REWARD_OUTSIDE",
     "REWARD_RIGIDITY",
@@ -38,7 +39,7 @@ __all__ = [
 
 QUEUE_NONE, QUEUE_RSS, QUEUE_RECENT = 0, 1, 2
 """``queue`` of :func:`epoch_batch`: no queue, RSS priorities, most-recent priorities."""
-REWARD_SPARSE, REWARD_FIM, REWARD_RIGIDITY, REWARD_OUTSIDE = 0, 1, 2, 3
+REWARD_SPARSE, REWARD_FIM, REWARD_RIGIDITY, REWARD_OUTSIDE, REWARD_ERROR = 0, 1, 2, 3, 4
 """``rew[0]`` of :func:`epoch_batch`: which potential the kernel computes."""
 
 
@@ -139,7 +140,7 @@ def _epoch_one(
     if queue != QUEUE_NONE:
         _push_and_gather(e, ni, base, queue, hist_pos, hist_rss, estimate, kept_idx, kept_pri,
                          kept_n, frame, frame_n)  # fmt: skip
-    _reward(e, fly, err <= radius, ep, information, frame, frame_n, rew, potential, sigma_k,
+    _reward(e, fly, err, radius, ep, information, frame, frame_n, rew, potential, sigma_k,
             done, j, out)  # fmt: skip
 
 
@@ -178,7 +179,8 @@ def _push_and_gather(
 def _reward(
     e: int,
     fly: bool,
-    success: bool,
+    err: float,
+    radius: float,
     ep: int,
     information: np.ndarray,
     frame: np.ndarray,
@@ -194,8 +196,10 @@ def _reward(
 
     ``rew`` = (kind, w_shaping, gamma, w_success, w_time, scale, unit_rows,
     terminate_on_success, horizon); kind: :data:`REWARD_SPARSE`, :data:`REWARD_FIM`,
-    :data:`REWARD_RIGIDITY` (``sigma_k`` of ``frame`` here) or :data:`REWARD_OUTSIDE` (the
-    caller computes ``Phi``, here only the flags). ``out`` rows: reward, shaping, success,
+    :data:`REWARD_RIGIDITY` (``sigma_k`` of ``frame`` here), :data:`REWARD_ERROR`
+    (``-log(1 + err / scale)``, ``err`` the estimate's error against the true target) or
+    :data:`REWARD_OUTSIDE` (the caller computes ``Phi``, here only the flags). A success is
+    ``err <= radius``. ``out`` rows: reward, shaping, success,
     terminated, truncated (1.0 / 0.0). Terminal states have ``Phi = 0``, so the shaping stays
     potential-based (method.md section 6).
     """
@@ -208,12 +212,15 @@ def _reward(
         sk = sigma_k_one(frame[e, : frame_n[e]], rew[6] > 0.0)
         sigma_k[e] = sk
         phi = sk / rew[5]
+    elif kind == REWARD_ERROR:
+        phi = -math.log1p(err / rew[5])
     else:
         phi = 0.0
     if not fly:
         if kind != REWARD_OUTSIDE:
             potential[e] = phi
         return
+    success = err <= radius
     terminated = success and rew[7] > 0.0
     truncated = ep >= rew[8] and not terminated
     done[e] = terminated or truncated
