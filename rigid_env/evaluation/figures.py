@@ -29,16 +29,46 @@ __all__ = [
 ]
 
 
-def _figure(title: str) -> tuple[Any, Any]:
+_INSIDE_LEGEND_MAX = 8
+"""Up to this many curves the legend sits inside the axes; beyond it, outside on the right
+(a suite's leaderboard has 20 policies, whose legend would cover the curves)."""
+
+
+def _figure(title: str, series: int = 1) -> tuple[Any, Any]:
+    """A figure for ``series`` curves: wider, with a 20-colour cycle, when there are many.
+
+    Beyond ten curves matplotlib's default cycle repeats its colours; ``tab20`` with a dashed
+    second pass keeps every curve distinct up to 40.
+    """
     import matplotlib
 
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
+    from cycler import cycler
 
-    fig, ax = plt.subplots(figsize=(7.0, 4.5), dpi=120, layout="constrained")
+    outside = series > _INSIDE_LEGEND_MAX
+    fig, ax = plt.subplots(
+        figsize=(10.0 if outside else 7.0, 4.5 + (0.12 * max(series - 24, 0) if outside else 0)),
+        dpi=120,
+        layout="constrained",
+    )
+    if series > 10:
+        colours = list(plt.get_cmap("tab20").colors)
+        ax.set_prop_cycle(
+            cycler(linestyle=["-", "--"]) * cycler(color=colours)  # type: ignore[operator]
+        )
     ax.set_title(title)
     ax.grid(True, alpha=0.3)
     return fig, ax
+
+
+def _legend(fig: Any, ax: Any, loc: str, title: str, fontsize: str | None = None) -> None:
+    """The legend inside the axes at ``loc``, or outside on the right for many curves."""
+    n = len(ax.get_legend_handles_labels()[0])
+    if n > _INSIDE_LEGEND_MAX + 1:  # the curves and a reference line
+        fig.legend(loc="outside right upper", title=title, fontsize="small")
+    else:
+        ax.legend(loc=loc, title=title, fontsize=fontsize)
 
 
 def _save(fig: Any, path: Path) -> Path:
@@ -62,7 +92,7 @@ def plot_success_rate(
 ) -> Path:
     """Success rate (fraction of episodes with error <= ``radius_m``) against time."""
     n = f", {episodes} episodes per policy" if episodes else ""
-    fig, ax = _figure(f"Success rate over time (error <= {radius_m:g} m{n})")
+    fig, ax = _figure(f"Success rate over time (error <= {radius_m:g} m{n})", len(rates))
     t = np.asarray(time_s)
     for label, r in rates.items():
         (line,) = ax.plot(t, 100 * np.asarray(r), label=label)
@@ -75,7 +105,7 @@ def plot_success_rate(
     ax.set_xlabel("time [s]")
     ax.set_ylabel("success rate [%]")
     ax.set_ylim(-2, 102)
-    ax.legend(loc="lower right", title="policy (band: 95 % Wilson)" if bands else "policy")
+    _legend(fig, ax, "lower right", "policy (band: 95 % Wilson)" if bands else "policy")
     return _save(fig, Path(path))
 
 
@@ -89,14 +119,14 @@ def plot_rmse(
 ) -> Path:
     """Root mean squared error of the target estimate against time (log scale)."""
     n = f" ({episodes} episodes per policy)" if episodes else ""
-    fig, ax = _figure(f"Localization RMSE over time{n}")
+    fig, ax = _figure(f"Localization RMSE over time{n}", len(rmse_m))
     for label, r in rmse_m.items():
         ax.plot(np.asarray(time_s), np.asarray(r), label=label)
     ax.axhline(radius_m, color="k", ls="--", lw=1, label=f"{radius_m:g} m")
     ax.set_yscale("log")
     ax.set_xlabel("time [s]")
     ax.set_ylabel("RMSE of the estimate [m]")
-    ax.legend(loc="upper right", title="policy")
+    _legend(fig, ax, "upper right", "policy")
     return _save(fig, Path(path))
 
 
@@ -109,14 +139,14 @@ def plot_decision_time(
 ) -> Path:
     """Mean wall time of one planning decision against the number of measurements so far."""
     n = f", mean of {episodes} episodes" if episodes else ""
-    fig, ax = _figure(f"Decision time per epoch (literal solvers{n})")
+    fig, ax = _figure(f"Decision time per epoch (literal solvers{n})", len(measurements))
     for label, x in measurements.items():
         y = np.asarray(mean_s[label], dtype=np.float64)
         ax.plot(np.asarray(x), np.where(y > 0, y, np.nan), label=label)
     ax.set_yscale("log")
     ax.set_xlabel("number of measurements")
     ax.set_ylabel("mean decision wall time [s] (all UAVs, excl. estimator)")
-    ax.legend(loc="best", title="policy")
+    _legend(fig, ax, "best", "policy")
     return _save(fig, Path(path))
 
 
@@ -132,7 +162,10 @@ def plot_search_times(
     An episode's search time is its first time with error <= ``radius_m``; the episodes that
     never get there (censored at the horizon) are counted in the legend.
     """
-    fig, ax = _figure(f"Distribution of episode search times (first error <= {radius_m:g} m)")
+    fig, ax = _figure(
+        f"Distribution of episode search times (first error <= {radius_m:g} m)",
+        len(search_time_s),
+    )
     for label, st in search_time_s.items():
         s = np.asarray(st, dtype=np.float64)
         n = s.size
@@ -151,7 +184,7 @@ def plot_search_times(
     ax.set_ylim(-2, 102)
     ax.set_xlabel("search time [s]")
     ax.set_ylabel("episodes located by this time [%]")
-    ax.legend(loc="lower right", title="policy", fontsize="small")
+    _legend(fig, ax, "lower right", "policy", fontsize="small")
     return _save(fig, Path(path))
 
 
