@@ -21,7 +21,12 @@ literal Full SVD does (same ``sigma_k`` up to rounding) at ``O(|V|)`` per candid
 ``solver="exact"`` a sequential decision is one numba call for complete edges
 (:func:`rigid_env.core.kernels.rigidity.decide_sequential`: every UAV's 41 candidates, exact or
 smooth scoring), one per UAV for sparse edges; the literal solvers ("svd", "randomized") stay
-numpy/LAPACK, since their cost is what the paper's decision-time figure measures.
+numpy/LAPACK, since their cost is what the paper's decision-time figure measures. With
+complete edges and no pruning or the "rss" / "recent" priority, the pruning queue's pushes, the
+gathering of the kept vertices and the candidate positions are in that call too
+(:func:`rigid_env.core.kernels.rigidity.decide_sequential_running`): only the candidate
+headings' cosines and sines are numpy's, so the decisions are bit-identical to the generic
+path's (tested).
 """
 
 from __future__ import annotations
@@ -70,6 +75,8 @@ Priority = Literal["rss", "recent", "fisher"]
 _SMOOTH_MIN_REL_SIGMA = 1e-9
 # Frameworks per batch of the exact solver in joint search (memory: ~100 floats per vertex).
 _EXACT_CHUNK = 256
+# The queue arguments of decide_sequential_running when nothing is pruned (not read).
+_NO_QUEUE = (np.zeros(1, dtype=np.int64), np.zeros(1), np.zeros(1, dtype=np.int64))
 
 
 def _check_choice(name: str, value: object, options: tuple[str, ...]) -> None:
@@ -195,7 +202,9 @@ class RigidityPolicy(BasePolicy):
     * Pruning with "rss" or "recent" priorities is incremental: the policy keeps a
       :class:`~rigid_env.core.rigidity.PruningQueue` across the decisions of an episode and pushes
       only the new measurements (``O(I log K)`` per decision). It notices a new episode (or a
-      state that does not continue the previous one) and rebuilds. The "fisher" priority moves
+      state that does not continue the previous one) and rebuilds. With the exact solver,
+      sequential search and complete edges the queue is the kernel's arrays instead (the same
+      set; :meth:`_decide_running`). The "fisher" priority moves
       with the estimate, so it is recomputed from every measurement each decision
       (:func:`~rigid_env.core.rigidity.top_k`, ``O(N)``).
     * Ties between candidates go to the lowest index (``numpy.argmax``).
@@ -213,6 +222,10 @@ class RigidityPolicy(BasePolicy):
         self._queue: PruningQueue | None = None
         self._seen = 0
         self._last_key: tuple[float, float, float] | None = None
+        # the one-call path's queue (decide_sequential_running), built on its first decision
+        self._kept: tuple[IntArray, FloatArray, IntArray] | None = None
+        self._last_scores: FloatArray | None = None
+        self._running: tuple[RigidityConfig | None, int | None] = (None, None)
 
     def check_scenario(self, scenario: ScenarioConfig) -> None:
         if self.config.search == "joint":
@@ -222,6 +235,7 @@ class RigidityPolicy(BasePolicy):
         self._queue = None
         self._seen = 0
         self._last_key = None
+        self._kept = None
 
     # -- pruning ------------------------------------------------------------------------------
 
@@ -350,7 +364,79 @@ class RigidityPolicy(BasePolicy):
             return self._exact_scores(pts, edges, exact_edges, k)
         return smooth_update(sigma, u, v, edges[inc], ref, pts, unit_rows=cfg.unit_rows)
 
+    def _running_prune(self) -> int | None:
+        """``prune`` of :func:`~rigid_env.core.kernels.rigidity.decide_sequential_running`
+        when this configuration decides in that one call; None: the generic path."""
+        cfg = self.config
+        if not (cfg.solver == "exact" and cfg.search == "sequential" and cfg.edges == "complete"):
+            return None
+        if cfg.prune_k is None:
+            return kr.PRUNE_NONE
+        return {"rss": kr.PRUNE_RSS, "recent": kr.PRUNE_RECENT}.get(cfg.priority)
+
+    def _decide_running(self, state: PlannerState, prune: int) -> IntArray:
+        """The whole decision in one numba call (queue, kept vertices, candidates, scores).
+
+        The same continuation test as :meth:`_retained`; the queue is the kernel's arrays.
+        """
+        cfg = self.config
+        n = state.num_measurements
+        start = 0
+        if prune != kr.PRUNE_NONE:
+            k = cfg.prune_k
+            assert k is not None
+            continues = (
+                self._kept is not None
+                and 0 < self._seen <= n
+                and self._last_key == self._key(state, self._seen - 1)
+            )
+            if not continues:
+                if self._kept is None or self._kept[0].shape[0] != k:
+                    self._kept = (
+                        np.zeros(k, dtype=np.int64),
+                        np.zeros(k),
+                        np.zeros(1, dtype=np.int64),
+                    )
+                self._kept[2][0] = 0
+                self._seen = 0
+            start = self._seen
+            self._seen = n
+            self._last_key = self._key(state, n - 1)
+            self._last_framework = min(k, n)
+        else:
+            self._last_framework = n
+        kept_idx, kept_pri, kept_n = self._kept if self._kept is not None else _NO_QUEUE
+        f64 = np.float64
+        h = np.asarray(state.headings, dtype=f64)[:, None] + state.turn_offsets()
+        action, self._last_scores = kr.decide_sequential_running(
+            np.ascontiguousarray(state.measurement_positions, dtype=f64),
+            np.ascontiguousarray(state.measurement_rss_dbm, dtype=f64),
+            prune,
+            start,
+            kept_idx,
+            kept_pri,
+            kept_n,
+            np.ascontiguousarray(state.positions, dtype=f64),
+            np.cos(h),
+            np.sin(h),
+            float(state.config.step_m),
+            np.ascontiguousarray(state.estimate, dtype=f64),
+            cfg.unit_rows,
+            cfg.scoring == "smooth",
+            _SMOOTH_MIN_REL_SIGMA,
+        )
+        return action
+
     def _decide(self, state: PlannerState) -> IntArray:
+        if self._running[0] is not self.config:
+            self._running = (self.config, self._running_prune())
+        prune = self._running[1]
+        if prune is not None:
+            return self._decide_running(state, prune)
+        return self._decide_generic(state)
+
+    def _decide_generic(self, state: PlannerState) -> IntArray:
+        """Every configuration: numpy bookkeeping, then the solver's scoring."""
         keep = self._retained(state)
         self._last_framework = int(keep.shape[0])
         P = state.measurement_positions[keep]

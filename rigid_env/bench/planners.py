@@ -4,8 +4,18 @@
 against the number of measurements, on synthetic :class:`~rigid_env.core.state.PlannerState`
 objects (random-walk trajectories of the UAVs from the single base, estimate near the origin),
 in one process, and writes ``planners.json`` and ``planners.png``. Every solver decides on the
-same states. The json holds the means, the fitted log-log slopes, the paper's complexity table,
-the speed ratios against Full SVD and whether each goal is met.
+same states. The json holds the means and medians, the fitted log-log slopes, the paper's
+complexity table, the speed ratios against Full SVD and whether each goal is met.
+
+The literal solvers (Full SVD, R, R+S, R+S+V as the paper specifies them: numpy/LAPACK) are
+timed on ``repeats`` consecutive states per size, once each: their cost is the paper's figure
+and takes up to minutes. The compiled solvers (:data:`FAST_SOLVERS`: fim, exact, rs_exact,
+rsv_exact) decide in 0.05-5 ms, where a 3-decision mean swings 2x with the VM's load, so each
+size's ``repeats`` states are decided ``fast_rounds`` times over (default 30), each round from
+the same policy state (the pruning queue as a running planner has it), and the compiled-core
+goals are judged on the **median** decision time (``"statistic"`` in each goal says which); the
+means stay in the json beside the medians. They are timed first, then the literal floors, then
+the literal solvers (the json's order is the solvers' order below).
 
 Timings are single-core by default: :func:`blas_threads` limits numpy's bundled OpenBLAS to
 one thread for the run (on small machines its threading makes matrices of a few hundred rows
@@ -33,6 +43,7 @@ from rigid_env.core.state import PlannerState, _frozen
 from rigid_env.fileio import atomic_write
 
 __all__ = [
+    "FAST_SOLVERS",
     "PAPER_COMPLEXITY",
     "blas_threads",
     "literal_floors",
@@ -47,6 +58,9 @@ PAPER_COMPLEXITY: dict[str, str] = {
     "rsv": "O(m * n * k) while fewer than K measurements, O(1) otherwise",
 }
 """Lee & Seo, Table "Comparison of Computational Complexity" (l candidates, R is m x n)."""
+
+FAST_SOLVERS: tuple[str, ...] = ("fim", "exact", "rs_exact", "rsv_exact")
+"""The compiled solvers, timed ``fast_rounds`` times over (the literal ones once)."""
 
 _OURS_COMPLEXITY: dict[str, str] = {
     "fim": "O(N + l I): J accumulated once, O(1) per candidate",
@@ -150,8 +164,16 @@ def _time_solver(
     sizes: Sequence[int],
     repeats: int,
     incremental: bool,
-) -> dict[int, float]:
-    """Mean decision time [s] at each measurement count (``repeats`` consecutive states)."""
+    rounds: int = 1,
+) -> dict[int, list[float]]:
+    """Every timed decision [s] at each measurement count.
+
+    ``repeats`` consecutive states per size, decided ``rounds`` times over; every round starts
+    from a copy of the policy as it stood before the first (for a pruning planner: its queue
+    fed up to the timed states), so each round times the same decisions.
+    """
+    import copy
+
     from baselines import make_policy  # baselines depend on rigid_env, not the reverse
 
     policy = make_policy(name, **options)
@@ -159,7 +181,7 @@ def _time_solver(
     policy.act(states[min(len(states) - 1, 10)])
     policy.reset(seed=0)
     I = states[0].num_uavs
-    out: dict[int, float] = {}
+    out: dict[int, list[float]] = {}
     last = -1
     for n in sizes:
         e0 = n // I - 1
@@ -168,11 +190,16 @@ def _time_solver(
             for e in range(last + 1, e0):
                 policy.act(states[e])
         policy.pop_records()
-        for r in range(repeats):
-            policy.act(states[e0 + r])
+        snapshot = copy.deepcopy(policy) if rounds > 1 else policy
+        times: list[float] = []
+        for k in range(rounds):
+            if k:
+                policy = copy.deepcopy(snapshot)
+            for r in range(repeats):
+                policy.act(states[e0 + r])
+            times.extend(rec.wall_time_s for rec in policy.pop_records())
         last = e0 + repeats - 1
-        recs = policy.pop_records()
-        out[n] = float(np.mean([rec.wall_time_s for rec in recs]))
+        out[n] = times
     return out
 
 
@@ -248,6 +275,7 @@ def run_planner_bench(
     fast_sizes: Sequence[int] | None = None,
     repeats: int | None = None,
     threads: int | None = 1,
+    fast_rounds: int | None = None,
 ) -> dict[str, Any]:
     """Time every planner's decision against the number of measurements; write json + png.
 
@@ -269,6 +297,9 @@ def run_planner_bench(
         Decisions timed per size (consecutive epochs); default 3 (1 when quick). Full SVD and R
         take one decision of tens of seconds at 200 measurements, so they get
         ``max(1, repeats // 3)`` beyond 100.
+    fast_rounds : int, optional
+        Times the compiled solvers (:data:`FAST_SOLVERS`) decide each size's ``repeats``
+        states; default 30 (2 when quick). The literal solvers decide them once.
     threads : int, optional
         BLAS threads during the timing (:func:`blas_threads`); default 1 (one core). None
         leaves the process setting.
@@ -287,10 +318,12 @@ def run_planner_bench(
         slow = list(slow_sizes or (10, 20, 40))
         fast = list(fast_sizes or (10, 20, 40, 80, 120))
         reps = repeats or 1
+        rounds = fast_rounds or 2
     else:
         slow = list(slow_sizes or (10, 20, 50, 100, 200))
         fast = list(fast_sizes or (10, 20, 40, 60, 100, 200, 400, 700, 1000))
         reps = repeats or 3
+        rounds = fast_rounds or 30
     cfg = ScenarioConfig()
     I = cfg.num_uavs
     for n in (*slow, *fast):
@@ -309,17 +342,32 @@ def run_planner_bench(
         "rsv_exact": ("rsv", {"prune_k": prune_k, "solver": "exact"}, fast, True),
     }
     t_start = time.perf_counter()
-    means: dict[str, dict[int, float]] = {}
+    samples: dict[str, dict[int, list[float]]] = {}
+    ref_n = 200 if 200 in slow else max(slow)
+
+    def run(key: str) -> None:
+        name, opts, sizes, incremental = solvers[key]
+        nr = rounds if key in FAST_SOLVERS else 1
+        res: dict[int, list[float]] = {}
+        for n in sizes:
+            r = reps if key not in ("full_svd", "r") or n <= 100 else max(1, reps // 3)
+            res.update(_time_solver(name, opts, states, [n], r, incremental, nr))
+        samples[key] = res
+
     with blas_threads(threads) as threads_in_effect:
-        for key, (name, opts, sizes, incremental) in solvers.items():
-            res: dict[int, float] = {}
-            for n in sizes:
-                r = reps if key not in ("full_svd", "r") or n <= 100 else max(1, reps // 3)
-                res.update(_time_solver(name, opts, states, [n], r, incremental))
-            means[key] = res
-        ref_n = 200 if 200 in slow else max(slow)
+        # the compiled solvers and the one-SVD floor first, side by side (the compiled-core
+        # goal is their ratio), then the literal solvers (minutes)
+        for key in (*FAST_SOLVERS, "rsv"):
+            run(key)
         floors = literal_floors(states, prune_k=prune_k, ref_n=ref_n, repeats=5 if quick else 20)
+        for key in solvers:
+            if key not in samples:
+                run(key)
     elapsed = time.perf_counter() - t_start
+    samples = {key: samples[key] for key in solvers}
+    means = {k: {n: float(np.mean(v)) for n, v in res.items()} for k, res in samples.items()}
+    medians = {k: {n: float(np.median(v)) for n, v in res.items()} for k, res in samples.items()}
+    counts = {k: {str(n): len(v) for n, v in res.items()} for k, res in samples.items()}
 
     def at(key: str, n: int) -> float | None:
         return means.get(key, {}).get(n)
@@ -355,7 +403,9 @@ def run_planner_bench(
     # (same decisions as svd/randomized, tested): what the paper's structure gives without the
     # randomized SVD, whose sketch p = min(2k, n) = n costs a full SVD
     rs_exact_ratio = ratios.get("rs_exact")
-    rsv_exact_t = [means["rsv_exact"][n] for n in flat_sizes] or list(means["rsv_exact"].values())
+    rsv_exact_sizes = flat_sizes or sorted(means["rsv_exact"])
+    rsv_exact_t = [means["rsv_exact"][n] for n in rsv_exact_sizes]
+    rsv_exact_med = [medians["rsv_exact"][n] for n in rsv_exact_sizes]
     goals["rs_exact_100x_full_svd_at_" + str(ref_n)] = {
         "ratio": rs_exact_ratio,
         "met": bool(rs_exact_ratio is not None and rs_exact_ratio >= 100.0),
@@ -365,17 +415,36 @@ def run_planner_bench(
         "met": bool(max(rsv_exact_t) < 1e-3),
     }
     # the compiled-core goals: R+S+V's exact decision against one numpy SVD of its pruned
-    # rigidity matrix (<= 0.1x), and Full SVD's decisions by the exact solver at 200 (<= 1 ms)
+    # rigidity matrix (<= 0.1x), and Full SVD's decisions by the exact solver at 200 (<= 1 ms);
+    # judged on the median decision time per size (the worst size), robust to the VM's load
     svd_one = floors["svd_pruned_one_s"]
+    worst = int(np.argmax(rsv_exact_med))
     goals["rsv_exact_over_one_pruned_svd"] = {
-        "ratio": max(rsv_exact_t) / svd_one,
+        "statistic": (
+            f"median of {reps * rounds} decisions per size (worst size of {rsv_exact_sizes}) "
+            f"over the median of {5 if quick else 20} SVDs"
+        ),
+        "ratio": rsv_exact_med[worst] / svd_one,
+        "ratio_of_means": max(rsv_exact_t) / svd_one,
+        "ratio_median_per_size": {
+            str(n): t / svd_one for n, t in zip(rsv_exact_sizes, rsv_exact_med, strict=True)
+        },
+        "ratio_mean_per_size": {
+            str(n): t / svd_one for n, t in zip(rsv_exact_sizes, rsv_exact_t, strict=True)
+        },
+        "worst_size": rsv_exact_sizes[worst],
+        "median_s": rsv_exact_med[worst],
+        "svd_s": svd_one,
         "svd_shape": floors["rsv_reference_shapes"][-1],
-        "met": bool(max(rsv_exact_t) / svd_one <= 0.1),
+        "met": bool(rsv_exact_med[worst] / svd_one <= 0.1),
     }
     exact_ref = at("exact", ref_n)
+    exact_med = medians.get("exact", {}).get(ref_n)
     goals[f"exact_under_1ms_at_{ref_n}"] = {
+        "statistic": f"median of {reps * rounds} decisions",
         "mean_s": exact_ref,
-        "met": bool(exact_ref is not None and exact_ref <= 1e-3),
+        "median_s": exact_med,
+        "met": bool(exact_med is not None and exact_med <= 1e-3),
     }
     slopes = {}
     for key, res in means.items():
@@ -384,17 +453,25 @@ def run_planner_bench(
         slopes[key] = _fit_slope(tail, [res[n] for n in tail])
     report: dict[str, Any] = {
         "description": (
-            "Mean wall time of one planning decision (2 UAVs x 41 candidates, estimator "
-            "excluded) against the number of measurements, synthetic random-walk episode."
+            "Mean and median wall time of one planning decision (2 UAVs x 41 candidates, "
+            "estimator excluded) against the number of measurements, synthetic random-walk "
+            "episode; the compiled solvers decide each size's states fast_rounds times over "
+            "and their goals are judged on the median."
         ),
         "quick": quick,
         "seed": seed,
         "prune_k": prune_k,
         "repeats": reps,
+        "fast_rounds": rounds,
+        "fast_solvers": list(FAST_SOLVERS),
         "num_uavs": I,
         "num_headings": cfg.num_headings,
         "solvers": {k: {"policy": v[0], "options": v[1]} for k, v in solvers.items()},
         "mean_decision_time_s": {k: {str(n): t for n, t in v.items()} for k, v in means.items()},
+        "median_decision_time_s": {
+            k: {str(n): t for n, t in v.items()} for k, v in medians.items()
+        },
+        "decisions_timed": counts,
         "loglog_slope": slopes,
         "speedup_vs_full_svd": {"at_measurements": ref_n, **ratios},
         "goals": goals,

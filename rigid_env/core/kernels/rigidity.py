@@ -48,6 +48,11 @@ import numba
 import numpy as np
 
 __all__ = [
+    "PRUNE_NONE",
+    "PRUNE_RECENT",
+    "PRUNE_RSS",
+    "decide_sequential",
+    "decide_sequential_running",
     "fast_sigma_triplet",
     "left_rows_incident",
     "score_candidates",
@@ -1235,6 +1240,38 @@ def score_candidates(
 
 
 @numba.njit(cache=True, error_model="numpy")
+def _decide_into(
+    retained: np.ndarray,
+    cand: np.ndarray,
+    estimate: np.ndarray,
+    unit_rows: bool,
+    smooth: bool,
+    min_rel_sigma: float,
+    out: np.ndarray,
+    scores: np.ndarray,
+) -> None:
+    """:func:`decide_sequential` into ``out`` (I,) and every UAV's ``scores`` (I, l)."""
+    n_uav, l = cand.shape[0], cand.shape[1]
+    nr = retained.shape[0]
+    mid = l // 2
+    noedges = np.zeros((0, 2), dtype=np.int64)
+    for i in range(n_uav):
+        v = nr + i + 2
+        base = np.empty((v, 2))
+        base[:nr] = retained
+        for a in range(i):
+            base[nr + a] = cand[a, out[a]]
+        base[nr + i] = cand[i, mid]
+        base[v - 1, 0] = estimate[0]
+        base[v - 1, 1] = estimate[1]
+        sc = score_candidates(
+            base, nr + i, cand[i], mid, noedges, True, unit_rows, smooth, min_rel_sigma
+        )
+        scores[i] = sc
+        out[i] = np.argmax(sc)
+
+
+@numba.njit(cache=True, error_model="numpy")
 def decide_sequential(
     retained: np.ndarray,
     cand: np.ndarray,
@@ -1259,21 +1296,116 @@ def decide_sequential(
     -------
     action : ndarray of shape (I,), int64
     """
-    n_uav, l = cand.shape[0], cand.shape[1]
-    nr = retained.shape[0]
-    mid = l // 2
-    out = np.empty(n_uav, dtype=np.int64)
-    noedges = np.zeros((0, 2), dtype=np.int64)
-    for i in range(n_uav):
-        v = nr + i + 2
-        base = np.empty((v, 2))
-        base[:nr] = retained
-        for a in range(i):
-            base[nr + a] = cand[a, out[a]]
-        base[nr + i] = cand[i, mid]
-        base[v - 1] = estimate
-        scores = score_candidates(
-            base, nr + i, cand[i], mid, noedges, True, unit_rows, smooth, min_rel_sigma
-        )
-        out[i] = np.argmax(scores)
+    out = np.empty(cand.shape[0], dtype=np.int64)
+    scores = np.empty((cand.shape[0], cand.shape[1]))
+    _decide_into(retained, cand, estimate, unit_rows, smooth, min_rel_sigma, out, scores)
     return out
+
+
+PRUNE_NONE, PRUNE_RSS, PRUNE_RECENT = 0, 1, 2
+"""``prune`` of :func:`decide_sequential_running`: every measurement is a vertex; the ``K``
+highest RSS; the ``K`` most recent."""
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _queue_push(kept: np.ndarray, pri: np.ndarray, count: int, new: int, new_pri: float) -> int:
+    """Push ``(new_pri, new)`` into a size-``K`` queue of the K largest (priority, index).
+
+    The set a heap of size ``K`` keeps (``rigid_env.core.rigidity.PruningQueue``): a new pair
+    replaces the lowest kept pair (lowest priority, among equal priorities the lowest index)
+    when it is larger. Returns the count.
+    """
+    K = kept.shape[0]
+    if count < K:
+        kept[count] = new
+        pri[count] = new_pri
+        return count + 1
+    low = 0
+    for j in range(1, K):
+        if pri[j] < pri[low] or (pri[j] == pri[low] and kept[j] < kept[low]):
+            low = j
+    if new_pri > pri[low] or (new_pri == pri[low] and new > kept[low]):
+        kept[low] = new
+        pri[low] = new_pri
+    return count
+
+
+@numba.njit(cache=True, error_model="numpy")
+def decide_sequential_running(
+    meas_pos: np.ndarray,
+    meas_pri: np.ndarray,
+    prune: int,
+    start: int,
+    kept_idx: np.ndarray,
+    kept_pri: np.ndarray,
+    kept_n: np.ndarray,
+    positions: np.ndarray,
+    cos_h: np.ndarray,
+    sin_h: np.ndarray,
+    step_m: float,
+    estimate: np.ndarray,
+    unit_rows: bool,
+    smooth: bool,
+    min_rel_sigma: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """One decision of a running rigidity planner, bookkeeping included (one call).
+
+    Pushes measurements ``start .. N - 1`` into the pruning queue ``(kept_idx, kept_pri,
+    kept_n[0])`` (:func:`_queue_push`, priorities ``meas_pri`` or the index), gathers the kept
+    vertices in chronological order (every measurement when ``prune`` is
+    :data:`PRUNE_NONE`), builds each UAV's candidate positions ``positions[i] + step_m *
+    (cos_h[i, c], sin_h[i, c])`` (the arithmetic of ``rigid_env.core.kinematics.advance``; the
+    cosines and sines come from the caller, so that they are numpy's) and decides as
+    :func:`decide_sequential`.
+
+    Parameters
+    ----------
+    meas_pos : ndarray of shape (N, 2)
+    meas_pri : ndarray of shape (N,)
+        Priorities for :data:`PRUNE_RSS` (ignored otherwise).
+    prune : int
+        :data:`PRUNE_NONE`, :data:`PRUNE_RSS` or :data:`PRUNE_RECENT`.
+    start : int
+        Measurements already pushed into the queue.
+    kept_idx, kept_pri : ndarray of shape (K,)
+        The queue (int64, float64); updated in place.
+    kept_n : ndarray of shape (1,), int64
+        Its count; updated in place.
+    positions : ndarray of shape (I, 2)
+    cos_h, sin_h : ndarray of shape (I, l)
+        Cosine and sine of every candidate heading.
+    estimate : ndarray of shape (2,)
+
+    Returns
+    -------
+    action : ndarray of shape (I,), int64
+    scores : ndarray of shape (I, l)
+        Every UAV's candidate objectives.
+    """
+    n = meas_pos.shape[0]
+    if prune == PRUNE_NONE:
+        P = np.empty((n, 2))
+        for j in range(n):
+            P[j, 0] = meas_pos[j, 0]
+            P[j, 1] = meas_pos[j, 1]
+    else:
+        count = kept_n[0]
+        for s in range(start, n):
+            pr = meas_pri[s] if prune == PRUNE_RSS else float(s)
+            count = _queue_push(kept_idx, kept_pri, count, s, pr)
+        kept_n[0] = count
+        idx = np.sort(kept_idx[:count])
+        P = np.empty((count, 2))
+        for j in range(count):
+            P[j, 0] = meas_pos[idx[j], 0]
+            P[j, 1] = meas_pos[idx[j], 1]
+    n_uav, l = cos_h.shape[0], cos_h.shape[1]
+    cand = np.empty((n_uav, l, 2))
+    for i in range(n_uav):
+        for c in range(l):
+            cand[i, c, 0] = positions[i, 0] + step_m * cos_h[i, c]
+            cand[i, c, 1] = positions[i, 1] + step_m * sin_h[i, c]
+    out = np.empty(n_uav, dtype=np.int64)
+    scores = np.empty((n_uav, l))
+    _decide_into(P, cand, estimate, unit_rows, smooth, min_rel_sigma, out, scores)
+    return out, scores
