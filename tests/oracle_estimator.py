@@ -409,28 +409,36 @@ class GridEstimator:
         if self.config.refine == "none":
             return x
         initial = None
+        cell = x
+        keep = np.zeros(x.shape[0], dtype=bool)
+        s0 = self.scenario.reference_distance_m
+        a = rss - self.scenario.tx_power_dbm - self.c * np.log(s0 * s0)
         if previous is not None:
             # The grid holds the exact cost at its cell centres: start from the previous
             # estimate unless the best cell fits better (a jump to another basin).
             c_cell = flat[np.arange(flat.shape[0]), k]
-            s0 = self.scenario.reference_distance_m
-            a = rss - self.scenario.tx_power_dbm - self.c * np.log(s0 * s0)
             ev = _evaluate(previous, positions, a, mask, self.c, s0 * s0)
             keep = ev[0] <= c_cell
             if keep.all():
                 x, initial = previous, ev
             else:
                 x = np.where(keep[:, None], previous, x)
-        return refine_gauss_newton(
-            x,
-            positions,
-            rss,
-            mask,
-            iterations=self.config.refine_iterations,
-            region=self.config.region_m,
-            initial=initial,
-            **self._kw,
-        )
+        lm = {"iterations": self.config.refine_iterations, "region": self.config.region_m}
+        out = refine_gauss_newton(x, positions, rss, mask, initial=initial, **lm, **self._kw)
+        # a kept previous estimate with the best cell beyond two grid spacings: the cell may
+        # mark a narrower basin with a lower minimum; refine from it too, keep the lower cost
+        if self.grid_x.size > 1:
+            far = 2.0 * max(self.grid_x[1] - self.grid_x[0], self.grid_y[1] - self.grid_y[0])
+            two = keep & (((cell - previous) ** 2).sum(axis=1) > far * far) if keep.any() else keep
+            if two.any():
+                m = None if mask is None else mask[two]
+                alt = refine_gauss_newton(cell[two], positions[two], rss[two], m, **lm, **self._kw)
+                c_out = _evaluate(out[two], positions[two], a[two], m, self.c, s0 * s0)[0]
+                c_alt = _evaluate(alt, positions[two], a[two], m, self.c, s0 * s0)[0]
+                sub = out[two]
+                sub[c_alt < c_out] = alt[c_alt < c_out]
+                out[two] = sub
+        return out
 
     def covariance(
         self, x: FloatArray, positions: FloatArray, mask: BoolArray | None

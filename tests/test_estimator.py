@@ -215,3 +215,236 @@ def test_estimate_and_covariance_kernels_match_the_oracle() -> None:
     from rigid_env.core.estimator import sse_at
 
     np.testing.assert_allclose(sse_at(x_old, pos, rss, mask, **new._kw), sse, rtol=1e-12)
+
+
+# A real episode (RSSSearch-v0, seed 80103403, 45 epochs of a PPO policy): a UAV passed 30 m
+# from the target, so the target's basin is narrow and its best grid cell's centre costs more
+# (2233) than the wrong local minimum the estimate sat in (2205, 65 m off), while the target
+# basin's minimum (2156) is lower. The estimator used to stay in the wrong basin for the rest
+# of the episode, with a CRLB of 6 m.
+_NARROW_POS = [
+    (-125, -125),
+    (-125, -122.5),
+    (-120.109, -126.04),
+    (-120.17, -121.206),
+    (-115.542, -128.073),
+    (-115.84, -118.706),
+    (-111.396, -130.869),
+    (-112.626, -114.876),
+    (-107.923, -134.466),
+    (-110.434, -110.382),
+    (-104.984, -138.511),
+    (-109.912, -105.409),
+    (-101.511, -142.108),
+    (-111.121, -100.558),
+    (-97.271, -144.757),
+    (-111.121, -95.558),
+    (-92.897, -147.181),
+    (-109.912, -90.706),
+    (-88.404, -149.373),
+    (-107.564, -86.291),
+    (-83.801, -151.327),
+    (-106.44, -81.42),
+    (-79.103, -153.037),
+    (-104.17, -76.965),
+    (-74.688, -155.384),
+    (-103.13, -72.074),
+    (-70.643, -158.323),
+    (-100.938, -67.58),
+    (-67.046, -161.797),
+    (-99.984, -62.672),
+    (-63.968, -165.737),
+    (-97.871, -58.14),
+    (-61.468, -170.067),
+    (-97.003, -53.216),
+    (-59.595, -174.703),
+    (-94.969, -48.648),
+    (-58.385, -179.554),
+    (-91.891, -44.708),
+    (-57.862, -184.527),
+    (-87.951, -41.63),
+    (-58.037, -189.524),
+    (-85.301, -37.39),
+    (-57.688, -194.511),
+    (-81.705, -33.916),
+    (-58.037, -199.499),
+    (-78.837, -29.821),
+    (-56.659, -204.306),
+    (-76.803, -25.253),
+    (-54.786, -208.942),
+    (-73.725, -21.313),
+    (-52.673, -213.473),
+    (-69.785, -18.235),
+    (-50.325, -217.888),
+    (-67.135, -13.994),
+    (-47.75, -222.174),
+    (-63.538, -10.521),
+    (-44.954, -226.319),
+    (-61.347, -6.027),
+    (-41.945, -230.312),
+    (-58.133, -2.197),
+    (-38.731, -234.142),
+    (-56.422, 2.502),
+    (-35.321, -237.799),
+    (-53.627, 6.647),
+    (-31.724, -241.272),
+    (-50.48, 10.532),
+    (-27.951, -244.553),
+    (-48.852, 15.26),
+    (-24.011, -247.631),
+    (-46.129, 19.453),
+    (-19.915, -250.499),
+    (-44.501, 24.181),
+    (-15.675, -253.148),
+    (-41.778, 28.374),
+    (-11.302, -255.572),
+    (-40.15, 33.102),
+    (-6.808, -257.764),
+    (-37.072, 37.042),
+    (-2.868, -260.843),
+    (-35.038, 41.61),
+    (1.228, -263.71),
+    (-32.463, 45.896),
+    (5.468, -266.36),
+    (-31.001, 50.677),
+    (9.841, -268.784),
+    (-28.426, 54.963),
+    (14.335, -270.976),
+    (-26.964, 59.744),
+    (18.938, -272.93),
+    (-24.389, 64.03),
+    (23.034, -275.798),
+    (-22.927, 68.812),
+]
+_NARROW_RSS = [
+    -28.561,
+    -37.339,
+    -29.281,
+    -29.249,
+    -35.022,
+    -35.475,
+    -37.474,
+    -33.05,
+    -36.243,
+    -30.17,
+    -36.05,
+    -39.317,
+    -36.197,
+    -48.777,
+    -29.385,
+    -43.781,
+    -36.612,
+    -40.067,
+    -32.341,
+    -38.675,
+    -34.192,
+    -49.65,
+    -31.26,
+    -38.8,
+    -29.728,
+    -44.246,
+    -30.001,
+    -35.977,
+    -30.616,
+    -41.713,
+    -26.967,
+    -33.316,
+    -26.025,
+    -49.31,
+    -30.487,
+    -33.005,
+    -28.929,
+    -35.48,
+    -24.999,
+    -29.145,
+    -25.976,
+    -37.428,
+    -23.668,
+    -39.592,
+    -34.138,
+    -46.125,
+    -24.204,
+    -38.376,
+    -28.345,
+    -36.768,
+    -32.043,
+    -47.181,
+    -32.949,
+    -44.29,
+    -32.068,
+    -41.682,
+    -33.95,
+    -40.807,
+    -36.472,
+    -53.941,
+    -31.238,
+    -44.408,
+    -33.946,
+    -31.952,
+    -28.929,
+    -43.573,
+    -43.096,
+    -35.772,
+    -22.649,
+    -47.485,
+    -39.095,
+    -42.523,
+    -37.511,
+    -40.899,
+    -35.837,
+    -47.48,
+    -29.435,
+    -45.105,
+    -34.436,
+    -44.46,
+    -33.192,
+    -50.859,
+    -30.377,
+    -51.008,
+    -34.075,
+    -36.739,
+    -41.068,
+    -42.409,
+    -35.702,
+    -49.773,
+    -40.368,
+    -45.762,
+]
+_NARROW_TARGET = (-34.086, -165.051)
+
+
+def test_a_narrower_basin_with_a_lower_minimum_wins_over_the_previous_estimate() -> None:
+    from rigid_env.core.channel import log_range_coefficient
+    from rigid_env.core.kernels.estimator import estimate_one, refine_one, sse_one
+
+    pos, rss = np.array(_NARROW_POS, dtype=float), np.array(_NARROW_RSS, dtype=float)
+    n, c, p0 = rss.size, log_range_coefficient(2.0), 3.0
+    grid = np.linspace(-500.0, 500.0, 51)
+    region = np.array([-500.0, 500.0, -500.0, 500.0])
+
+    def cost(x: float, y: float) -> float:
+        d2 = np.maximum((pos[:, 0] - x) ** 2 + (pos[:, 1] - y) ** 2, 1.0)
+        return float(((rss - (p0 - c * np.log(d2))) ** 2).sum())
+
+    sse = np.array([[cost(x, y) for x in grid] for y in grid])
+    prev = np.array([-88.3, -201.5])  # the wrong basin's minimum, 65 m from the target
+    iy, ix = np.unravel_index(int(sse.argmin()), sse.shape)
+    cell = np.array([grid[ix], grid[iy]])
+    # the old rule keeps prev as the only start: it fits better than the best cell's centre
+    assert cost(*prev) <= sse.min() and np.hypot(*(cell - prev)) > 40.0
+    a = rss - p0 - c * np.log(1.0)
+    S, T, W = np.empty((4, n)), np.empty((2, n)), np.empty((2, n), dtype=np.int64)
+    alone = refine_one(*prev, sse_one(*prev, pos, a, n, c, 1.0, S, T, W), pos, a, n, c, 1.0, 8,
+                       region, 1e-2, S)  # fmt: skip
+    assert np.hypot(alone[0] - _NARROW_TARGET[0], alone[1] - _NARROW_TARGET[1]) > 50.0
+    out = np.empty(2)
+    estimate_one(sse, grid, grid, pos, rss, n, prev, True, True, 8, region, p0, c, 1.0, out)
+    assert cost(*out) < cost(*alone) - 40.0  # the lower minimum: 2156 against 2205
+    assert np.hypot(out[0] - _NARROW_TARGET[0], out[1] - _NARROW_TARGET[1]) < 15.0
+    # with prev next to the best cell (one basin) the estimate is LM from prev alone, as before
+    near = out.copy()
+    assert cost(*near) <= sse.min() and np.hypot(*(cell - near)) < 40.0
+    estimate_one(sse, grid, grid, pos, rss, n, near, True, True, 8, region, p0, c, 1.0, out)
+    one = refine_one(*near, sse_one(*near, pos, a, n, c, 1.0, S, T, W), pos, a, n, c, 1.0, 8,
+                     region, 1e-2, S)  # fmt: skip
+    assert tuple(out) == one

@@ -19,10 +19,10 @@ from dataclasses import dataclass, fields
 from typing import Any, Literal, NoReturn, TypeVar
 
 __all__ = [
+    "REWARD_KINDS",
     "EstimatorConfig",
     "ObservationConfig",
     "ObservationKind",
-    "REWARD_KINDS",
     "Region",
     "RewardConfig",
     "ScenarioConfig",

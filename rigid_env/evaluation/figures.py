@@ -53,10 +53,9 @@ def _figure(title: str, series: int = 1) -> tuple[Any, Any]:
         layout="constrained",
     )
     if series > 10:
-        colours = list(plt.get_cmap("tab20").colors)
-        ax.set_prop_cycle(
-            cycler(linestyle=["-", "--"]) * cycler(color=colours)  # type: ignore[operator]
-        )
+        tab20 = plt.get_cmap("tab20")
+        colours = [tab20(i) for i in range(20)]
+        ax.set_prop_cycle(cycler(linestyle=["-", "--"]) * cycler(color=colours))
     ax.set_title(title)
     ax.grid(True, alpha=0.3)
     return fig, ax

@@ -294,7 +294,11 @@ def estimate_one(
     The best cell of ``sse`` (ny, nx) (the first one on ties, row-major), then, with
     ``refine``, Levenberg-Marquardt from the better of that cell and ``prev`` (used when
     ``use_prev``: the grid holds the exact cost at its cell centres, so the previous estimate
-    is kept as the start unless the best cell fits better, a jump to another basin).
+    is kept as the start unless the best cell fits better, a jump to another basin). When
+    ``prev`` is kept but the best cell lies more than two grid spacings from it, the best cell
+    may mark another basin whose minimum is lower than ``prev``'s although its cell centre is
+    not (a narrow basin, once a UAV has passed close to the target): then LM runs from both
+    starts and the lower refined cost wins (``prev``'s on a tie).
     ``pos`` (>= n, 2) and ``rss`` (>= n,) hold the episode's measurements so far.
     """
     ny, nx = sse.shape
@@ -311,16 +315,24 @@ def estimate_one(
         return
     s02 = s0 * s0
     a, S, T, W = _episode_arrays(rss, n, p0, c, s02)
-    cost = -1.0
+    tol = 1e-2
     if use_prev:
         cost = sse_one(prev[0], prev[1], pos, a, n, c, s02, S, T, W)
         if cost <= best:
-            x, y = prev[0], prev[1]
-        else:
-            cost = -1.0
-    if cost < 0.0:
-        cost = sse_one(x, y, pos, a, n, c, s02, S, T, W)
-    out[0], out[1] = refine_one(x, y, cost, pos, a, n, c, s02, iterations, region, 1e-2, S)
+            px, py = refine_one(prev[0], prev[1], cost, pos, a, n, c, s02, iterations, region,
+                                tol, S)  # fmt: skip
+            far = 2.0 * max(grid_x[1] - grid_x[0], grid_y[1] - grid_y[0]) if nx > 1 else 0.0
+            dx, dy = x - prev[0], y - prev[1]
+            if far > 0.0 and dx * dx + dy * dy > far * far:
+                cost_p = sse_one(px, py, pos, a, n, c, s02, S, T, W)
+                cost = sse_one(x, y, pos, a, n, c, s02, S, T, W)
+                qx, qy = refine_one(x, y, cost, pos, a, n, c, s02, iterations, region, tol, S)
+                if sse_one(qx, qy, pos, a, n, c, s02, S, T, W) < cost_p:
+                    px, py = qx, qy
+            out[0], out[1] = px, py
+            return
+    cost = sse_one(x, y, pos, a, n, c, s02, S, T, W)
+    out[0], out[1] = refine_one(x, y, cost, pos, a, n, c, s02, iterations, region, tol, S)
 
 
 @njit(cache=True, error_model="numpy")
