@@ -30,8 +30,11 @@ ABLATION=$OUT/ablation
 LIKELIHOOD=(--observation likelihood)
 JOBS=${JOBS:-2} # runs training at a time
 # folder (under results/suite)/name mode reward seed [options]: the search task's reward
-# ablation (3 seeds each), then one sparse-reward model per other scenario, then the
-# observation ablation
+# ablation (3 seeds each; "error": the privileged error potential, docs/method.md section 6),
+# then one sparse-reward model per other scenario, then the observation ablation and the PPO
+# tuning ablation (discount 0.995, no entropy bonus, 5x the error shaping; one seed each).
+# central-fim-g995-s0, central-fim-ent0-s0 and central-error-w5-s0 were trained before the
+# estimator's two-start fix (at commits 9b778d9 and 3ba3971), the rest after it.
 RUNS=(
   "models/RSSSearch-v0/central-sparse-term-s0 central sparse 0 ${UNIFORM[*]} --terminate-on-success true --steps 500000"
   "models/RSSSearch-v0/central-rigidity-term-s0 central rigidity 0 ${UNIFORM[*]} --terminate-on-success true --steps 500000"
@@ -45,12 +48,18 @@ RUNS=(
   "models/RSSSearch-v0/central-rigidity-s2 central rigidity 2 ${UNIFORM[*]}"
   "models/RSSSearch-v0/central-fim-s2 central fim 2 ${UNIFORM[*]}"
   "models/RSSSearch-v0/central-fim-3m-s0 central fim 0 ${UNIFORM[*]} ${LONG[*]}"
+  "models/RSSSearch-v0/central-error-s0 central error 0 ${UNIFORM[*]}"
+  "models/RSSSearch-v0/central-error-s1 central error 1 ${UNIFORM[*]}"
+  "models/RSSSearch-v0/central-error-s2 central error 2 ${UNIFORM[*]}"
   "models/RSSSearchHarsh-v0/central-sparse-s0 central sparse 0 ${UNIFORM[*]} --shadowing-std-db 8 --steps 500000"
   "models/RSSSearchSeparated-v0/central-sparse-s0 central sparse 0 ${UNIFORM[*]} --start-positions-m [[-125,-125],[125,-125]] --steps 500000"
   "models/RSSSearchTeam-v0/shared-sparse-s0 shared sparse 0 ${UNIFORM[*]} --num-uavs 4 --target-region-m [-400,400,-400,400] --steps 500000"
   "ablation/models/central-fim-likelihood-s0 central fim 0 ${UNIFORM[*]} ${LIKELIHOOD[*]}"
   "ablation/models/central-fim-likelihood-s1 central fim 1 ${UNIFORM[*]} ${LIKELIHOOD[*]}"
   "ablation/models/central-fim-likelihood-s2 central fim 2 ${UNIFORM[*]} ${LIKELIHOOD[*]}"
+  "ablation/models/central-fim-g995-s0 central fim 0 ${UNIFORM[*]} --reward-gamma 0.995"
+  "ablation/models/central-fim-ent0-s0 central fim 0 ${UNIFORM[*]} --ent-coef 0.0"
+  "ablation/models/central-error-w5-s0 central error 0 ${UNIFORM[*]} --reward-w-shaping 5"
 )
 train_one() {
   local name=$1 mode=$2 reward=$3 seed=$4 dir=$OUT/$1
@@ -91,6 +100,9 @@ if [[ $stage == ablation || $stage == all ]]; then
     for s in 0 1 2; do
       pol+=(--policy "fim-s$s=ppo:$MODELS/RSSSearch-v0/central-fim-s$s/model.zip")
       pol+=(--policy "fim-likelihood-s$s=ppo:$ABLATION/models/central-fim-likelihood-s$s/model.zip")
+    done
+    for run in central-fim-g995-s0 central-fim-ent0-s0 central-error-w5-s0; do
+      pol+=(--policy "${run#central-}=ppo:$ABLATION/models/$run/model.zip")
     done
     rigid-env evaluate "${pol[@]}" ${UNIFORM[*]} --episodes 250 --timing-episodes 0 \
       --workers 2 --no-progress --force --out "$ABLATION"
