@@ -37,9 +37,15 @@ def test_quick_bench_writes_outputs(tmp_path) -> None:
     assert all(t > 0 for v in med.values() for t in v.values())
     assert data["fast_rounds"] == 2 and data["repeats"] == 1
     assert set(data["fast_solvers"]) == {"fim", "exact", "rs_exact", "rsv_exact"}
+    assert set(data["repeated_solvers"]) == {*data["fast_solvers"], "rsv"}
     for key, counts in data["decisions_timed"].items():
-        want = 2 if key in data["fast_solvers"] else 1
+        want = 2 if key in data["repeated_solvers"] else 1
         assert set(counts.values()) == {want}, key
+    flat = data["goals"]["rsv_flat_beyond_2K"]
+    rsv_med = [data["median_decision_time_s"]["rsv"][str(n)] for n in flat["sizes"]]
+    if rsv_med:
+        assert flat["max_over_min"] == pytest.approx(max(rsv_med) / min(rsv_med))
+        assert "median" in flat["statistic"]
     goal = data["goals"]["rsv_exact_over_one_pruned_svd"]
     assert "median" in goal["statistic"]
     assert goal["ratio"] == pytest.approx(goal["median_s"] / goal["svd_s"])

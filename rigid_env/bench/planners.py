@@ -8,14 +8,16 @@ same states. The json holds the means and medians, the fitted log-log slopes, th
 complexity table, the speed ratios against Full SVD and whether each goal is met.
 
 The literal solvers (Full SVD, R, R+S, R+S+V as the paper specifies them: numpy/LAPACK) are
-timed on ``repeats`` consecutive states per size, once each: their cost is the paper's figure
-and takes up to minutes. The compiled solvers (:data:`FAST_SOLVERS`: fim, exact, rs_exact,
-rsv_exact) decide in 0.05-5 ms, where a 3-decision mean swings 2x with the VM's load, so each
-size's ``repeats`` states are decided ``fast_rounds`` times over (default 30), each round from
-the same policy state (the pruning queue as a running planner has it), and the compiled-core
-goals are judged on the **median** decision time (``"statistic"`` in each goal says which); the
-means stay in the json beside the medians. They are timed first, then the literal floors, then
-the literal solvers (the json's order is the solvers' order below).
+timed on ``repeats`` consecutive states per size, once each (R+S+V, ~2 ms a decision, is
+repeated like the compiled solvers, :data:`REPEATED_SOLVERS`, and its "flat beyond 2K" goal is
+judged on medians): their cost is the paper's figure and takes up to minutes. The compiled
+solvers (:data:`FAST_SOLVERS`: fim, exact, rs_exact, rsv_exact) decide in 0.05-5 ms, where a
+3-decision mean swings 2x with the VM's load, so each size's ``repeats`` states are decided
+``fast_rounds`` times over (default 30), each round from the same policy state (the pruning
+queue as a running planner has it), and the compiled-core goals are judged on the **median**
+decision time (``"statistic"`` in each goal says which); the means stay in the json beside the
+medians. They are timed first, then the literal floors, then the literal solvers (the json's
+order is the solvers' order below).
 
 Timings are single-core by default: :func:`blas_threads` limits numpy's bundled OpenBLAS to
 one thread for the run (on small machines its threading makes matrices of a few hundred rows
@@ -45,6 +47,7 @@ from rigid_env.fileio import atomic_write
 __all__ = [
     "FAST_SOLVERS",
     "PAPER_COMPLEXITY",
+    "REPEATED_SOLVERS",
     "blas_threads",
     "literal_floors",
     "run_planner_bench",
@@ -61,6 +64,10 @@ PAPER_COMPLEXITY: dict[str, str] = {
 
 FAST_SOLVERS: tuple[str, ...] = ("fim", "exact", "rs_exact", "rsv_exact")
 """The compiled solvers, timed ``fast_rounds`` times over (the literal ones once)."""
+REPEATED_SOLVERS: tuple[str, ...] = (*FAST_SOLVERS, "rsv")
+"""The solvers timed ``fast_rounds`` times over: the compiled ones and the literal R+S+V, whose
+~2 ms decisions (once each, 3 per size) swung its "flat beyond 2K" ratio from 1.03 to 1.59
+between runs; Full SVD, R and R+S take up to seconds per decision and are timed once."""
 
 _OURS_COMPLEXITY: dict[str, str] = {
     "fim": "O(N + l I): J accumulated once, O(1) per candidate",
@@ -347,7 +354,7 @@ def run_planner_bench(
 
     def run(key: str) -> None:
         name, opts, sizes, incremental = solvers[key]
-        nr = rounds if key in FAST_SOLVERS else 1
+        nr = rounds if key in REPEATED_SOLVERS else 1
         res: dict[int, list[float]] = {}
         for n in sizes:
             r = reps if key not in ("full_svd", "r") or n <= 100 else max(1, reps // 3)
@@ -380,7 +387,8 @@ def run_planner_bench(
     }
     flat_sizes = [n for n in fast if n >= 2 * prune_k]
     flat_t = [means["rsv"][n] for n in flat_sizes]
-    flat_ratio = max(flat_t) / min(flat_t) if flat_t else None
+    flat_med = [medians["rsv"][n] for n in flat_sizes]
+    flat_ratio = max(flat_med) / min(flat_med) if flat_med else None
     rsv_worst = max(flat_t) if flat_t else max(means["rsv"].values())
     rs_ratio, rsv_ratio = ratios.get("rs"), ratios.get("rsv")
     goals = {
@@ -393,6 +401,7 @@ def run_planner_bench(
             "met": bool(rsv_ratio is not None and rsv_ratio >= 1000.0),
         },
         "rsv_flat_beyond_2K": {
+            "statistic": "max over min of the median decision time per size",
             "sizes": flat_sizes,
             "max_over_min": flat_ratio,
             "met": bool(flat_ratio is not None and flat_ratio <= 1.5),
@@ -464,6 +473,7 @@ def run_planner_bench(
         "repeats": reps,
         "fast_rounds": rounds,
         "fast_solvers": list(FAST_SOLVERS),
+        "repeated_solvers": list(REPEATED_SOLVERS),
         "num_uavs": I,
         "num_headings": cfg.num_headings,
         "solvers": {k: {"policy": v[0], "options": v[1]} for k, v in solvers.items()},
