@@ -19,7 +19,7 @@ import numpy as np
 from numba import njit, prange
 
 from rigid_env.core.kernels.estimator import crlb_one, estimate_one, grid_add_one
-from rigid_env.core.kernels.rigidity import sigma_k_one
+from rigid_env.core.kernels.rigidity import queue_push, sigma_k_one
 
 __all__ = [
     "QUEUE_NONE",
@@ -41,28 +41,6 @@ QUEUE_NONE, QUEUE_RSS, QUEUE_RECENT = 0, 1, 2
 """``queue`` of :func:`epoch_batch`: no queue, RSS priorities, most-recent priorities."""
 REWARD_SPARSE, REWARD_FIM, REWARD_RIGIDITY, REWARD_OUTSIDE, REWARD_ERROR = 0, 1, 2, 3, 4
 """``rew[0]`` of :func:`epoch_batch`: which potential the kernel computes."""
-
-
-@njit(cache=True, error_model="numpy")
-def queue_push(kept: np.ndarray, pri: np.ndarray, count: int, new: int, new_pri: float) -> int:
-    """Push ``(new_pri, new)`` into a size-``K`` queue of the K largest (priority, sequence).
-
-    The same set as a heap of size K: a new entry replaces the lowest kept pair (lowest
-    priority, among equal priorities the oldest) when its pair is larger. Returns the count.
-    """
-    K = kept.shape[0]
-    if count < K:
-        kept[count] = new
-        pri[count] = new_pri
-        return count + 1
-    low = 0
-    for j in range(1, K):
-        if pri[j] < pri[low] or (pri[j] == pri[low] and kept[j] < kept[low]):
-            low = j
-    if new_pri > pri[low] or (new_pri == pri[low] and new > kept[low]):
-        kept[low] = new
-        pri[low] = new_pri
-    return count
 
 
 @njit(cache=True, error_model="numpy")

@@ -55,6 +55,7 @@ __all__ = [
     "decide_sequential_running",
     "fast_sigma_triplet",
     "left_rows_incident",
+    "queue_push",
     "score_candidates",
     "sigma_k_batch_kernel",
     "sigma_k_dense",
@@ -1308,12 +1309,13 @@ highest RSS; the ``K`` most recent."""
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _queue_push(kept: np.ndarray, pri: np.ndarray, count: int, new: int, new_pri: float) -> int:
+def queue_push(kept: np.ndarray, pri: np.ndarray, count: int, new: int, new_pri: float) -> int:
     """Push ``(new_pri, new)`` into a size-``K`` queue of the K largest (priority, index).
 
-    The set a heap of size ``K`` keeps (``rigid_env.core.rigidity.PruningQueue``): a new pair
-    replaces the lowest kept pair (lowest priority, among equal priorities the lowest index)
-    when it is larger. Returns the count.
+    The pruning queue of the reward (:mod:`rigid_env.core.kernels.epoch`) and of the planners'
+    one-call decision. The set a heap of size ``K`` keeps
+    (``rigid_env.core.rigidity.PruningQueue``): a new pair replaces the lowest kept pair (lowest
+    priority, among equal priorities the lowest index) when it is larger. Returns the count.
     """
     K = kept.shape[0]
     if count < K:
@@ -1351,7 +1353,7 @@ def decide_sequential_running(
     """One decision of a running rigidity planner, bookkeeping included (one call).
 
     Pushes measurements ``start .. N - 1`` into the pruning queue ``(kept_idx, kept_pri,
-    kept_n[0])`` (:func:`_queue_push`, priorities ``meas_pri`` or the index), gathers the kept
+    kept_n[0])`` (:func:`queue_push`, priorities ``meas_pri`` or the index), gathers the kept
     vertices in chronological order (every measurement when ``prune`` is
     :data:`PRUNE_NONE`), builds each UAV's candidate positions ``positions[i] + step_m *
     (cos_h[i, c], sin_h[i, c])`` (the arithmetic of ``rigid_env.core.kinematics.advance``; the
@@ -1392,7 +1394,7 @@ def decide_sequential_running(
         count = kept_n[0]
         for s in range(start, n):
             pr = meas_pri[s] if prune == PRUNE_RSS else float(s)
-            count = _queue_push(kept_idx, kept_pri, count, s, pr)
+            count = queue_push(kept_idx, kept_pri, count, s, pr)
         kept_n[0] = count
         idx = np.sort(kept_idx[:count])
         P = np.empty((count, 2))
