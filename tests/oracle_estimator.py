@@ -427,8 +427,10 @@ class GridEstimator:
         out = refine_gauss_newton(x, positions, rss, mask, initial=initial, **lm, **self._kw)
         # a kept previous estimate with the best cell beyond two grid spacings: the cell may
         # mark a narrower basin with a lower minimum; refine from it too, keep the lower cost
-        if self.grid_x.size > 1:
-            far = 2.0 * max(self.grid_x[1] - self.grid_x[0], self.grid_y[1] - self.grid_y[0])
+        sx = self.grid_x[1] - self.grid_x[0] if self.grid_x.size > 1 else 0.0
+        sy = self.grid_y[1] - self.grid_y[0] if self.grid_y.size > 1 else 0.0
+        far = 2.0 * max(sx, sy)
+        if far > 0.0:
             two = keep & (((cell - previous) ** 2).sum(axis=1) > far * far) if keep.any() else keep
             if two.any():
                 m = None if mask is None else mask[two]

@@ -321,7 +321,9 @@ def estimate_one(
         if cost <= best:
             px, py = refine_one(prev[0], prev[1], cost, pos, a, n, c, s02, iterations, region,
                                 tol, S)  # fmt: skip
-            far = 2.0 * max(grid_x[1] - grid_x[0], grid_y[1] - grid_y[0]) if nx > 1 else 0.0
+            sx = grid_x[1] - grid_x[0] if nx > 1 else 0.0
+            sy = grid_y[1] - grid_y[0] if ny > 1 else 0.0
+            far = 2.0 * max(sx, sy)
             dx, dy = x - prev[0], y - prev[1]
             if far > 0.0 and dx * dx + dy * dy > far * far:
                 cost_p = sse_one(px, py, pos, a, n, c, s02, S, T, W)
