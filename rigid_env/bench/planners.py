@@ -305,8 +305,9 @@ def run_planner_bench(
         take one decision of tens of seconds at 200 measurements, so they get
         ``max(1, repeats // 3)`` beyond 100.
     fast_rounds : int, optional
-        Times the compiled solvers (:data:`FAST_SOLVERS`) decide each size's ``repeats``
-        states; default 30 (2 when quick). The literal solvers decide them once.
+        Times the compiled solvers and the literal R+S+V (:data:`REPEATED_SOLVERS`) decide
+        each size's ``repeats`` states; default 30 (2 when quick). The other literal solvers
+        decide them once.
     threads : int, optional
         BLAS threads during the timing (:func:`blas_threads`); default 1 (one core). None
         leaves the process setting.
@@ -362,9 +363,10 @@ def run_planner_bench(
         samples[key] = res
 
     with blas_threads(threads) as threads_in_effect:
-        # the compiled solvers and the one-SVD floor first, side by side (the compiled-core
-        # goal is their ratio), then the literal solvers (minutes)
-        for key in (*FAST_SOLVERS, "rsv"):
+        # the repeated solvers (the compiled ones and the literal R+S+V) and the one-SVD floor
+        # first, side by side (the compiled-core goal is their ratio), then the other literal
+        # solvers (minutes)
+        for key in REPEATED_SOLVERS:
             run(key)
         floors = literal_floors(states, prune_k=prune_k, ref_n=ref_n, repeats=5 if quick else 20)
         for key in solvers:

@@ -16,7 +16,7 @@ import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields
-from typing import Any, Literal, NoReturn, TypeVar
+from typing import Any, Literal, NoReturn, TypeVar, get_args
 
 __all__ = [
     "REWARD_KINDS",
@@ -25,6 +25,7 @@ __all__ = [
     "ObservationKind",
     "Region",
     "RewardConfig",
+    "RewardKind",
     "ScenarioConfig",
     "check_compatible",
     "check_observation",
@@ -39,8 +40,10 @@ Region = tuple[float, float, float, float]
 ObservationKind = Literal["vector", "likelihood"]
 """The observation layouts (:class:`ObservationConfig`)."""
 
-REWARD_KINDS = ("rigidity", "sparse", "fim", "error")
+RewardKind = Literal["rigidity", "sparse", "fim", "error"]
 """The shaping potentials of :class:`RewardConfig` (its ``kind``)."""
+REWARD_KINDS: tuple[str, ...] = get_args(RewardKind)
+"""The same, as a tuple (validation, the CLI's choices)."""
 
 
 def _fail(name: str, value: object, why: str) -> NoReturn:
@@ -258,7 +261,7 @@ class RewardConfig:
     episode ends on success.
     """
 
-    kind: Literal["rigidity", "sparse", "fim", "error"] = "rigidity"
+    kind: RewardKind = "rigidity"
     """which shaping potential: rigidity value, none, log det of the Fisher information, or
     the estimate's error against the true target (privileged: computed by the simulator)"""
     w_shaping: float = 1.0

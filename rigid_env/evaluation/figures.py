@@ -32,6 +32,8 @@ __all__ = [
 _INSIDE_LEGEND_MAX = 8
 """Up to this many curves the legend sits inside the axes; beyond it, outside on the right
 (a suite's leaderboard has 20 policies, whose legend would cover the curves)."""
+_WIDE = 10.0
+"""Width [in] of a figure whose legend sits outside (it marks the figure for :func:`_legend`)."""
 
 
 def _figure(title: str, series: int = 1) -> tuple[Any, Any]:
@@ -48,7 +50,7 @@ def _figure(title: str, series: int = 1) -> tuple[Any, Any]:
 
     outside = series > _INSIDE_LEGEND_MAX
     fig, ax = plt.subplots(
-        figsize=(10.0 if outside else 7.0, 4.5 + (0.12 * max(series - 24, 0) if outside else 0)),
+        figsize=(_WIDE if outside else 7.0, 4.5 + (0.12 * max(series - 24, 0) if outside else 0)),
         dpi=120,
         layout="constrained",
     )
@@ -62,9 +64,9 @@ def _figure(title: str, series: int = 1) -> tuple[Any, Any]:
 
 
 def _legend(fig: Any, ax: Any, loc: str, title: str, fontsize: str | None = None) -> None:
-    """The legend inside the axes at ``loc``, or outside on the right for many curves."""
-    n = len(ax.get_legend_handles_labels()[0])
-    if n > _INSIDE_LEGEND_MAX + 1:  # the curves and a reference line
+    """The legend inside the axes at ``loc``, or outside on the right when :func:`_figure` made
+    the figure wide for many curves (one decision, from the number of curves)."""
+    if fig.get_figwidth() == _WIDE:
         fig.legend(loc="outside right upper", title=title, fontsize="small")
     else:
         ax.legend(loc=loc, title=title, fontsize=fontsize)
