@@ -18,7 +18,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from rigid_env.core.config import EstimatorConfig, ObservationConfig, ObservationKind
+from rigid_env.core.config import (
+    EstimatorConfig,
+    ObservationConfig,
+    ObservationKind,
+    estimator_for,
+)
 from rigid_env.core.observation import ObservationBuilder
 from rigid_env.core.state import PlannerState
 
@@ -38,7 +43,7 @@ def observation_from_state(
         The planner-facing state after an epoch's measurements (``env.state``).
     estimator : EstimatorConfig, optional
         The estimator configuration of the env that produced ``state`` (its region sets the
-        normalisation); default ``EstimatorConfig()``.
+        normalisation); default: ``estimator_for(state.config)``, the envs' own default.
     observation : ObservationConfig or "vector" or "likelihood", optional
         The env's observation option (a string: that layout with the default
         ``likelihood_cells``); default the vector.
@@ -67,7 +72,7 @@ def observation_from_state(
     >>> bool((central == obs).all()), per_agent.shape
     (True, (2, 19))
     """
-    est = estimator if estimator is not None else EstimatorConfig()
+    est = estimator_for(state.config, estimator)
     if isinstance(observation, str):
         observation = ObservationConfig(observation=observation)
     return ObservationBuilder(state.config, est, observation).from_state(state)

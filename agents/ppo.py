@@ -53,6 +53,7 @@ from rigid_env.core.config import (
     ScenarioConfig,
     check_compatible,
     check_observation,
+    estimator_for,
 )
 from rigid_env.fileio import FolderLock, atomic_write
 
@@ -537,7 +538,7 @@ def _train_locked(
             )
     else:
         scenario = scenario if scenario is not None else ScenarioConfig()
-        estimator = estimator if estimator is not None else EstimatorConfig()
+        estimator = estimator_for(scenario, estimator)
         reward = reward if reward is not None else RewardConfig()
         check_compatible(scenario, estimator)
         check_observation(cfg.observation_config, estimator)

@@ -16,7 +16,13 @@ from pathlib import Path
 from typing import Any
 
 from rigid_env.cliargs import add_dataclass_options, dataclass_from_options
-from rigid_env.core.config import REWARD_KINDS, EstimatorConfig, RewardConfig, ScenarioConfig
+from rigid_env.core.config import (
+    REWARD_KINDS,
+    EstimatorConfig,
+    RewardConfig,
+    ScenarioConfig,
+    estimator_for,
+)
 from rigid_env.core.info import search_time
 from rigid_env.envs.scenarios import SCENARIOS
 
@@ -189,6 +195,19 @@ one run per --out at a time: a second one is refused while the first holds out/.
 )
 
 
+def _estimator_from_options(ns: argparse.Namespace, scenario: ScenarioConfig) -> EstimatorConfig:
+    """The ``--estimator-*`` options given, the region (if not given) the scenario's own
+    (:func:`~rigid_env.core.config.estimator_for`)."""
+    import dataclasses
+
+    given = {
+        f.name: getattr(ns, "estimator_" + f.name)
+        for f in dataclasses.fields(EstimatorConfig)
+        if hasattr(ns, "estimator_" + f.name)
+    }
+    return estimator_for(scenario, given)
+
+
 def _evaluate(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
     import dataclasses
     import datetime
@@ -217,9 +236,10 @@ def _evaluate(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
             given["policies"] = tuple(PolicySpec.parse(p) for p in given["policies"])
         if "report_times_s" in given:
             given["report_times_s"] = tuple(given["report_times_s"])
+        scenario = dataclass_from_options(ScenarioConfig, ns)
         config = EvaluationConfig(
-            scenario=dataclass_from_options(ScenarioConfig, ns),
-            estimator=dataclass_from_options(EstimatorConfig, ns, prefix="estimator_"),
+            scenario=scenario,
+            estimator=_estimator_from_options(ns, scenario),
             **given,
         )
     out = ns.out
@@ -357,7 +377,7 @@ def _train(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
     else:
         cfg = dataclass_from_options(TrainConfig, ns)
         scenario = dataclass_from_options(ScenarioConfig, ns)
-        estimator = dataclass_from_options(EstimatorConfig, ns, prefix="estimator_")
+        estimator = _estimator_from_options(ns, scenario)
         reward = dataclass_from_options(RewardConfig, ns, prefix="reward_")
     try:
         res = train(

@@ -155,3 +155,26 @@ def test_fixed_target_must_lie_on_the_grid() -> None:
         EstimatorConfig(),
     )
     check_compatible(ScenarioConfig(target_position_m=(500.0, -500.0)), EstimatorConfig())
+
+
+def test_estimator_for_resolves_the_search_region_only_when_not_given() -> None:
+    from rigid_env.core.config import EstimatorConfig, ScenarioConfig, estimator_for
+
+    box = (-100.0, 300.0, -50.0, 150.0)
+    search = ScenarioConfig(
+        target_sampling="uniform", target_region_m=box, num_uavs=1, start_positions_m=((0.0, 0.0),)
+    )
+    assert estimator_for(search).region_m == box
+    # a start outside the target region widens the grid to hold it (check_compatible's rule)
+    off = dataclasses.replace(search, num_uavs=2, start_positions_m=((-125.0, 0.0), (0.0, 200.0)))
+    assert estimator_for(off).region_m == (-125.0, 300.0, -50.0, 200.0)
+    assert estimator_for(search, {"grid_spacing_m": 10.0}).grid_spacing_m == 10.0
+    assert estimator_for(search, {"grid_spacing_m": 10.0}).region_m == box
+    given = (-400.0, 400.0, -400.0, 400.0)
+    assert estimator_for(search, {"region_m": [-400, 400, -400, 400]}).region_m == given
+    assert estimator_for(search, EstimatorConfig()) == EstimatorConfig()  # an instance is kept
+    assert estimator_for(ScenarioConfig()) == EstimatorConfig()  # a fixed target: the default
+    with pytest.raises(TypeError, match="estimator must be a EstimatorConfig"):
+        estimator_for(search, 3)  # type: ignore[arg-type]
+    with pytest.raises(TypeError, match="unexpected keyword argument 'spacing'"):
+        estimator_for(search, {"spacing": 3})

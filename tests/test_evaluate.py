@@ -481,3 +481,17 @@ def test_atomic_write_gives_the_mode_of_a_plain_open(tmp_path: Path) -> None:
     mode = (tmp_path / "a.json").stat().st_mode & 0o777
     assert mode == (tmp_path / "b.json").stat().st_mode & 0o777 == 0o644
     assert (tmp_path / "a.json").read_bytes() == b"{}"
+
+
+def test_evaluate_and_train_search_the_target_region_of_a_uniform_scenario(tmp_path: Path) -> None:
+    out = tmp_path / "uniform"
+    args = ["evaluate", "--policy", "straight", *SMALL, "--timing-episodes", "0"]
+    assert main([*args, "--target-sampling", "uniform", "--workers", "1", "--out", str(out)]) == 0
+    saved = json.loads((out / "config.json").read_text())["experiment"]["estimator"]
+    assert saved["region_m"] == [-250.0, 250.0, -250.0, 250.0]
+    spaced = tmp_path / "spaced"
+    extra = ["--target-region-m", "[-100,100,-100,100]", "--estimator-grid-spacing-m", "25"]
+    assert main([*args, "--target-sampling", "uniform", *extra, "--out", str(spaced)]) == 0
+    saved = json.loads((spaced / "config.json").read_text())["experiment"]["estimator"]
+    assert saved["region_m"] == [-125.0, 100.0, -125.0, 100.0]  # and the UAVs' base
+    assert saved["grid_spacing_m"] == 25.0

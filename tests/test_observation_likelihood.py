@@ -121,7 +121,8 @@ def test_default_observation_is_unchanged_and_the_likelihood_appends() -> None:
         sse = envs[2].sim.estimator.sse[0]
         iy, ix = _best_cell(sse)
         by, bx = np.unravel_index(int(np.argmax(img)), img.shape)
-        assert (by, bx) == (_block(iy, 51, 10), _block(ix, 51, 10))
+        ny, nx = envs[2].sim.estimator_config.grid_shape  # the target region's 26 x 26
+        assert (by, bx) == (_block(iy, ny, 10), _block(ix, nx, 10))
         if t == 40:
             break
         steps = [e.step(actions[t]) for e in envs]
@@ -248,26 +249,28 @@ def test_planner_state_grid_is_a_read_only_copy() -> None:
 
 # ------------------------------------------------------------------ validation
 @pytest.mark.parametrize(
-    "make",
+    ("make", "n"),
     [
-        lambda **kw: gym.make(SEARCH, **kw),
-        lambda **kw: RSSLocalizationEnv(**kw),
-        lambda **kw: rigid_env.parallel_env(**kw),
-        lambda **kw: RSSLocalizationVectorEnv(2, **kw),
+        (lambda **kw: gym.make(SEARCH, **kw), 26),  # the grid of the search task's 500 m square
+        (lambda **kw: RSSLocalizationEnv(**kw), 51),
+        (lambda **kw: rigid_env.parallel_env(**kw), 51),
+        (lambda **kw: RSSLocalizationVectorEnv(2, **kw), 51),
     ],
     ids=["gym.make", "gym", "pettingzoo", "vector"],
 )
-def test_bad_values_name_the_parameter(make) -> None:  # type: ignore[no-untyped-def]
+def test_bad_values_name_the_parameter(make, n: int) -> None:  # type: ignore[no-untyped-def]
     with pytest.raises(ValueError, match=r"observation must be one of .*got 'grid'"):
         make(observation="grid")
     with pytest.raises(ValueError, match=r"likelihood_cells must be >= 1, got 0"):
         make(observation="likelihood", likelihood_cells=0)
     with pytest.raises(ValueError, match=r"likelihood_cells must be an integer, got 2.5"):
         make(observation="likelihood", likelihood_cells=2.5)
-    with pytest.raises(ValueError, match=r"likelihood_cells must not exceed .*51 x 51.*got 52"):
-        make(observation="likelihood", likelihood_cells=52)
-    make(observation="likelihood", likelihood_cells=51)  # one grid cell per pixel
-    make(observation="vector", likelihood_cells=52)  # unused by the vector
+    with pytest.raises(
+        ValueError, match=rf"likelihood_cells must not exceed .*{n} x {n}.*got {n + 1}"
+    ):
+        make(observation="likelihood", likelihood_cells=n + 1)
+    make(observation="likelihood", likelihood_cells=n)  # one grid cell per pixel
+    make(observation="vector", likelihood_cells=n + 1)  # unused by the vector
     with pytest.raises(TypeError, match="unexpected keyword argument 'likelihood_cell'"):
         make(likelihood_cell=4)
 
@@ -327,6 +330,7 @@ def test_tiny_ppo_with_the_likelihood_trains_resumes_and_evaluates(
     out = tmp_path / "eval"
     ev = ["evaluate", "--policy", f"ppo:{run / 'model.zip'}", "--episodes", "2"]
     ev += ["--horizon-epochs", "10", "--timing-episodes", "0", "--no-progress"]
+    ev += ["--target-sampling", "uniform"]  # the training scenario, so the training grid
     ev += ["--bootstrap-samples", "50", "--workers", "1", "--out", str(out)]
     assert main(ev) == 0, capsys.readouterr().err
     rows = (out / "episodes.csv").read_text().splitlines()

@@ -93,3 +93,37 @@ def test_oracle_heads_for_the_target_within_the_turn_limit() -> None:
         env.step(pol.act_privileged(env))
     d1 = np.hypot(*(env.unwrapped.sim.positions[0] - env.unwrapped.sim.target[0]).T)
     assert (d1 < np.minimum(d0, 30.0)).all()  # every UAV reached the target's neighbourhood
+
+
+@pytest.mark.parametrize("scenario_id", IDS)
+def test_a_scenario_estimator_searches_where_its_target_can_be(scenario_id: str) -> None:
+    """Every view, the evaluation and training resolve the same search region: the target
+    region when the target is drawn uniformly (the ML estimate under the scenario's prior),
+    else the default; no estimate then leaves the region."""
+    from rigid_env.core.config import EstimatorConfig, estimator_for
+    from rigid_env.envs.vector_env import RSSLocalizationVectorEnv
+    from rigid_env.evaluation import EvaluationConfig
+
+    cfg = SCENARIOS[scenario_id].config()
+    uniform = cfg.target_sampling == "uniform"
+    want = cfg.target_region_m if uniform else EstimatorConfig().region_m
+    env = gym.make(scenario_id, horizon_epochs=30)
+    assert env.unwrapped.sim.estimator_config.region_m == want
+    assert SCENARIOS[scenario_id].parallel_env().sim.estimator_config.region_m == want
+    assert RSSLocalizationVectorEnv(2, config=cfg).sim.estimator_config.region_m == want
+    assert EvaluationConfig(scenario=cfg).estimator.region_m == want
+    assert estimator_for(cfg, {"grid_spacing_m": 25.0}).region_m == want
+    # a region given is kept, as is an EstimatorConfig instance
+    wide = (-600.0, 600.0, -600.0, 600.0)
+    given = gym.make(scenario_id, estimator={"region_m": wide}).unwrapped.sim.estimator_config
+    assert given.region_m == wide
+    assert estimator_for(cfg, EstimatorConfig()).region_m == EstimatorConfig().region_m
+    r = np.array(want)
+    for seed in range(3):
+        env.reset(seed=seed)
+        for _ in range(30):
+            *_, trunc, _ = env.step(env.action_space.sample())
+            x, y = env.unwrapped.sim.estimate[0]
+            assert r[0] <= x <= r[1] and r[2] <= y <= r[3]
+            if trunc:
+                break

@@ -12,6 +12,11 @@ OUT=results/ppo
 STEPS=${STEPS:-500000}
 stage=${1:-all}
 
+# uniformly drawn targets with the estimator's grid over [-500, 500]^2 m: the default before the
+# grid followed the target region (2026-12-18, docs/method.md section 2); these runs predate it and
+# keep it, so that this study reproduces as committed (the suite, results/suite, is the search
+# task on the current default)
+WIDE=(--target-sampling uniform --estimator-region-m [-500,500,-500,500])
 # name mode reward seed [scenario options]; central: 8 episodes in one numpy-batched env, shared: 8 PettingZoo copies
 RUNS=(
   "central-rigidity-s0 central rigidity 0"
@@ -22,12 +27,12 @@ RUNS=(
   "central-sparse-s1 central sparse 1"
   "central-rigidity-s2 central rigidity 2"
   "central-sparse-s2 central sparse 2"
-  "central-rigidity-uniform-s0 central rigidity 0 --target-sampling uniform"
-  "central-sparse-uniform-s0 central sparse 0 --target-sampling uniform"
-  "central-rigidity-uniform-s1 central rigidity 1 --target-sampling uniform"
-  "central-sparse-uniform-s1 central sparse 1 --target-sampling uniform"
-  "central-rigidity-uniform-s2 central rigidity 2 --target-sampling uniform"
-  "central-sparse-uniform-s2 central sparse 2 --target-sampling uniform"
+  "central-rigidity-uniform-s0 central rigidity 0 ${WIDE[*]}"
+  "central-sparse-uniform-s0 central sparse 0 ${WIDE[*]}"
+  "central-rigidity-uniform-s1 central rigidity 1 ${WIDE[*]}"
+  "central-sparse-uniform-s1 central sparse 1 ${WIDE[*]}"
+  "central-rigidity-uniform-s2 central rigidity 2 ${WIDE[*]}"
+  "central-sparse-uniform-s2 central sparse 2 ${WIDE[*]}"
 )
 
 train_one() {
@@ -75,12 +80,12 @@ if [[ $stage == evaluate || $stage == all ]]; then
   # generalisation: targets drawn uniformly in the 500 m square (the fixed-target models have
   # only ever seen the target at the origin)
   rigid-env evaluate --episodes 250 --workers 2 --resume --out $OUT/eval-uniform --no-progress \
-    --target-sampling uniform \
+    "${WIDE[@]}" \
     --policy ppo-central-rigidity-uniform=ppo:$OUT/central-rigidity-uniform-s0/model.zip \
     --policy ppo-central-rigidity=ppo:$OUT/central-rigidity-s0/model.zip \
     --policy rsv --policy fim --policy random
   # ablation on uniformly drawn targets, where the sparse problem is harder
-  evaluate_ablation eval-uniform-ablation "-uniform" --target-sampling uniform
+  evaluate_ablation eval-uniform-ablation "-uniform" "${WIDE[@]}"
 fi
 if [[ $stage == figures || $stage == all ]]; then
   rigid-env curves --out $OUT/curves.png --json $OUT/curves.json \

@@ -18,48 +18,48 @@ OUT=results/suite
 MODELS=$OUT/models
 STEPS=${STEPS:-1000000}
 stage=${1:-all}
-UNIFORM=(--target-sampling uniform)
-# the "-3m" run (one seed): the best shaping of the 1M-step ablation (FIM) with a wider network
-# and three times the steps; it did not lower T80 (results/suite/README.md)
+# the estimator's grid searches the target region (the default for a uniform target, docs/method.md
+# section 2; given explicitly so that each run's recorded command says it)
+UNIFORM=(--target-sampling uniform --estimator-region-m [-250,250,-250,250])
+# the "-3m" run (one seed, in the ablation): FIM shaping with a wider network and three times
+# the steps
 LONG=(--net-arch [128,128] --steps 3000000)
 # the observation ablation (ablation/models/, not on the leaderboard: the suite evaluates only
 # --models): the same FIM shaping and budget as central-fim-s*, the observation followed by the
-# 10 x 10 likelihood image of the estimator's grid (--observation likelihood). The three models
-# committed there were trained under models/RSSSearch-v0/ (their config.json says so) and moved.
+# 10 x 10 likelihood image of the estimator's grid (--observation likelihood).
 ABLATION=$OUT/ablation
 LIKELIHOOD=(--observation likelihood)
 JOBS=${JOBS:-2} # runs training at a time
-# folder (under results/suite)/name mode reward seed [options]: the search task's reward
-# ablation (3 seeds each; "error": the privileged error potential, docs/method.md section 6),
-# then one sparse-reward model per other scenario, then the observation ablation and the PPO
-# tuning ablation (discount 0.995, no entropy bonus, 5x the error shaping; one seed each).
-# central-fim-g995-s0, central-fim-ent0-s0 and central-error-w5-s0 were trained before the
-# estimator's two-start fix (at commits 9b778d9 and 3ba3971), the rest after it.
+# folder (under results/suite)/name mode reward seed [options], the leaderboard's runs first:
+# the search task's reward ablation (3 seeds each; "error": the privileged error potential,
+# docs/method.md section 6) and one sparse-reward model per other scenario; then the ablation's:
+# the PPO tuning ablation (discount 0.995, no entropy bonus, 5x the error shaping, the 3M-step
+# wider network; one seed each) and the observation ablation.
 RUNS=(
-  "models/RSSSearch-v0/central-sparse-term-s0 central sparse 0 ${UNIFORM[*]} --terminate-on-success true --steps 500000"
-  "models/RSSSearch-v0/central-rigidity-term-s0 central rigidity 0 ${UNIFORM[*]} --terminate-on-success true --steps 500000"
   "models/RSSSearch-v0/central-sparse-s0 central sparse 0 ${UNIFORM[*]}"
+  "models/RSSSearchHarsh-v0/central-sparse-s0 central sparse 0 ${UNIFORM[*]} --shadowing-std-db 8 --steps 500000"
+  "models/RSSSearchSeparated-v0/central-sparse-s0 central sparse 0 ${UNIFORM[*]} --start-positions-m [[-125,-125],[125,-125]] --steps 500000"
   "models/RSSSearch-v0/central-rigidity-s0 central rigidity 0 ${UNIFORM[*]}"
   "models/RSSSearch-v0/central-fim-s0 central fim 0 ${UNIFORM[*]}"
+  "models/RSSSearch-v0/central-error-s0 central error 0 ${UNIFORM[*]}"
   "models/RSSSearch-v0/central-sparse-s1 central sparse 1 ${UNIFORM[*]}"
   "models/RSSSearch-v0/central-rigidity-s1 central rigidity 1 ${UNIFORM[*]}"
   "models/RSSSearch-v0/central-fim-s1 central fim 1 ${UNIFORM[*]}"
+  "models/RSSSearch-v0/central-error-s1 central error 1 ${UNIFORM[*]}"
   "models/RSSSearch-v0/central-sparse-s2 central sparse 2 ${UNIFORM[*]}"
   "models/RSSSearch-v0/central-rigidity-s2 central rigidity 2 ${UNIFORM[*]}"
   "models/RSSSearch-v0/central-fim-s2 central fim 2 ${UNIFORM[*]}"
-  "models/RSSSearch-v0/central-fim-3m-s0 central fim 0 ${UNIFORM[*]} ${LONG[*]}"
-  "models/RSSSearch-v0/central-error-s0 central error 0 ${UNIFORM[*]}"
-  "models/RSSSearch-v0/central-error-s1 central error 1 ${UNIFORM[*]}"
   "models/RSSSearch-v0/central-error-s2 central error 2 ${UNIFORM[*]}"
-  "models/RSSSearchHarsh-v0/central-sparse-s0 central sparse 0 ${UNIFORM[*]} --shadowing-std-db 8 --steps 500000"
-  "models/RSSSearchSeparated-v0/central-sparse-s0 central sparse 0 ${UNIFORM[*]} --start-positions-m [[-125,-125],[125,-125]] --steps 500000"
-  "models/RSSSearchTeam-v0/shared-sparse-s0 shared sparse 0 ${UNIFORM[*]} --num-uavs 4 --target-region-m [-400,400,-400,400] --steps 500000"
-  "ablation/models/central-fim-likelihood-s0 central fim 0 ${UNIFORM[*]} ${LIKELIHOOD[*]}"
-  "ablation/models/central-fim-likelihood-s1 central fim 1 ${UNIFORM[*]} ${LIKELIHOOD[*]}"
-  "ablation/models/central-fim-likelihood-s2 central fim 2 ${UNIFORM[*]} ${LIKELIHOOD[*]}"
+  "models/RSSSearchTeam-v0/shared-sparse-s0 shared sparse 0 ${UNIFORM[*]} --num-uavs 4 --target-region-m [-400,400,-400,400] --estimator-region-m [-400,400,-400,400] --steps 500000"
+  "models/RSSSearch-v0/central-sparse-term-s0 central sparse 0 ${UNIFORM[*]} --terminate-on-success true --steps 500000"
+  "models/RSSSearch-v0/central-rigidity-term-s0 central rigidity 0 ${UNIFORM[*]} --terminate-on-success true --steps 500000"
   "ablation/models/central-fim-g995-s0 central fim 0 ${UNIFORM[*]} --reward-gamma 0.995"
   "ablation/models/central-fim-ent0-s0 central fim 0 ${UNIFORM[*]} --ent-coef 0.0"
   "ablation/models/central-error-w5-s0 central error 0 ${UNIFORM[*]} --reward-w-shaping 5"
+  "ablation/models/central-fim-likelihood-s0 central fim 0 ${UNIFORM[*]} ${LIKELIHOOD[*]}"
+  "ablation/models/central-fim-likelihood-s1 central fim 1 ${UNIFORM[*]} ${LIKELIHOOD[*]}"
+  "ablation/models/central-fim-likelihood-s2 central fim 2 ${UNIFORM[*]} ${LIKELIHOOD[*]}"
+  "ablation/models/central-fim-3m-s0 central fim 0 ${UNIFORM[*]} ${LONG[*]}"
 )
 train_one() {
   local name=$1 mode=$2 reward=$3 seed=$4 dir=$OUT/$1
@@ -101,10 +101,10 @@ if [[ $stage == ablation || $stage == all ]]; then
       pol+=(--policy "fim-s$s=ppo:$MODELS/RSSSearch-v0/central-fim-s$s/model.zip")
       pol+=(--policy "fim-likelihood-s$s=ppo:$ABLATION/models/central-fim-likelihood-s$s/model.zip")
     done
-    for run in central-fim-g995-s0 central-fim-ent0-s0 central-error-w5-s0; do
+    for run in central-fim-g995-s0 central-fim-ent0-s0 central-error-w5-s0 central-fim-3m-s0; do
       pol+=(--policy "${run#central-}=ppo:$ABLATION/models/$run/model.zip")
     done
-    rigid-env evaluate "${pol[@]}" ${UNIFORM[*]} --episodes 250 --timing-episodes 0 \
+    rigid-env evaluate "${pol[@]}" "${UNIFORM[@]}" --episodes 250 --timing-episodes 0 \
       --workers 2 --no-progress --force --out "$ABLATION"
   fi
 fi

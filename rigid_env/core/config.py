@@ -30,6 +30,7 @@ __all__ = [
     "check_compatible",
     "check_observation",
     "coerce_config",
+    "estimator_for",
     "resolve_env_configs",
     "split_overrides",
 ]
@@ -200,7 +201,13 @@ class ScenarioConfig:
 
 @dataclass(frozen=True, kw_only=True)
 class EstimatorConfig:
-    """The maximum-likelihood target estimator (method.md section 2)."""
+    """The maximum-likelihood target estimator (method.md section 2).
+
+    ``EstimatorConfig()`` searches the default region [-500, 500]^2 m. Where an estimator is
+    built for a scenario without its region given (the envs, ``train``, ``EvaluationConfig``,
+    the CLI), :func:`estimator_for` gives the region the scenario's target can be in: its
+    ``target_region_m`` when the target is drawn uniformly.
+    """
 
     region_m: Region = (-500.0, 500.0, -500.0, 500.0)
     """search region of the likelihood grid [m]; it must contain every UAV start"""
@@ -442,6 +449,34 @@ def coerce_config(cls: type[_C], value: _C | Mapping[str, Any] | None, name: str
     raise TypeError(f"{name} must be a {cls.__name__} or a dict of its fields, got {value!r}")
 
 
+def estimator_for(
+    scenario: ScenarioConfig, estimator: EstimatorConfig | Mapping[str, Any] | None = None
+) -> EstimatorConfig:
+    """The estimator of ``scenario``: ``estimator`` with its search region resolved.
+
+    An :class:`EstimatorConfig` instance is kept as it is. None, or a dict of fields without
+    ``region_m``, gets the scenario's search region: when the target is drawn uniformly, the
+    smallest rectangle holding ``target_region_m`` and every UAV start (the target region
+    itself in every registered scenario: the maximum-likelihood estimate under the scenario's
+    uniform prior, which puts no estimate where no target can be); else the default
+    [-500, 500]^2 m (docs/method.md section 2).
+
+    >>> estimator_for(ScenarioConfig(target_sampling="uniform")).region_m
+    (-250.0, 250.0, -250.0, 250.0)
+    >>> estimator_for(ScenarioConfig()).region_m
+    (-500.0, 500.0, -500.0, 500.0)
+    """
+    if estimator is None or isinstance(estimator, Mapping):
+        values = dict(estimator) if estimator is not None else {}
+        if "region_m" not in values and scenario.target_sampling == "uniform":
+            x0, x1, y0, y1 = scenario.target_region_m
+            for px, py in scenario.starts():  # the grid must hold the starts too
+                x0, x1, y0, y1 = min(x0, px), max(x1, px), min(y0, py), max(y1, py)
+            values["region_m"] = (x0, x1, y0, y1)
+        estimator = values
+    return coerce_config(EstimatorConfig, estimator, "estimator")
+
+
 def resolve_env_configs(
     owner: str,
     config: ScenarioConfig | Mapping[str, Any] | None,
@@ -461,6 +496,6 @@ def resolve_env_configs(
     scenario, _ = split_overrides(coerce_config(ScenarioConfig, config, "config"), overrides)
     return (
         scenario,
-        coerce_config(EstimatorConfig, estimator, "estimator"),
+        estimator_for(scenario, estimator),
         coerce_config(RewardConfig, reward, "reward"),
     )

@@ -3,7 +3,8 @@
 Two layouts (:class:`~rigid_env.core.config.ObservationConfig`, the envs' ``observation``
 keyword): ``"vector"`` (the default) and ``"likelihood"``, the same vector followed by a
 likelihood image. The central vector (``D = 6 I + 7``), each value clipped to its bound
-(:func:`obs_bounds`); ``L`` is the half-width of the estimator's search region (500 m):
+(:func:`obs_bounds`); ``L`` is the half-width of the estimator's search region (500 m; 250 m
+where the target is drawn in the 500 m square):
 
 per UAV ``i`` (6 values, UAV-major):
   0, 1: ``(p_i - x_hat) / L`` in [-4, 4];

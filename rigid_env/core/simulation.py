@@ -26,6 +26,7 @@ from rigid_env.core.config import (
     RewardConfig,
     ScenarioConfig,
     check_compatible,
+    estimator_for,
     split_overrides,
 )
 from rigid_env.core.estimator import GridEstimator
@@ -86,7 +87,7 @@ def build_simulation(
         )
     return Simulation(
         scenario,
-        estimator if estimator is not None else EstimatorConfig(),
+        estimator_for(scenario, estimator),
         reward if reward is not None else RewardConfig(),
         batch=batch,
         terminate_on_success=terminate_on_success,

@@ -94,7 +94,8 @@ class RSSLocalizationEnv(gym.Env[np.ndarray, np.ndarray]):
 
     ## Observation Space
     ``Box(low, high, (6 I + 7,), float32)``, normalised, each value clipped to its bound.
-    ``L`` is the half-width of the estimator's search region (500 m), ``x_hat`` the estimate.
+    ``L`` is the half-width of the estimator's search region (500 m; 250 m where the target is
+    drawn in the 500 m square), ``x_hat`` the estimate.
 
     | Num | Observation | Min | Max |
     |---|---|---|---|

@@ -15,7 +15,12 @@ from typing import Any, Literal
 
 import numpy as np
 
-from rigid_env.core.config import EstimatorConfig, ScenarioConfig, check_compatible
+from rigid_env.core.config import (
+    EstimatorConfig,
+    ScenarioConfig,
+    check_compatible,
+    estimator_for,
+)
 from rigid_env.evaluation.policies import PAPER_POLICIES, PolicySpec
 
 __all__ = ["EvaluationConfig", "Phase", "episode_seed"]
@@ -57,8 +62,9 @@ class EvaluationConfig:
     them up to 200, and the fast solvers up to 1,000)"""
     scenario: ScenarioConfig = field(default_factory=ScenarioConfig)
     """the scenario (paper defaults)"""
-    estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
-    """the target estimator"""
+    estimator: EstimatorConfig | None = None
+    """the target estimator (None: :func:`~rigid_env.core.config.estimator_for` the scenario,
+    whose search region is the target region when the target is drawn uniformly)"""
     report_times_s: tuple[float, ...] = (30.0, 60.0, 120.0)
     """times at which the summary reports the success rate [s]"""
     bootstrap_samples: int = 2000
@@ -90,6 +96,7 @@ class EvaluationConfig:
         th = self.timing_horizon_epochs
         if th is not None and (isinstance(th, bool) or not isinstance(th, int) or th < 1):
             raise ValueError(f"timing_horizon_epochs must be an integer >= 1 or None, got {th!r}")
+        object.__setattr__(self, "estimator", estimator_for(self.scenario, self.estimator))
         check_compatible(self.scenario, self.estimator)
 
     def phase_scenario(self, phase: str) -> ScenarioConfig:
