@@ -44,6 +44,9 @@ def test_suite_writes_a_leaderboard_with_the_score_anchors(tmp_path: Path) -> No
             assert sc["policies"]["random"]["score"] == pytest.approx(0.0)
     text = (tmp_path / "README.md").read_text()
     assert "cheating reference" in text and "rigid_env/RSSSearch-v0" in text
+    # no learned policy here: no best-learned-against-planner comparison
+    assert all(sc["best_learned_vs_planner"] is None for sc in board["scenarios"].values())
+    assert "Best learned run" not in text
 
 
 def test_suite_resumes_without_loss_or_duplicates(
@@ -101,3 +104,24 @@ def test_cli_suite(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main([*args, "--workers", "1", "--no-progress"]) == 0
     assert "oracle (cheating reference)" in capsys.readouterr().out
     assert main([*args, "--workers", "1", "--no-progress"]) == 2  # a second run needs --resume
+
+
+def test_best_learned_against_the_best_planner_is_a_paired_difference() -> None:
+    import numpy as np
+
+    from rigid_env.evaluation.suite import best_learned_vs_planner
+
+    rng = np.random.default_rng(0)
+    t = {"oracle": 30.0, "random": 70.0, "fim": 55.0, "rsv": 60.0, "ppo-a": 45.0, "ppo-b": 45.0}
+    shared = rng.normal(0.0, 5.0, size=400)  # the same episodes move every policy alike
+    boot = {p: v + shared + rng.normal(0.0, 1.0, size=400) for p, v in t.items()}
+    r = best_learned_vs_planner(t, boot, {"ppo-a", "ppo-b"}, {"ppo-a": 0.8, "ppo-b": 0.9})
+    assert r is not None
+    assert (r["learned"], r["planner"], r["learned_runs"]) == ("ppo-b", "fim", 2)  # tie: SR@60
+    assert r["difference_s"] == 10.0
+    lo, hi = r["difference_ci_s"]
+    # pairing cancels the shared part: the interval is that of the 1 s noise, not of the 5 s
+    assert 10.0 - 4.0 < lo < 10.0 < hi < 10.0 + 4.0
+    # the oracle is never the planner, and without a learned policy there is no comparison
+    assert best_learned_vs_planner({"oracle": 1.0, "fim": 2.0}, boot, set(), {}) is None
+    assert best_learned_vs_planner({"oracle": 1.0, "ppo-a": 2.0}, boot, {"ppo-a"}, {}) is None

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Reproduce results/suite: train the suite's PPO models, then evaluate every reference policy
 # and the models on every scenario and write the leaderboard (rigid-env suite).
-# Usage: bash results/suite/make.sh [train|evaluate|ablation|all]   (default: all)
+# Usage: bash results/suite/make.sh [train|evaluate|ablation|heldout|all]   (default: all)
 # Resumable: a finished run is skipped, an interrupted one continues from its last checkpoint;
 # the suite continues from its per-episode files (--resume).
 # Budget: STEPS (default 1,000,000) env steps per run on the search task, half of it on the
@@ -106,5 +106,21 @@ if [[ $stage == ablation || $stage == all ]]; then
     done
     rigid-env evaluate "${pol[@]}" "${UNIFORM[@]}" --episodes 250 --timing-episodes 0 \
       --workers 2 --no-progress --force --out "$ABLATION"
+  fi
+fi
+if [[ $stage == heldout || $stage == all ]]; then
+  # the leaderboard picks the best of 14 search-task runs on its own episodes, which favours the
+  # pick: the three runs tied best there (T80 45 s), the oracle and the best planner (FIM) again
+  # on 250 other episodes (base seed 1), to see how much of the lead survives
+  HELDOUT=$OUT/heldout
+  if [[ -d $HELDOUT/episodes ]]; then
+    rigid-env evaluate --resume --out "$HELDOUT" --no-progress
+  else
+    pol=(--policy oracle --policy fim)
+    for run in central-rigidity-s1 central-fim-s0 central-sparse-term-s0; do
+      pol+=(--policy "ppo-$run=ppo:$MODELS/RSSSearch-v0/$run/model.zip")
+    done
+    rigid-env evaluate "${pol[@]}" "${UNIFORM[@]}" --seed 1 --episodes 250 --timing-episodes 0 \
+      --workers 2 --no-progress --force --out "$HELDOUT"
   fi
 fi

@@ -42,7 +42,13 @@ from rigid_env.evaluation.orchestrate import run_evaluation
 from rigid_env.evaluation.policies import PolicySpec
 from rigid_env.fileio import FolderLock, atomic_write
 
-__all__ = ["REFERENCE_POLICIES", "SuiteConfig", "build_leaderboard", "run_suite"]
+__all__ = [
+    "REFERENCE_POLICIES",
+    "SuiteConfig",
+    "best_learned_vs_planner",
+    "build_leaderboard",
+    "run_suite",
+]
 
 REFERENCE_POLICIES: tuple[str, ...] = (
     "oracle",
@@ -215,10 +221,12 @@ def _scenario_board(folder: Path, samples: int, seed: int = 0) -> dict[str, Any]
     n = min(ok.shape[0] for ok in curves.values())
     idx = rng.integers(0, n, size=(samples, n))
     boot: dict[str, list[float]] = {p: [] for p in curves}
+    boot_t80: dict[str, list[float]] = {p: [] for p in curves}
     for i in idx:
         tb = {p: _t80(ok[i], epoch_s, cap) for p, ok in curves.items()}
         for p in curves:
             boot[p].append(_score(tb[p], tb["random"], tb["oracle"]))
+            boot_t80[p].append(tb[p])
     board: dict[str, Any] = {}
     for label, s in summary["policies"].items():
         scores = np.asarray(boot.get(label, [math.nan]), dtype=np.float64)
@@ -243,12 +251,60 @@ def _scenario_board(folder: Path, samples: int, seed: int = 0) -> dict[str, Any]
                 else [None, None]
             ),
         }
+    learned = {label for label, s in summary["policies"].items() if s.get("name") == "ppo"}
+    at60 = {label: (row["success_rate_60s"] or 0.0) for label, row in board.items()}
     return {
         "horizon_s": horizon,
         "episodes": summary["episodes_per_policy"],
         "t80_oracle_s": t["oracle"],
         "t80_random_s": t["random"],
         "policies": board,
+        "best_learned_vs_planner": best_learned_vs_planner(
+            {p: t[p] for p in t}, {p: np.asarray(v) for p, v in boot_t80.items()}, learned, at60
+        ),
+    }
+
+
+def best_learned_vs_planner(
+    t80: dict[str, float],
+    boot_t80: dict[str, np.ndarray],
+    learned: set[str],
+    success_60s: dict[str, float],
+) -> dict[str, Any] | None:
+    """The best learned policy against the best planner, on the same episodes.
+
+    "Best": the lowest T80, ties broken by the higher success rate at 60 s, then the label.
+    Planners: every policy that is neither learned nor the oracle (the baselines, random and
+    straight among them). The difference is the planner's T80 minus the learned one's (> 0:
+    the learned policy is faster), with the 95 % percentile interval of that difference over
+    the paired bootstrap resamples ``boot_t80`` (each resample draws the same episodes for
+    every policy). Picking the best of several learned runs on the same episodes favours it,
+    so ``learned_runs`` says how many it was picked from. None without a learned policy or a
+    planner.
+
+    >>> b = {"ppo-a": np.array([40.0, 44.0]), "fim": np.array([50.0, 52.0])}
+    >>> r = best_learned_vs_planner({"ppo-a": 42.0, "fim": 51.0}, b, {"ppo-a"}, {})
+    >>> r["difference_s"], r["difference_ci_s"]
+    (9.0, [8.05, 9.95])
+    """
+    planners = [p for p in t80 if p not in learned and p != "oracle"]
+    runs = [p for p in t80 if p in learned]
+    if not planners or not runs:
+        return None
+
+    def best(labels: list[str]) -> str:
+        return min(labels, key=lambda p: (t80[p], -success_60s.get(p, 0.0), p))
+
+    lp, pp = best(runs), best(planners)
+    diff = np.asarray(boot_t80[pp], dtype=np.float64) - np.asarray(boot_t80[lp], dtype=np.float64)
+    return {
+        "learned": lp,
+        "planner": pp,
+        "learned_runs": len(runs),
+        "t80_learned_s": t80[lp],
+        "t80_planner_s": t80[pp],
+        "difference_s": float(t80[pp] - t80[lp]),
+        "difference_ci_s": [float(np.quantile(diff, 0.025)), float(np.quantile(diff, 0.975))],
     }
 
 
@@ -330,6 +386,19 @@ def leaderboard_tables(board: dict[str, Any]) -> str:
                 )
                 + " |"
             )
+        cmp = sc.get("best_learned_vs_planner")
+        if cmp is not None:
+            lo, hi = cmp["difference_ci_s"]
+            lines += [
+                "",
+                f"Best learned run against the best planner, on the same episodes: "
+                f"`{cmp['learned']}` {_fmt(cmp['t80_learned_s'], horizon=h)} s against "
+                f"`{cmp['planner']}` {_fmt(cmp['t80_planner_s'], horizon=h)} s; the planner's "
+                f"T80 minus the learned one's {cmp['difference_s']:.0f} s [{lo:.0f}, {hi:.0f}] "
+                "(paired bootstrap over the episodes; > 0: the learned policy is faster). It is "
+                f"the best of {cmp['learned_runs']} learned run(s) picked on these episodes, "
+                "which favours it.",
+            ]
         lines.append("")
     return "\n".join(lines)
 
