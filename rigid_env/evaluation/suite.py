@@ -389,15 +389,19 @@ def leaderboard_tables(board: dict[str, Any]) -> str:
         cmp = sc.get("best_learned_vs_planner")
         if cmp is not None:
             lo, hi = cmp["difference_ci_s"]
+            picked = (
+                f" It is the best of {cmp['learned_runs']} learned runs, picked on these "
+                "episodes, which favours it."
+                if cmp["learned_runs"] > 1
+                else ""
+            )
             lines += [
                 "",
                 f"Best learned run against the best planner, on the same episodes: "
                 f"`{cmp['learned']}` {_fmt(cmp['t80_learned_s'], horizon=h)} s against "
                 f"`{cmp['planner']}` {_fmt(cmp['t80_planner_s'], horizon=h)} s; the planner's "
                 f"T80 minus the learned one's {cmp['difference_s']:.0f} s [{lo:.0f}, {hi:.0f}] "
-                "(paired bootstrap over the episodes; > 0: the learned policy is faster). It is "
-                f"the best of {cmp['learned_runs']} learned run(s) picked on these episodes, "
-                "which favours it.",
+                "(paired bootstrap over the episodes; > 0: the learned policy is faster)." + picked,
             ]
         lines.append("")
     return "\n".join(lines)
