@@ -96,8 +96,9 @@ class EvaluationConfig:
         th = self.timing_horizon_epochs
         if th is not None and (isinstance(th, bool) or not isinstance(th, int) or th < 1):
             raise ValueError(f"timing_horizon_epochs must be an integer >= 1 or None, got {th!r}")
-        object.__setattr__(self, "estimator", estimator_for(self.scenario, self.estimator))
-        check_compatible(self.scenario, self.estimator)
+        est = estimator_for(self.scenario, self.estimator)
+        object.__setattr__(self, "estimator", est)
+        check_compatible(self.scenario, est)
 
     def phase_scenario(self, phase: str) -> ScenarioConfig:
         """The scenario of a phase: the timing phase may use a shorter horizon."""
@@ -110,6 +111,7 @@ class EvaluationConfig:
         return [episode_seed(self.base_seed, e) for e in range(self.episodes)]
 
     def to_json(self) -> dict[str, Any]:
+        assert self.estimator is not None  # resolved in __post_init__
         return {
             "policies": [p.to_json() for p in self.policies],
             "episodes": self.episodes,

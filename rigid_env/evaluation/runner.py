@@ -204,9 +204,11 @@ def _run_task_unlimited(task: _Task) -> dict[str, Any]:
 def _tasks(config: EvaluationConfig, phase: Phase) -> list[_Task]:
     n = config.episodes if phase == "mc" else min(config.timing_episodes, config.episodes)
     seeds = config.seeds()
+    est = config.estimator
+    assert est is not None  # EvaluationConfig resolves it
     # episode-major: a partial run holds the same episodes of every policy
     return [
-        _Task(phase, i, spec, e, seeds[e], config.phase_scenario(phase), config.estimator)
+        _Task(phase, i, spec, e, seeds[e], config.phase_scenario(phase), est)
         for e in range(n)
         for i, spec in enumerate(config.policies)
     ]
