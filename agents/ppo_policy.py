@@ -18,6 +18,7 @@ and in ``rigid-env evaluate``: ``--policy PPO=agents.ppo_policy.PPOPolicy:path=<
 from __future__ import annotations
 
 import functools
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -136,16 +137,29 @@ class PPOPolicy(BasePolicy):
     def check_estimator(self, estimator: EstimatorConfig) -> None:
         """``ValueError`` when the model reads the likelihood image and ``estimator``'s grid
         has another shape than the training grid (the evaluation calls it before its first
-        episode; the image pools the evaluation env's grid, ``PlannerState.grid_sse``)."""
-        if self.train_config.observation != "likelihood":
-            return
-        want, got = self.estimator.grid_shape, estimator.grid_shape
-        if got != want:
-            raise ValueError(
-                f"the PPO model at {self.path} was trained on the likelihood observation of a "
-                f"{want[0]} x {want[1]} estimator grid (region_m={self.estimator.region_m!r}, "
-                f"grid_spacing_m={self.estimator.grid_spacing_m!r}); the evaluation's grid is "
-                f"{got[0]} x {got[1]}: evaluate it with the training estimator"
+        episode; the image pools the evaluation env's grid, ``PlannerState.grid_sse``). A
+        ``UserWarning`` when only the search region differs: the policy then runs, off its
+        training distribution (a model trained before the grid of a uniform-target scenario
+        came to cover the target region, evaluated on the new default, is one such case)."""
+        if self.train_config.observation == "likelihood":
+            want, got = self.estimator.grid_shape, estimator.grid_shape
+            if got != want:
+                raise ValueError(
+                    f"the PPO model at {self.path} was trained on the likelihood observation "
+                    f"of a {want[0]} x {want[1]} estimator grid (region_m="
+                    f"{self.estimator.region_m!r}, grid_spacing_m="
+                    f"{self.estimator.grid_spacing_m!r}); the evaluation's grid is {got[0]} x "
+                    f"{got[1]}: evaluate it with the training estimator"
+                )
+        if tuple(estimator.region_m) != tuple(self.estimator.region_m):
+            warnings.warn(
+                f"the PPO model at {self.path} was trained with the estimator's region_m="
+                f"{self.estimator.region_m!r}, the evaluation's is {estimator.region_m!r}: "
+                "its observation is normalised by the training region and its estimates come "
+                "from another grid, so it runs off its training distribution (pass "
+                "--estimator-region-m to evaluate it on its training grid)",
+                UserWarning,
+                stacklevel=2,
             )
 
     def observation(self, state: PlannerState) -> np.ndarray:

@@ -336,6 +336,16 @@ def test_tiny_ppo_with_the_likelihood_trains_resumes_and_evaluates(
     rows = (out / "episodes.csv").read_text().splitlines()
     assert len(rows) == 1 + 2 and all(r.startswith("ppo:") for r in rows[1:])
     assert [r.split(",")[3] for r in rows[1:]] == ["10", "10"]  # two whole 10-epoch episodes
+    # the same grid shape over another region: it runs, with a warning; the training one: quiet
+    import warnings
+
+    shifted = EstimatorConfig(region_m=(-260.0, 240.0, -250.0, 250.0))
+    assert shifted.grid_shape == policy.estimator.grid_shape
+    with pytest.warns(UserWarning, match=r"region_m=\(-250.0, 250.0, -250.0, 250.0\)"):
+        policy.check_estimator(shifted)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        policy.check_estimator(policy.estimator)
     # another estimator grid does not fit the image: refused before any episode
     bad = tmp_path / "bad"
     ev_bad = [*ev[:-1], str(bad), "--estimator-grid-spacing-m", "25"]
