@@ -151,7 +151,7 @@ class PPOPolicy(BasePolicy):
                     f"{self.estimator.grid_spacing_m!r}); the evaluation's grid is {got[0]} x "
                     f"{got[1]}: evaluate it with the training estimator"
                 )
-        if tuple(estimator.region_m) != tuple(self.estimator.region_m):
+        if estimator.region_m != self.estimator.region_m:
             warnings.warn(
                 f"the PPO model at {self.path} was trained with the estimator's region_m="
                 f"{self.estimator.region_m!r}, the evaluation's is {estimator.region_m!r}: "

@@ -15,7 +15,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from rigid_env.cliargs import add_dataclass_options, dataclass_from_options
+from rigid_env.cliargs import add_dataclass_options, dataclass_from_options, given_options
 from rigid_env.core.config import (
     REWARD_KINDS,
     EstimatorConfig,
@@ -198,14 +198,7 @@ one run per --out at a time: a second one is refused while the first holds out/.
 def _estimator_from_options(ns: argparse.Namespace, scenario: ScenarioConfig) -> EstimatorConfig:
     """The ``--estimator-*`` options given, the region (if not given) the scenario's own
     (:func:`~rigid_env.core.config.estimator_for`)."""
-    import dataclasses
-
-    given = {
-        f.name: getattr(ns, "estimator_" + f.name)
-        for f in dataclasses.fields(EstimatorConfig)
-        if hasattr(ns, "estimator_" + f.name)
-    }
-    return estimator_for(scenario, given)
+    return estimator_for(scenario, given_options(EstimatorConfig, ns, prefix="estimator_"))
 
 
 def _evaluate(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:

@@ -104,11 +104,15 @@ def add_dataclass_options(
         )
 
 
-def dataclass_from_options(cls: type[T], ns: argparse.Namespace, *, prefix: str = "") -> T:
-    """Build ``cls`` from the options of :func:`add_dataclass_options` that were given."""
-    given = {
+def given_options(cls: type, ns: argparse.Namespace, *, prefix: str = "") -> dict[str, Any]:
+    """The fields of ``cls`` whose options (:func:`add_dataclass_options`) were given."""
+    return {
         f.name: getattr(ns, prefix + f.name)
-        for f in dataclasses.fields(cls)  # type: ignore[arg-type]
+        for f in dataclasses.fields(cls)
         if hasattr(ns, prefix + f.name)
     }
-    return cls(**given)
+
+
+def dataclass_from_options(cls: type[T], ns: argparse.Namespace, *, prefix: str = "") -> T:
+    """Build ``cls`` from the options of :func:`add_dataclass_options` that were given."""
+    return cls(**given_options(cls, ns, prefix=prefix))

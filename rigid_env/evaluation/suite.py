@@ -220,13 +220,13 @@ def _scenario_board(folder: Path, samples: int, seed: int = 0) -> dict[str, Any]
     rng = np.random.default_rng(seed)
     n = min(ok.shape[0] for ok in curves.values())
     idx = rng.integers(0, n, size=(samples, n))
-    boot: dict[str, list[float]] = {p: [] for p in curves}
-    boot_t80: dict[str, list[float]] = {p: [] for p in curves}
-    for i in idx:
-        tb = {p: _t80(ok[i], epoch_s, cap) for p, ok in curves.items()}
-        for p in curves:
-            boot[p].append(_score(tb[p], tb["random"], tb["oracle"]))
-            boot_t80[p].append(tb[p])
+    # every policy's T80 on each resample of the same episodes (the score's and the paired
+    # comparison's bootstrap)
+    boot_t80 = {p: np.array([_t80(ok[i], epoch_s, cap) for i in idx]) for p, ok in curves.items()}
+    boot = {
+        p: [_score(*v) for v in zip(b, boot_t80["random"], boot_t80["oracle"], strict=True)]
+        for p, b in boot_t80.items()
+    }
     board: dict[str, Any] = {}
     for label, s in summary["policies"].items():
         scores = np.asarray(boot.get(label, [math.nan]), dtype=np.float64)
@@ -259,9 +259,7 @@ def _scenario_board(folder: Path, samples: int, seed: int = 0) -> dict[str, Any]
         "t80_oracle_s": t["oracle"],
         "t80_random_s": t["random"],
         "policies": board,
-        "best_learned_vs_planner": best_learned_vs_planner(
-            {p: t[p] for p in t}, {p: np.asarray(v) for p, v in boot_t80.items()}, learned, at60
-        ),
+        "best_learned_vs_planner": best_learned_vs_planner(t, boot_t80, learned, at60),
     }
 
 
