@@ -151,6 +151,26 @@ class ScenarioConfig:
     """an estimate within this distance of the target is a success (FCC E911: 50 m)"""
     horizon_epochs: int = 200
     """epochs per episode before truncation"""
+    path_loss_exponent_range: tuple[float, float] | None = None
+    """the true ``beta`` of each episode, drawn uniformly from (low, high) at reset; the
+    estimator still assumes ``path_loss_exponent`` (a mismatched channel). None: the true
+    ``beta`` is ``path_loss_exponent``"""
+    shadowing_std_range_db: tuple[float, float] | None = None
+    """the true shadowing std of each episode [dB], drawn uniformly from (low, high) at reset;
+    the estimator still assumes ``shadowing_std_db``. None: it is ``shadowing_std_db``"""
+    uav_altitude_m: float = 0.0
+    """height of every UAV above ground [m]; the channel uses the 3-D range"""
+    target_altitude_m: float = 0.0
+    """height of the target above ground [m]"""
+    target_motion: str = "static"
+    """how the target moves: a name in :data:`rigid_env.core.motion.TARGET_MOTIONS`
+    ("static", "random_walk", "waypoints"); the estimator assumes a static target"""
+    target_speed_mps: float = 1.4
+    """the moving target's walking speed [m/s] ("random_walk", "waypoints")"""
+    target_turn_std_deg: float = 30.0
+    """std of the random walk's heading change per epoch [deg] ("random_walk")"""
+    target_waypoints_m: tuple[tuple[float, float], ...] = ()
+    """the points the target walks through in turn from its start [m] ("waypoints")"""
 
     def __post_init__(self) -> None:
         n = _int_at_least("num_uavs", self.num_uavs, 1)
@@ -186,6 +206,32 @@ class ScenarioConfig:
         _non_negative("shadowing_std_db", self.shadowing_std_db)
         _positive("success_radius_m", self.success_radius_m)
         _int_at_least("horizon_epochs", self.horizon_epochs, 1)
+        for name, lo_ok in (("path_loss_exponent_range", _positive), ("shadowing_std_range_db",
+                            _non_negative)):  # fmt: skip
+            rng = getattr(self, name)
+            if rng is not None:
+                try:
+                    lo, hi = rng
+                except (TypeError, ValueError):
+                    _fail(name, rng, "must be None or a pair (low, high)")
+                pair = (lo_ok(f"{name}[0]", lo), lo_ok(f"{name}[1]", hi))
+                if pair[0] > pair[1]:
+                    _fail(name, rng, "must have low <= high")
+                object.__setattr__(self, name, pair)
+        _finite("uav_altitude_m", self.uav_altitude_m)
+        _finite("target_altitude_m", self.target_altitude_m)
+        from rigid_env.core.motion import TARGET_MOTIONS  # the registry imports no config
+
+        _choice("target_motion", self.target_motion, sorted(TARGET_MOTIONS))
+        _positive("target_speed_mps", self.target_speed_mps)
+        _non_negative("target_turn_std_deg", self.target_turn_std_deg)
+        wps = self.target_waypoints_m
+        if not isinstance(wps, Sequence):
+            _fail("target_waypoints_m", wps, "must be a sequence of (x, y) points")
+        pts = tuple(_point(f"target_waypoints_m[{i}]", p) for i, p in enumerate(wps))
+        object.__setattr__(self, "target_waypoints_m", pts)
+        if self.target_motion == "waypoints" and not pts:
+            _fail("target_waypoints_m", wps, 'must hold at least one point with "waypoints"')
 
     def starts(self) -> tuple[tuple[float, float], ...]:
         """The start position of every UAV [m] (resolves the single-base default)."""
@@ -392,12 +438,26 @@ def check_compatible(scenario: ScenarioConfig, estimator: EstimatorConfig) -> No
                 f"EstimatorConfig.region_m must contain every UAV start, got region_m="
                 f"{estimator.region_m!r} and start_positions_m[{i}]={p!r}"
             )
-    if scenario.target_sampling == "uniform":
+    if scenario.target_sampling == "uniform" or scenario.target_motion == "random_walk":
         r, g = scenario.target_region_m, estimator.region_m
         if not (_inside(g, (r[0], r[2])) and _inside(g, (r[1], r[3]))):
             raise ValueError(
-                f"EstimatorConfig.region_m must contain target_region_m, got region_m={g!r} "
-                f"and target_region_m={r!r}"
+                f"EstimatorConfig.region_m must contain target_region_m (where the target is "
+                f"drawn or walks), got region_m={g!r} and target_region_m={r!r}"
+            )
+    walks = scenario.target_motion == "random_walk" and scenario.target_sampling == "fixed"
+    if walks and not _inside(scenario.target_region_m, scenario.target_position_m):
+        raise ValueError(
+            f"ScenarioConfig.target_region_m must contain target_position_m (the random "
+            f"walk stays in the region), got target_region_m={scenario.target_region_m!r} "
+            f"and target_position_m={scenario.target_position_m!r}"
+        )
+    for i, w in enumerate(scenario.target_waypoints_m if scenario.target_motion == "waypoints"
+                          else ()):  # fmt: skip
+        if not _inside(estimator.region_m, w):
+            raise ValueError(
+                f"EstimatorConfig.region_m must contain every waypoint of the target, got "
+                f"region_m={estimator.region_m!r} and target_waypoints_m[{i}]={w!r}"
             )
 
 

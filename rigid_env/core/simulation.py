@@ -7,8 +7,12 @@ exactly as a single episode with the same generator and actions. The Gymnasium v
 are thin layers over it: there is one simulation, not two.
 
 One epoch (:meth:`Simulation.step`): every UAV turns to its chosen heading and flies
-``speed * epoch`` metres, measures the RSS, the estimator adds the measurements and refits, the
-success and search time are updated, and the reward is computed (method.md sections 1, 2, 5, 6).
+``speed * epoch`` metres, the target moves (when it does), every UAV measures the RSS, the
+estimator adds the measurements and refits, the success and search time are updated, the
+episode's end is decided and the reward is computed (method.md sections 1, 2, 5, 6): the
+stages of :mod:`rigid_env.core.kernels.stages`, run by one kernel call with the parameters
+:func:`rigid_env.core.stages.stage_params` built once here. Nothing of the reward is computed
+in Python.
 """
 
 from __future__ import annotations
@@ -30,12 +34,12 @@ from rigid_env.core.config import (
     split_overrides,
 )
 from rigid_env.core.estimator import GridEstimator
-from rigid_env.core.fim import fim_logdet, fisher_weights
 from rigid_env.core.info import REWARD_TERMS
 from rigid_env.core.kernels import epoch as kernels
 from rigid_env.core.kinematics import turn_offsets
+from rigid_env.core.motion import TARGET_MOTIONS
 from rigid_env.core.observation import ObservationBuilder
-from rigid_env.core.rigidity import sigma_k_batch, sigma_k_sparse_batch
+from rigid_env.core.stages import draw_channel, stage_params
 from rigid_env.core.state import PlannerState, _frozen
 
 __all__ = ["Simulation", "StepResult", "build_simulation"]
@@ -162,55 +166,31 @@ class Simulation:
         self.frame_n = np.zeros(B, dtype=np.int64)
         self._all = np.arange(B, dtype=np.int64)
         self._no_headings = np.zeros((B, I))
-        self._queue = (
-            kernels.QUEUE_NONE
-            if reward.kind != "rigidity" or reward.rigidity_priority == "fisher"
-            else kernels.QUEUE_RSS
-            if reward.rigidity_priority == "rss"
-            else kernels.QUEUE_RECENT
+        # the episode's true channel (drawn at reset where the scenario gives a range)
+        c0, sigma0 = draw_channel(np.random.default_rng(0), scenario)
+        self.chan_c = np.full(B, c0)
+        self.chan_sigma = np.full(B, sigma0)
+        self._channel_drawn = (
+            scenario.path_loss_exponent_range is not None
+            or scenario.shadowing_std_range_db is not None
         )
+        # the target's trajectory (drawn at reset; none for a static target)
+        self._motion = (
+            None if scenario.target_motion == "static" else TARGET_MOTIONS[scenario.target_motion]
+        )
+        self.target_path = np.zeros((B, H + 1, 2) if self._motion is not None else (1, 1, 2))
         est = self.estimator
-        self._chan = np.array(
-            [
-                scenario.tx_power_dbm,
-                est.c,
-                scenario.reference_distance_m,
-                scenario.shadowing_std_db,
-                est.b,
-                estimator.prior_std,
-                scenario.success_radius_m,
-            ]
+        self._const = (est.grid_x, est.grid_y, est.region)
+        self._params = stage_params(
+            scenario, estimator, reward, terminate_on_success=self.terminate_on_success
         )
-        self._est = np.array(
-            [1.0 if estimator.refine != "none" else 0.0, float(estimator.refine_iterations)]
-        )
-        # the kernel computes the potential, except for the fisher priority and sparse edges
-        # (rare options, computed here in _potential)
-        if reward.kind == "sparse":
-            self._reward_kind = kernels.REWARD_SPARSE
-        elif reward.kind == "fim":
-            self._reward_kind = kernels.REWARD_FIM
-        elif reward.kind == "error":
-            self._reward_kind = kernels.REWARD_ERROR
-        elif self._queue != kernels.QUEUE_NONE and reward.rigidity_edges == "complete":
-            self._reward_kind = kernels.REWARD_RIGIDITY
-        else:
-            self._reward_kind = kernels.REWARD_OUTSIDE
-        self._rew = np.array(
-            [
-                float(self._reward_kind),
-                reward.w_shaping,
-                reward.gamma,
-                reward.w_success,
-                reward.w_time,
-                {"fim": reward.fim_scale, "error": reward.error_scale}.get(
-                    reward.kind, reward.rigidity_scale
-                ),
-                1.0 if reward.rigidity_unit_rows else 0.0,
-                1.0 if terminate_on_success else 0.0,
-                float(scenario.horizon_epochs),
-            ]
-        )
+        self._state_arrays = (
+            self.noise, self.chan_c, self.chan_sigma, self.target_path, self.target,
+            self.positions, self.headings, self.epoch, self.hist_pos, self.hist_rss,
+            self.last_rss, est.sse, self.estimate, self.covariance, self.information,
+            self.error, self.search_epoch, self.kept_idx, self.kept_pri, self.kept_n,
+            self.frame, self.frame_n, self.potential, self.sigma_k, self.done,
+        )  # fmt: skip
         self._no_out = np.zeros((5, B))
 
     # ------------------------------------------------------------------ episodes
@@ -219,7 +199,9 @@ class Simulation:
 
         The generator gives the target (when drawn) and then, at once, the shadowing of every
         epoch of the episode (one standard normal per UAV and epoch, epoch-major: the same
-        values as drawing each epoch's ``I`` in turn).
+        values as drawing each epoch's ``I`` in turn); then, only where the scenario has them,
+        the true channel (:func:`~rigid_env.core.stages.draw_channel`) and the target's
+        trajectory (:mod:`rigid_env.core.motion`).
         """
         idx = np.ascontiguousarray(idx, dtype=np.int64)
         cfg = self.scenario
@@ -232,6 +214,16 @@ class Simulation:
             else:
                 self.target[b] = cfg.target_position_m
             self.noise[b] = rng.standard_normal(shape)
+            if self._channel_drawn:
+                self.chan_c[b], self.chan_sigma[b] = draw_channel(rng, cfg)
+            if self._motion is not None:
+                path = np.asarray(self._motion(rng, self.target[b].copy(), cfg), dtype=np.float64)
+                if path.shape != self.target_path.shape[1:]:
+                    raise ValueError(
+                        f"target motion {cfg.target_motion!r} must return a path of shape "
+                        f"{self.target_path.shape[1:]}, got {path.shape}"
+                    )
+                self.target_path[b] = path
         self.positions[idx] = self._starts
         self.headings[idx] = np.radians(cfg.initial_heading_deg)
         self.epoch[idx] = 0
@@ -241,8 +233,6 @@ class Simulation:
         self.started[idx] = True
         self.estimator.reset(idx)
         self._epoch(idx, None, self._no_out)
-        if self._reward_kind == kernels.REWARD_OUTSIDE:
-            self.potential[idx] = self._potential(idx)
 
     def step(self, headings: FloatArray, idx: IntArray | None = None) -> StepResult:
         """Advance episodes one epoch.
@@ -269,12 +259,6 @@ class Simulation:
         out = np.zeros((5, idx.size))
         self._epoch(idx, np.ascontiguousarray(headings, dtype=np.float64), out)
         terminated, truncated = out[3] > 0.0, out[4] > 0.0
-        if self._reward_kind == kernels.REWARD_OUTSIDE:
-            phi_new = self._potential(idx)
-            phi_next = np.where(terminated, 0.0, phi_new)  # Phi(terminal) = 0: exact shaping
-            out[1] = rc.w_shaping * (rc.gamma * phi_next - self.potential[idx])
-            self.potential[idx] = phi_new
-            out[0] = out[1] + rc.w_success * out[2] - rc.w_time
         terms = {
             "shaping": out[1],
             "success": rc.w_success * out[2],
@@ -299,76 +283,16 @@ class Simulation:
 
         ``out`` (5, b) receives the reward, shaping, success, terminated and truncated.
         """
-        est = self.estimator
         fly = headings is not None
         new = self._no_headings if headings is None else headings
         # one thread below a few episodes: starting the thread pool costs more than it saves
         run = kernels.epoch_batch if idx.size >= _PARALLEL_MIN else kernels.epoch_serial
-        const = (est.grid_x, est.grid_y, self._chan, self._est, est.region, self._rew)
-        run(idx, fly, new, self.scenario.step_m, self._queue, self._state(), const, out)
+        run(idx, fly, new, self.scenario.step_m, self._state_arrays, self._const, self._params,
+            out)  # fmt: skip
 
     def _state(self) -> tuple[np.ndarray, ...]:
         """The batch arrays the epoch kernel updates, in the order of its ``STATE_FIELDS``."""
-        return (
-            self.noise, self.target, self.positions, self.headings, self.epoch, self.hist_pos,
-            self.hist_rss, self.last_rss, self.estimator.sse, self.estimate, self.covariance,
-            self.information, self.error, self.search_epoch, self.kept_idx, self.kept_pri,
-            self.kept_n, self.frame, self.frame_n, self.potential, self.sigma_k, self.done,
-        )  # fmt: skip
-
-    def _kept_slots(self, b: int) -> IntArray:
-        """History slots of the UAV vertices in episode ``b``'s reward framework."""
-        if self.reward_config.rigidity_priority == "fisher":
-            n = int(self.epoch[b] + 1) * self.num_uavs
-            pri = fisher_weights(self.hist_pos[b, :n], self.estimate[b], 1.0)
-            # stable sort on the reversed sequence: ties go to the more recent measurement
-            order = np.argsort(-pri[::-1], kind="stable")[: self.prune_k]
-            return np.asarray(n - 1 - order)
-        return np.asarray(self.kept_idx[b, : self.kept_n[b]])
-
-    def _potential(self, idx: IntArray) -> FloatArray:
-        rc = self.reward_config
-        if rc.kind == "sparse":
-            return np.zeros(idx.size)
-        if rc.kind == "fim":
-            return np.asarray(fim_logdet(self.information[idx]) / rc.fim_scale)
-        # Framework: the kept UAV vertices plus a target vertex at the estimate. Episodes are
-        # grouped by framework size so that each group is one batched solve.
-        if rc.rigidity_priority == "fisher":
-            slots = [self._kept_slots(int(b)) for b in idx]
-            sizes = np.array([len(k) for k in slots])
-            kept = np.zeros((idx.size, int(sizes.max())), dtype=np.int64)
-            for j, k in enumerate(slots):
-                kept[j, : len(k)] = k
-        else:
-            sizes = self.kept_n[idx]
-            kept = self.kept_idx[idx]
-        sig = np.empty(idx.size)
-        I = self.num_uavs
-        groups: list[tuple[int, IntArray | None]]
-        if bool((sizes == sizes[0]).all()):
-            groups = [(int(sizes[0]), None)]
-        else:
-            groups = [(int(size), np.flatnonzero(sizes == size)) for size in np.unique(sizes)]
-        for size, sel in groups:
-            eps = idx if sel is None else idx[sel]
-            slot = kept[:, :size] if sel is None else kept[sel, :size]
-            pts = np.empty((eps.size, size + 1, 2))
-            pts[:, :size] = self.hist_pos[eps[:, None], slot]
-            pts[:, size] = self.estimate[eps]
-            if rc.rigidity_edges == "complete":
-                out = sigma_k_batch(pts, unit_rows=rc.rigidity_unit_rows)
-            else:
-                meta = np.full((eps.size, size + 1, 2), -1, dtype=np.int64)
-                meta[:, :size, 0] = slot % I
-                meta[:, :size, 1] = slot // I
-                out = sigma_k_sparse_batch(pts, meta, unit_rows=rc.rigidity_unit_rows)
-            if sel is None:
-                sig[:] = out
-            else:
-                sig[sel] = out
-        self.sigma_k[idx] = sig
-        return sig / rc.rigidity_scale
+        return self._state_arrays
 
     # ------------------------------------------------------------------ views
     def central_observations(self) -> FloatArray:

@@ -1,11 +1,13 @@
-"""One epoch of the simulation for a batch of episodes, fused: fly, measure, estimate, queue.
+"""One epoch of the simulation for a batch of episodes: the task's stages, composed.
 
-:func:`epoch_batch` runs, for each selected episode and in one pass over its own arrays: the
-turn and flight of every UAV, the RSS measurement (path loss plus pre-drawn shadowing), the
-history write, the likelihood-grid update, the estimate (best cell + Levenberg-Marquardt),
-the Cramer-Rao covariance, the error and first-success epoch, the reward's pruning queue and
-the gather of the reward's framework. Episodes run in parallel over ``numba.prange``; each is
-computed serially, so its result does not depend on the batch or the thread count.
+:func:`epoch_batch` runs, for each selected episode and in one pass over its own arrays, the
+stages of :mod:`rigid_env.core.kernels.stages` in turn: the turn and flight of every UAV, the
+target's motion, the channel (each UAV's RSS), the history write, the estimator model (grid,
+estimate, Cramer-Rao covariance), the error, termination (success, terminated, truncated) and
+the reward (its framework, the potential and the shaped reward). Every stage reads its named
+parameters from the one record ``params`` (:data:`~rigid_env.core.kernels.stages.PARAMS_DTYPE`),
+built once per env. Episodes run in parallel over ``numba.prange``; each is computed serially,
+so its result does not depend on the batch or the thread count.
 
 :func:`observe_batch` writes the normalised float32 observations (the table in
 :mod:`rigid_env.core.observation`).
@@ -18,18 +20,18 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from rigid_env.core.kernels.estimator import crlb_one, estimate_one, grid_add_one
-from rigid_env.core.kernels.rigidity import queue_push, sigma_k_one
+from rigid_env.core.kernels.rigidity import queue_push
+from rigid_env.core.kernels.stages import (
+    measure,
+    move_target,
+    potential,
+    shaped_reward,
+    terminate,
+    update_estimate,
+    update_framework,
+)
 
 __all__ = [
-    "QUEUE_NONE",
-    "QUEUE_RECENT",
-    "QUEUE_RSS",
-    "REWARD_ERROR",
-    "REWARD_FIM",
-    "REWARD_OUTSIDE",
-    "REWARD_RIGIDITY",
-    "REWARD_SPARSE",
     "STATE_FIELDS",
     "epoch_batch",
     "epoch_serial",
@@ -37,186 +39,11 @@ __all__ = [
     "queue_push",
 ]
 
-QUEUE_NONE, QUEUE_RSS, QUEUE_RECENT = 0, 1, 2
-"""``queue`` of :func:`epoch_batch`: no queue, RSS priorities, most-recent priorities."""
-REWARD_SPARSE, REWARD_FIM, REWARD_RIGIDITY, REWARD_OUTSIDE, REWARD_ERROR = 0, 1, 2, 3, 4
-"""``rew[0]`` of :func:`epoch_batch`: which potential the kernel computes."""
-
-
-@njit(cache=True, error_model="numpy")
-def _epoch_one(
-    e: int,
-    fly: bool,
-    new_headings: np.ndarray,
-    step_m: float,
-    queue: int,
-    state: tuple[np.ndarray, ...],
-    const: tuple[np.ndarray, ...],
-    j: int,
-    out: np.ndarray,
-) -> None:
-    (noise, target, positions, headings, epoch, hist_pos, hist_rss, last_rss, sse, estimate,
-     covariance, information, error, search_epoch, kept_idx, kept_pri, kept_n, frame, frame_n,
-     potential, sigma_k, done) = state  # fmt: skip
-    grid_x, grid_y, chan, est, region, rew = const
-    p0, c, s0, sigma, b, prior_std, radius = (
-        chan[0],
-        chan[1],
-        chan[2],
-        chan[3],
-        chan[4],
-        chan[5],
-        chan[6],
-    )
-    ni = positions.shape[1]
-    two_pi = 2.0 * math.pi
-    if fly:
-        for i in range(ni):
-            h = (new_headings[i] + math.pi) % two_pi - math.pi
-            headings[e, i] = h
-            positions[e, i, 0] += step_m * math.cos(h)
-            positions[e, i, 1] += step_m * math.sin(h)
-        epoch[e] += 1
-    ep = epoch[e]
-    s02 = s0 * s0
-    base = ep * ni
-    for i in range(ni):
-        ddx = positions[e, i, 0] - target[e, 0]
-        ddy = positions[e, i, 1] - target[e, 1]
-        s2 = ddx * ddx + ddy * ddy
-        if s2 < s02:
-            s2 = s02
-        rss = p0 - c * math.log(s2 / s02) + sigma * noise[e, ep, i]
-        hist_pos[e, base + i, 0] = positions[e, i, 0]
-        hist_pos[e, base + i, 1] = positions[e, i, 1]
-        hist_rss[e, base + i] = rss
-        last_rss[e, i] = rss
-    n = base + ni
-    grid_add_one(sse[e], grid_x, grid_y, positions[e], last_rss[e], p0, c, s0)
-    estimate_one(
-        sse[e],
-        grid_x,
-        grid_y,
-        hist_pos[e],
-        hist_rss[e],
-        n,
-        estimate[e],
-        ep > 0,
-        est[0] > 0.0,
-        int(est[1]),
-        region,
-        p0,
-        c,
-        s0,
-        estimate[e],
-    )
-    crlb_one(estimate[e], hist_pos[e], n, b, s0, prior_std, covariance[e], information[e])
-    err = math.hypot(estimate[e, 0] - target[e, 0], estimate[e, 1] - target[e, 1])
-    error[e] = err
-    if search_epoch[e] < 0 and err <= radius:
-        search_epoch[e] = ep
-    if queue != QUEUE_NONE:
-        _push_and_gather(e, ni, base, queue, hist_pos, hist_rss, estimate, kept_idx, kept_pri,
-                         kept_n, frame, frame_n)  # fmt: skip
-    _reward(e, fly, err, radius, ep, information, frame, frame_n, rew, potential, sigma_k,
-            done, j, out)  # fmt: skip
-
-
-@njit(cache=True, error_model="numpy")
-def _push_and_gather(
-    e: int,
-    ni: int,
-    base: int,
-    queue: int,
-    hist_pos: np.ndarray,
-    hist_rss: np.ndarray,
-    estimate: np.ndarray,
-    kept_idx: np.ndarray,
-    kept_pri: np.ndarray,
-    kept_n: np.ndarray,
-    frame: np.ndarray,
-    frame_n: np.ndarray,
-) -> None:
-    """Push this epoch's measurements into the reward's queue; gather the reward's framework."""
-    count = kept_n[e]
-    for i in range(ni):
-        pri = hist_rss[e, base + i] if queue == QUEUE_RSS else float(base + i)
-        count = queue_push(kept_idx[e], kept_pri[e], count, base + i, pri)
-    kept_n[e] = count
-    # the reward's framework: the kept UAV vertices, then the target vertex at the estimate
-    for j in range(count):
-        s = kept_idx[e, j]
-        frame[e, j, 0] = hist_pos[e, s, 0]
-        frame[e, j, 1] = hist_pos[e, s, 1]
-    frame[e, count, 0] = estimate[e, 0]
-    frame[e, count, 1] = estimate[e, 1]
-    frame_n[e] = count + 1
-
-
-@njit(cache=True, error_model="numpy")
-def _reward(
-    e: int,
-    fly: bool,
-    err: float,
-    radius: float,
-    ep: int,
-    information: np.ndarray,
-    frame: np.ndarray,
-    frame_n: np.ndarray,
-    rew: np.ndarray,
-    potential: np.ndarray,
-    sigma_k: np.ndarray,
-    done: np.ndarray,
-    j: int,
-    out: np.ndarray,
-) -> None:
-    """The potential ``Phi`` of episode ``e`` and, after a step, its reward into ``out[:, j]``.
-
-    ``rew`` = (kind, w_shaping, gamma, w_success, w_time, scale, unit_rows,
-    terminate_on_success, horizon); kind: :data:`REWARD_SPARSE`, :data:`REWARD_FIM`,
-    :data:`REWARD_RIGIDITY` (``sigma_k`` of ``frame`` here), :data:`REWARD_ERROR`
-    (``-log(1 + err / scale)``, ``err`` the estimate's error against the true target) or
-    :data:`REWARD_OUTSIDE` (the caller computes ``Phi``, here only the flags). A success is
-    ``err <= radius``. ``out`` rows: reward, shaping, success,
-    terminated, truncated (1.0 / 0.0). Terminal states have ``Phi = 0``, so the shaping stays
-    potential-based (method.md section 6).
-    """
-    kind = int(rew[0])
-    if kind == REWARD_FIM:
-        J = information[e]
-        det = J[0, 0] * J[1, 1] - J[0, 1] * J[1, 0]
-        phi = math.log(det if det > 1e-300 else 1e-300) / rew[5]
-    elif kind == REWARD_RIGIDITY:
-        sk = sigma_k_one(frame[e, : frame_n[e]], rew[6] > 0.0)
-        sigma_k[e] = sk
-        phi = sk / rew[5]
-    elif kind == REWARD_ERROR:
-        phi = -math.log1p(err / rew[5])
-    else:
-        phi = 0.0
-    if not fly:
-        if kind != REWARD_OUTSIDE:
-            potential[e] = phi
-        return
-    success = err <= radius
-    terminated = success and rew[7] > 0.0
-    truncated = ep >= rew[8] and not terminated
-    done[e] = terminated or truncated
-    out[2, j] = 1.0 if success else 0.0
-    out[3, j] = 1.0 if terminated else 0.0
-    out[4, j] = 1.0 if truncated else 0.0
-    if kind == REWARD_OUTSIDE:
-        return
-    shaping = 0.0
-    if kind != REWARD_SPARSE:
-        shaping = rew[1] * (rew[2] * (0.0 if terminated else phi) - potential[e])
-    potential[e] = phi
-    out[1, j] = shaping
-    out[0, j] = shaping + rew[3] * out[2, j] - rew[4]
-
-
 STATE_FIELDS = (
     "noise",
+    "chan_c",
+    "chan_sigma",
+    "target_path",
     "target",
     "positions",
     "headings",
@@ -239,7 +66,67 @@ STATE_FIELDS = (
     "sigma_k",
     "done",
 )
-"""The order of the ``state`` tuple of :func:`epoch_batch` (the simulation's batch arrays)."""
+"""The order of the ``state`` tuple of :func:`epoch_batch` (the simulation's batch arrays; a
+plain tuple, unpacked by these names in the kernel: numba's dispatch of a namedtuple costs
+microseconds more per call)."""
+
+
+@njit(cache=True, error_model="numpy")
+def _epoch_one(
+    e: int,
+    fly: bool,
+    new_headings: np.ndarray,
+    step_m: float,
+    state: tuple[np.ndarray, ...],
+    const: tuple[np.ndarray, ...],
+    params: np.ndarray,
+    j: int,
+    out: np.ndarray,
+) -> None:
+    (noise, chan_c, chan_sigma, target_path, target, positions, headings, epoch, hist_pos,
+     hist_rss, last_rss, sse, estimate, covariance, information, error, search_epoch, kept_idx,
+     kept_pri, kept_n, frame, frame_n, phi_prev, sigma_k, done) = state  # fmt: skip
+    grid_x, grid_y, region = const
+    p = params[0]
+    ni = positions.shape[1]
+    two_pi = 2.0 * math.pi
+    if fly:
+        for i in range(ni):
+            h = (new_headings[i] + math.pi) % two_pi - math.pi
+            headings[e, i] = h
+            positions[e, i, 0] += step_m * math.cos(h)
+            positions[e, i, 1] += step_m * math.sin(h)
+        epoch[e] += 1
+    ep = epoch[e]
+    move_target(p.motion, e, ep, target_path, target)
+    base = ep * ni
+    for i in range(ni):
+        rss = measure(p.channel, e, i, ep, positions, target, chan_c, chan_sigma, noise)
+        hist_pos[e, base + i, 0] = positions[e, i, 0]
+        hist_pos[e, base + i, 1] = positions[e, i, 1]
+        hist_rss[e, base + i] = rss
+        last_rss[e, i] = rss
+    n = base + ni
+    update_estimate(p.estimator, e, ep, n, grid_x, grid_y, region, positions, last_rss,
+                    hist_pos, hist_rss, sse, estimate, covariance, information)  # fmt: skip
+    err = math.hypot(estimate[e, 0] - target[e, 0], estimate[e, 1] - target[e, 1])
+    error[e] = err
+    success, terminated, truncated = terminate(p.termination, err, ep)
+    if search_epoch[e] < 0 and success:
+        search_epoch[e] = ep
+    rw = p.reward
+    update_framework(rw, e, ni, base, hist_pos, hist_rss, estimate, kept_idx, kept_pri, kept_n,
+                     frame, frame_n)  # fmt: skip
+    phi = potential(rw, e, ni, err, information, kept_idx, frame, frame_n, sigma_k)
+    if fly:
+        done[e] = terminated or truncated
+        out[2, j] = 1.0 if success else 0.0
+        out[3, j] = 1.0 if terminated else 0.0
+        out[4, j] = 1.0 if truncated else 0.0
+        reward, shaping = shaped_reward(rw, phi, phi_prev[e], success, terminated)
+        out[0, j] = reward
+        out[1, j] = shaping
+    phi_prev[e] = phi
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
@@ -248,9 +135,9 @@ def epoch_batch(
     fly: bool,
     new_headings: np.ndarray,
     step_m: float,
-    queue: int,
     state: tuple[np.ndarray, ...],
     const: tuple[np.ndarray, ...],
+    params: np.ndarray,
     out: np.ndarray,
 ) -> None:
     """One epoch of the episodes ``idx`` (b,), in place on the batch arrays of ``state``.
@@ -262,28 +149,28 @@ def epoch_batch(
     fly : bool
         Turn to ``new_headings`` (b, I) [rad] and fly ``step_m`` first (a step), or measure
         where the UAVs are (a reset).
-    queue : int
-        :data:`QUEUE_NONE`, :data:`QUEUE_RSS` or :data:`QUEUE_RECENT`.
     state : tuple of ndarray, in the order of :data:`STATE_FIELDS`
         ``noise`` (B, H + 1, I): the standard-normal shadowing of every epoch, drawn at reset;
-        ``target`` (B, 2), ``positions`` (B, I, 2), ``headings`` (B, I), ``epoch`` (B,),
-        ``hist_pos`` (B, N, 2), ``hist_rss`` (B, N), ``last_rss`` (B, I), ``sse``
-        (B, ny, nx), ``estimate`` (B, 2), ``covariance`` and ``information`` (B, 2, 2),
-        ``error`` (B,), ``search_epoch`` (B,); the reward's pruning queue ``kept_idx``,
-        ``kept_pri`` (B, K), ``kept_n`` (B,); written: the reward's framework ``frame``
-        (B, K + 1, 2) (kept vertices, then the estimate) and ``frame_n`` (B,); the potential
-        ``potential`` (B,), the framework's ``sigma_k`` (B,) (with :data:`REWARD_RIGIDITY`)
-        and ``done`` (B,) (after a step).
+        the episode's true channel ``chan_c`` (B,) (path-loss coefficient ``5 beta / ln 10``)
+        and ``chan_sigma`` (B,) (shadowing std [dB]); ``target_path`` (B, H + 1, 2), the
+        target's trajectory (read only for a moving target); ``target`` (B, 2), ``positions``
+        (B, I, 2), ``headings`` (B, I), ``epoch`` (B,), ``hist_pos`` (B, N, 2), ``hist_rss``
+        (B, N), ``last_rss`` (B, I), ``sse`` (B, ny, nx), ``estimate`` (B, 2), ``covariance``
+        and ``information`` (B, 2, 2), ``error`` (B,), ``search_epoch`` (B,); the reward's
+        pruning queue ``kept_idx``, ``kept_pri`` (B, K), ``kept_n`` (B,); written: the
+        reward's framework ``frame`` (B, K + 1, 2) (kept vertices, then the estimate) and
+        ``frame_n`` (B,); the potential ``potential`` (B,), the framework's ``sigma_k`` (B,)
+        (rigidity reward) and ``done`` (B,) (after a step).
     const : tuple of ndarray
-        ``grid_x`` (nx,), ``grid_y`` (ny,); ``chan`` (7,) = ``P0, c, s0, sigma, b, prior_std,
-        success_radius``; ``est`` (2,) = ``refine (1 or 0), refine_iterations``; ``region``
-        (4,), the estimator's (x_min, x_max, y_min, y_max); ``rew`` (9,), the reward's
-        parameters (see :func:`_reward`).
+        ``grid_x`` (nx,), ``grid_y`` (ny,): the estimator's cell centres; ``region`` (4,): its
+        search region (x_min, x_max, y_min, y_max).
+    params : ndarray of shape (1,), dtype :data:`~rigid_env.core.kernels.stages.PARAMS_DTYPE`
+        Every stage's named parameters.
     out : ndarray of shape (5, b)
         Written after a step: reward, shaping term, success, terminated, truncated.
     """
     for j in prange(idx.shape[0]):
-        _epoch_one(idx[j], fly, new_headings[j], step_m, queue, state, const, j, out)
+        _epoch_one(idx[j], fly, new_headings[j], step_m, state, const, params, j, out)
 
 
 @njit(cache=True, error_model="numpy")
@@ -292,14 +179,14 @@ def epoch_serial(
     fly: bool,
     new_headings: np.ndarray,
     step_m: float,
-    queue: int,
     state: tuple[np.ndarray, ...],
     const: tuple[np.ndarray, ...],
+    params: np.ndarray,
     out: np.ndarray,
 ) -> None:
     """:func:`epoch_batch` on the calling thread (small batches: no thread start-up)."""
     for j in range(idx.shape[0]):
-        _epoch_one(idx[j], fly, new_headings[j], step_m, queue, state, const, j, out)
+        _epoch_one(idx[j], fly, new_headings[j], step_m, state, const, params, j, out)
 
 
 @njit(cache=True, error_model="numpy")
