@@ -53,6 +53,10 @@ def test_scenarios_differ_in_what_they_name() -> None:
     assert cfg["rigid_env/RSSSearchTeam-v0"].num_uavs == 4
     starts = np.array(cfg["rigid_env/RSSSearchSeparated-v0"].starts())
     assert np.hypot(*(starts[1] - starts[0])) == pytest.approx(250.0)
+    assert cfg["rigid_env/RSSSearchMismatch-v0"].path_loss_exponent_range == (1.5, 4.1)
+    assert cfg["rigid_env/RSSSearchMismatch-v0"].path_loss_exponent == 2.0  # assumed
+    assert cfg["rigid_env/RSSSearchMoving-v0"].target_motion == "random_walk"
+    assert cfg["rigid_env/RSSSearchAltitude-v0"].uav_altitude_m == 60.0
     assert len(set(cfg.values())) == len(cfg)
 
 

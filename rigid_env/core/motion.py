@@ -20,8 +20,8 @@ name               the target
                    ``target_waypoints_m`` in turn and stops at the last
 =================  ==============================================================
 
->>> sorted(TARGET_MOTIONS)
-['random_walk', 'static', 'waypoints']
+>>> [name for name in TARGET_MOTIONS][:3]
+['static', 'random_walk', 'waypoints']
 """
 
 from __future__ import annotations

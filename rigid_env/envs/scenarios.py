@@ -14,6 +14,9 @@ id                                     what it tests
 ``rigid_env/RSSSearchHarsh-v0``        the search under 8 dB shadowing
 ``rigid_env/RSSSearchTeam-v0``         four UAVs, the target anywhere in an 800 m square
 ``rigid_env/RSSSearchSeparated-v0``    the search from two bases 250 m apart
+``rigid_env/RSSSearchMismatch-v0``     the search when the true channel is not the assumed one
+``rigid_env/RSSSearchMoving-v0``       the search for a target walking at 1.4 m/s
+``rigid_env/RSSSearchAltitude-v0``     the search with the UAVs flying 60 m above ground
 =====================================  ===================================================
 
 >>> sorted(SCENARIOS)[:2]
@@ -110,6 +113,43 @@ _SCENARIOS = (
             "target_sampling": "uniform",
             "start_positions_m": ((-125.0, -125.0), (125.0, -125.0)),
         },
+    ),
+    Scenario(
+        id="rigid_env/RSSSearchMismatch-v0",
+        title="mismatched channel",
+        tests="The search when the channel is not the one the estimator and the planners "
+        "assume: each episode's true path-loss exponent is drawn from 1.5-4.1 and its "
+        "shadowing std from 2.2-5.3 dB (the ranges of air-to-ground measurement campaigns), "
+        "while the estimator's likelihood, its Cramer-Rao bound and the FIM and rigidity "
+        "planners keep the nominal exponent 2 and 5 dB. It tests which policies survive a "
+        "biased range model: an exponent above 2 makes every range look longer, and the "
+        "estimate's CRLB no longer bounds its error.",
+        kwargs={
+            "target_sampling": "uniform",
+            "path_loss_exponent_range": (1.5, 4.1),
+            "shadowing_std_range_db": (2.2, 5.3),
+        },
+    ),
+    Scenario(
+        id="rigid_env/RSSSearchMoving-v0",
+        title="moving target",
+        tests="The search for a person walking at 1.4 m/s, a correlated random walk whose "
+        "heading turns by 30 deg (std) per epoch, kept in the 500 m square, while the estimator "
+        "assumes a static target (docs/method.md section 1: old measurements are not "
+        "down-weighted). It tests whether a policy keeps the estimate within 50 m of a target "
+        "that drifts ~70 m in a 50 s search: early measurements mislead, and a policy that "
+        "keeps measuring near the target tracks it.",
+        kwargs={"target_sampling": "uniform", "target_motion": "random_walk"},
+    ),
+    Scenario(
+        id="rigid_env/RSSSearchAltitude-v0",
+        title="altitude 60 m",
+        tests="The search with the UAVs 60 m above a target on the ground: the channel uses the "
+        "3-D range, so within ~60 m of the target the RSS hardly changes with the ground "
+        "distance, and flying over the target, which the oracle and near-field geometry rely "
+        "on, tells little. It tests which policies still locate the target to 50 m when the "
+        "closest range is 60 m.",
+        kwargs={"target_sampling": "uniform", "uav_altitude_m": 60.0},
     ),
 )
 
