@@ -166,10 +166,9 @@ class Simulation:
         self.frame_n = np.zeros(B, dtype=np.int64)
         self._all = np.arange(B, dtype=np.int64)
         self._no_headings = np.zeros((B, I))
-        # the episode's true channel (drawn at reset where the scenario gives a range)
-        c0, sigma0 = draw_channel(np.random.default_rng(0), scenario)
-        self.chan_c = np.full(B, c0)
-        self.chan_sigma = np.full(B, sigma0)
+        # the episode's true channel: the nominal one unless drawn at reset from a range
+        self.chan_c = np.full(B, self.estimator.c)
+        self.chan_sigma = np.full(B, scenario.shadowing_std_db)
         self._channel_drawn = (
             scenario.path_loss_exponent_range is not None
             or scenario.shadowing_std_range_db is not None

@@ -137,7 +137,7 @@ _SCENARIOS = (
         "heading turns by 30 deg (std) per epoch, kept in the 500 m square, while the estimator "
         "assumes a static target (docs/method.md section 1: old measurements are not "
         "down-weighted). It tests whether a policy keeps the estimate within 50 m of a target "
-        "that drifts ~70 m in a 50 s search: early measurements mislead, and a policy that "
+        "that walks about 70 m in a 50 s search: early measurements mislead, and a policy that "
         "keeps measuring near the target tracks it.",
         kwargs={"target_sampling": "uniform", "target_motion": "random_walk"},
     ),
