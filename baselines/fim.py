@@ -1,7 +1,10 @@
 """FIM-determinant planner (method.md section 4; Uluskan 2020, Wang 2018 via Lee & Seo).
 
 Each UAV heads where ``det J(x_hat)`` is largest, ``J`` accumulated over every past measurement
-position plus the candidate new positions, evaluated at the current estimate ``x_hat``.
+position plus the candidate new positions, evaluated at the current estimate ``x_hat``. ``J``
+is the estimator's model's (:func:`rigid_env.core.fim.planner_model`): the 3-D range with the
+UAVs' height above the target, and with the transmit power unknown the position information
+left once the power is estimated too (the Schur complement in the 3x3 information).
 """
 
 from __future__ import annotations
@@ -13,7 +16,7 @@ import numpy as np
 
 from baselines.base import BasePolicy
 from rigid_env._types import FloatArray, IntArray
-from rigid_env.core.fim import planner_fisher_coefficient
+from rigid_env.core.fim import planner_model
 from rigid_env.core.kernels import fim as kfim
 from rigid_env.core.state import PlannerState
 
@@ -67,7 +70,8 @@ class FIMPolicy(BasePolicy):
     Notes
     -----
     Ties go to the lowest candidate index (``numpy.argmax``). A noise-free channel uses
-    ``b = 1`` (ranking is unchanged by ``b``). Scoring is the numba kernel
+    ``b = 1`` (ranking is unchanged by ``b``). The model (power known or not, height) is the
+    state's estimator's. Scoring is the numba kernel
     :mod:`rigid_env.core.kernels.fim` (its oracle:
     :func:`rigid_env.core.fim.fim_det_with_candidates`).
     """
@@ -85,20 +89,26 @@ class FIMPolicy(BasePolicy):
             check_joint_size(scenario.num_uavs, scenario.num_headings)
 
     def _decide(self, state: PlannerState) -> IntArray:
-        cfg = state.config
-        b = planner_fisher_coefficient(cfg.path_loss_exponent, cfg.shadowing_std_db)
-        s0 = cfg.reference_distance_m
+        model = planner_model(state)
+        b, s0, dz2 = model.b, model.s0, model.dz * model.dz
         x = np.ascontiguousarray(state.estimate, dtype=np.float64)
         meas = np.ascontiguousarray(state.measurement_positions, dtype=np.float64)
         self._last_framework = state.num_measurements
         cand = np.ascontiguousarray(all_candidates(state), dtype=np.float64)  # (I, l, 2)
         I, l = cand.shape[:2]
         if self.search == "joint":
-            J = np.zeros((2, 2))
-            kfim.fim_add(J, meas, x, b, s0)
             combos = joint_combinations(I, l)
             pts = np.ascontiguousarray(cand[np.arange(I), combos])  # (l^I, I, 2)
-            det = kfim.fim_det_candidates(J, pts, x, b, s0)
+            if model.power_unknown:
+                M = np.zeros(6)
+                kfim.moments_add(M, meas, x, b, s0, dz2)
+                det = kfim.moments_det_candidates(M, pts, x, b, s0, dz2)
+            else:
+                J = np.zeros((2, 2))
+                kfim.fim_add(J, meas, x, b, s0, dz2)
+                det = kfim.fim_det_candidates(J, pts, x, b, s0, dz2)
             return combos[int(np.argmax(det))]
         # one numba call: J accumulated once, then O(1) per candidate, UAVs in order
-        return np.asarray(kfim.fim_decide_sequential(meas, cand, x, b, s0))
+        if model.power_unknown:
+            return np.asarray(kfim.moments_decide_sequential(meas, cand, x, b, s0, dz2))
+        return np.asarray(kfim.fim_decide_sequential(meas, cand, x, b, s0, dz2))

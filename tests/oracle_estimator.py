@@ -465,3 +465,121 @@ class GridEstimator:
         """Log-likelihood grid of episode ``b`` up to a constant, ``(ny, nx)``, for plots."""
         sigma = max(self.scenario.shadowing_std_db, _MIN_SIGMA_DB)
         return np.asarray(-self.sse[b] / (2.0 * sigma * sigma))
+
+
+# ------------------------------------------------------------------ the transmit power unknown
+# The slow oracle of the three-parameter model (rigid_env.core.kernels.estimator with
+# profiled=True): every cell's cost at its best power by brute force, a literal 3x3
+# Levenberg-Marquardt over (x, y, P0), and the bound as the position block of the inverse 3x3
+# Fisher information. Written for clarity, one episode at a time.
+
+
+def profiled_grid(
+    grid_x: FloatArray,
+    grid_y: FloatArray,
+    positions: FloatArray,
+    rss: FloatArray,
+    *,
+    p0: float,
+    c: float,
+    s0: float,
+    dz: float = 0.0,
+) -> FloatArray:
+    """Each cell's ``min_P0 sum_k (P_k - P0 + c ln(max(s_k^2, s0^2) / s0^2))^2``, (ny, nx).
+
+    ``positions`` (N, 2), ``rss`` (N,) of one episode; ``s_k^2 = |x - p_k|^2 + dz^2``. The
+    minimising ``P0`` is the mean of ``P_k + c ln(...)``; ``p0`` enters only as an offset.
+    """
+    gx, gy = np.meshgrid(grid_x, grid_y)  # (ny, nx)
+    d2 = (gx[..., None] - positions[:, 0]) ** 2 + (gy[..., None] - positions[:, 1]) ** 2
+    d2 = np.maximum(d2 + dz * dz, s0 * s0)
+    e = rss - (p0 - c * np.log(d2 / (s0 * s0)))  # (ny, nx, N)
+    e = e - e.mean(axis=-1, keepdims=True)
+    return np.asarray((e * e).sum(axis=-1))
+
+
+def _three_residuals(
+    theta: FloatArray, positions: FloatArray, rss: FloatArray, c: float, s0: float, dz: float
+) -> tuple[float, FloatArray, FloatArray, FloatArray]:
+    """Cost, residuals ``r`` (N,), Jacobian (N, 3) and offsets ``d`` (N, 2) at (x, y, P0)."""
+    d = theta[:2] - positions
+    s2 = d[:, 0] ** 2 + d[:, 1] ** 2 + dz * dz
+    r = rss - theta[2] + c * np.log(np.maximum(s2, s0 * s0) / (s0 * s0))
+    g = np.where(s2 > s0 * s0, 2.0 * c / np.maximum(s2, s0 * s0), 0.0)
+    jac = np.concatenate((d * g[:, None], -np.ones((d.shape[0], 1))), axis=1)
+    return float(r @ r), r, jac, d
+
+
+def refine_three(
+    x0: FloatArray,
+    positions: FloatArray,
+    rss: FloatArray,
+    *,
+    p0_start: float,
+    c: float,
+    s0: float,
+    dz: float = 0.0,
+    iterations: int = 50,
+    tol: float = 1e-9,
+) -> FloatArray:
+    """Levenberg-Marquardt over ``theta = (x, y, P0)`` of one episode, from ``(x0, p0_start)``.
+
+    The full 3x3 Newton matrix (Gauss-Newton plus ``sum_k r_k Hess(r_k)``, which has no power
+    terms) where it is positive definite, else Gauss-Newton's; damping ``mu diag(H)``; a step is
+    kept where it lowers the cost; stops once the step is below ``tol``. No region, no
+    profiling: an independent route to the same minimum. Returns ``theta`` (3,).
+    """
+    theta = np.array([x0[0], x0[1], p0_start], dtype=np.float64)
+    cost, r, jac, d = _three_residuals(theta, positions, rss, c, s0, dz)
+    mu = 1e-6
+    for _ in range(iterations):
+        H = jac.T @ jac
+        grad = jac.T @ r
+        s2 = d[:, 0] ** 2 + d[:, 1] ** 2 + dz * dz
+        out = s2 > s0 * s0
+        gk = np.where(out, 2.0 * c / np.maximum(s2, s0 * s0), 0.0)
+        qk = np.where(out, r * gk / np.maximum(s2, s0 * s0), 0.0)
+        Hn = H.copy()
+        Hn[:2, :2] += (r @ gk) * np.eye(2) - 2.0 * (d * qk[:, None]).T @ d
+        if np.all(np.linalg.eigvalsh(Hn) > 0.0):
+            H = Hn
+        step = np.linalg.solve(H + mu * np.diag(np.diag(H)), -grad)
+        cand = theta + step
+        cost_n, r_n, jac_n, d_n = _three_residuals(cand, positions, rss, c, s0, dz)
+        if cost_n < cost:
+            theta, cost, r, jac, d = cand, cost_n, r_n, jac_n, d_n
+            mu *= 0.3
+        else:
+            mu *= 10.0
+        if float(step @ step) < tol * tol:
+            break
+    return theta
+
+
+def crlb_three(
+    x: FloatArray,
+    positions: FloatArray,
+    *,
+    path_loss_exponent: float,
+    shadowing_std_db: float,
+    s0: float,
+    prior_std: float,
+    dz: float = 0.0,
+) -> tuple[FloatArray, FloatArray]:
+    """``(C, J)`` (2, 2) of one episode: the position block ``C`` of ``inv(J3 + prior)``.
+
+    ``J3`` is the 3x3 Fisher information of ``(x, y, P0)``, written out here (no call into the
+    package); the prior ``I / prior_std^2`` is on the position only; ``J = inv(C)``. ``b``'s
+    factor ``sigma^2`` scales both, so ``C`` is in m^2 as the kernel's.
+    """
+    d = np.asarray(x) - positions
+    s2 = d[:, 0] ** 2 + d[:, 1] ** 2 + dz * dz
+    # d mu_k / d x = -(10 beta / ln 10) d_k / (s_k max(s_k, s0)); d mu_k / d P0 = 1
+    far = s2 > 1e-100
+    v = np.zeros_like(d)
+    v[far] = d[far] / np.sqrt(s2[far] * np.maximum(s2[far], s0 * s0))[:, None]
+    g = np.concatenate((-(10.0 * path_loss_exponent / np.log(10.0)) * v, np.ones((len(d), 1))), 1)
+    J3 = g.T @ g / shadowing_std_db**2
+    J3[:2, :2] += np.eye(2) / prior_std**2
+    C = np.linalg.inv(J3)[:2, :2]
+    return C, np.linalg.inv(C)

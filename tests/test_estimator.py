@@ -434,17 +434,19 @@ def test_a_narrower_basin_with_a_lower_minimum_wins_over_the_previous_estimate()
     assert cost(*prev) <= sse.min() and np.hypot(*(cell - prev)) > 40.0
     a = rss - p0 - c * np.log(1.0)
     S, T, W = np.empty((4, n)), np.empty((2, n)), np.empty((2, n), dtype=np.int64)
-    alone = refine_one(*prev, sse_one(*prev, pos, a, n, c, 1.0, S, T, W), pos, a, n, c, 1.0, 8,
-                       region, 1e-2, S)  # fmt: skip
+    alone = refine_one(*prev, sse_one(*prev, pos, a, n, c, 1.0, 0.0, S, T, W), pos, a, n, c,
+                       1.0, 0.0, False, 8, region, 1e-2, S)  # fmt: skip
     assert np.hypot(alone[0] - _NARROW_TARGET[0], alone[1] - _NARROW_TARGET[1]) > 50.0
     out = np.empty(2)
-    estimate_one(sse, grid, grid, pos, rss, n, prev, True, True, 8, region, p0, c, 1.0, out)
+    estimate_one(sse, grid, grid, pos, rss, n, prev, True, True, 8, region, p0, c, 1.0, 0.0, False,
+                 out)  # fmt: skip
     assert cost(*out) < cost(*alone) - 40.0  # the lower minimum: 2156 against 2205
     assert np.hypot(out[0] - _NARROW_TARGET[0], out[1] - _NARROW_TARGET[1]) < 15.0
     # with prev next to the best cell (one basin) the estimate is LM from prev alone, as before
     near = out.copy()
     assert cost(*near) <= sse.min() and np.hypot(*(cell - near)) < 40.0
-    estimate_one(sse, grid, grid, pos, rss, n, near, True, True, 8, region, p0, c, 1.0, out)
-    one = refine_one(*near, sse_one(*near, pos, a, n, c, 1.0, S, T, W), pos, a, n, c, 1.0, 8,
-                     region, 1e-2, S)  # fmt: skip
+    estimate_one(sse, grid, grid, pos, rss, n, near, True, True, 8, region, p0, c, 1.0, 0.0, False,
+                 out)  # fmt: skip
+    one = refine_one(*near, sse_one(*near, pos, a, n, c, 1.0, 0.0, S, T, W), pos, a, n, c, 1.0,
+                     0.0, False, 8, region, 1e-2, S)  # fmt: skip
     assert tuple(out) == one

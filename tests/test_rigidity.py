@@ -616,11 +616,11 @@ def test_fim_kernel_matches_numpy() -> None:
     x = rng.uniform(-20, 20, 2)
     meas[3] = x  # a measurement on the estimate contributes 0
     J = np.zeros((2, 2))
-    kfim.fim_add(J, meas, x, 3.0, 1.0)
+    kfim.fim_add(J, meas, x, 3.0, 1.0, 0.0)
     np.testing.assert_allclose(J, fisher_information(meas, x, 3.0), rtol=1e-13)
     cand = rng.uniform(-200, 200, (41, 2, 2))
     np.testing.assert_allclose(
-        kfim.fim_det_candidates(J, cand, x, 3.0, 1.0),
+        kfim.fim_det_candidates(J, cand, x, 3.0, 1.0, 0.0),
         fim_det_with_candidates(J, cand, x, 3.0),
         rtol=1e-12,
     )

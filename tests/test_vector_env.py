@@ -209,5 +209,5 @@ def test_epoch_kernel_state_is_in_the_documented_order() -> None:
     state = sim._state()
     assert len(state) == len(STATE_FIELDS)
     for name, arr in zip(STATE_FIELDS, state, strict=True):
-        want = sim.estimator.sse if name == "sse" else getattr(sim, name)
+        want = getattr(sim.estimator, name) if name in ("sse", "moments") else getattr(sim, name)
         assert arr is want, name

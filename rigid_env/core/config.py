@@ -31,6 +31,7 @@ __all__ = [
     "check_observation",
     "coerce_config",
     "estimator_for",
+    "model_height_m",
     "resolve_env_configs",
     "split_overrides",
 ]
@@ -221,6 +222,13 @@ class EstimatorConfig:
     prior_std_m: float | None = None
     """std of the weak isotropic prior added to the Fisher information so that the covariance
     stays finite with fewer than two independent bearings [m]; None: the region's half-diagonal"""
+    transmit_power: Literal["known", "unknown"] = "known"
+    """"known": the model's ``P0`` is the scenario's ``tx_power_dbm``; "unknown": ``P0`` is
+    estimated with the position (the ML estimate over position and power, profiled per grid
+    cell; the Cramer-Rao bound of the three-parameter model; method.md section 2)"""
+    height_difference_m: float | None = None
+    """known height ``dz`` of the UAVs above the target that the model assumes [m]: the range
+    is ``sqrt(dx^2 + dy^2 + dz^2)``; None: the scenario's (:func:`model_height_m`)"""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "region_m", _region("region_m", self.region_m))
@@ -232,6 +240,14 @@ class EstimatorConfig:
         _int_at_least("refine_iterations", self.refine_iterations, 0)
         if self.prior_std_m is not None:
             _positive("prior_std_m", self.prior_std_m)
+        _choice("transmit_power", self.transmit_power, ("known", "unknown"))
+        if self.height_difference_m is not None:
+            _non_negative("height_difference_m", self.height_difference_m)
+
+    @property
+    def power_unknown(self) -> bool:
+        """Whether the model estimates the transmit power (``transmit_power == "unknown"``)."""
+        return self.transmit_power == "unknown"
 
     @property
     def grid_shape(self) -> tuple[int, int]:
@@ -344,6 +360,24 @@ class ObservationConfig:
     def image_cells(self) -> int:
         """Values the image adds to the vector: ``G^2`` for "likelihood", else 0."""
         return self.likelihood_cells**2 if self.observation == "likelihood" else 0
+
+
+def model_height_m(scenario: ScenarioConfig, estimator: EstimatorConfig | None) -> float:
+    """The height ``dz`` of the UAVs above the target that the estimator's model assumes [m].
+
+    ``estimator.height_difference_m`` where given; else the scenario's: 0 (the paper's 2-D
+    range) while :class:`ScenarioConfig` has no altitudes. The estimator
+    (:class:`~rigid_env.core.estimator.GridEstimator`), the epoch kernel and the planners
+    (:func:`rigid_env.core.fim.planner_model`) all read ``dz`` from here.
+
+    >>> model_height_m(ScenarioConfig(), EstimatorConfig(height_difference_m=60.0))
+    60.0
+    >>> model_height_m(ScenarioConfig(), None)
+    0.0
+    """
+    if estimator is not None and estimator.height_difference_m is not None:
+        return float(estimator.height_difference_m)
+    return 0.0
 
 
 def check_observation(observation: ObservationConfig, estimator: EstimatorConfig) -> None:

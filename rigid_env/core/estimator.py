@@ -12,6 +12,13 @@ the accuracy. The uncertainty is the Cramer-Rao bound at the estimate, ``C = (J(
 sigma_p^2)^-1``, with a weak prior ``sigma_p`` that keeps ``C`` finite while the measurements
 cannot yet fix both coordinates.
 
+With the transmit power unknown (``EstimatorConfig(transmit_power="unknown")``) the fit is over
+``(x, P0)``: ``P0`` is profiled out in closed form (the mean residual) in every grid cell and
+at every LM iterate, and ``J`` is the Schur complement of the power in the three-parameter
+Fisher information, so ``C`` is the position block of the inverse 3x3 bound. The range is
+``sqrt(|x - p_k|^2 + dz^2)`` with the known height ``dz`` of the UAVs above the target
+(:func:`rigid_env.core.config.model_height_m`; 0 by default).
+
 The arithmetic is in :mod:`rigid_env.core.kernels.estimator` (numba); this module holds the grid
 and the configuration and adapts padded, masked batches to the kernels' per-episode counts.
 Everything is batched over a leading episode axis ``B`` (``B = 1`` for a single env); each
@@ -24,11 +31,11 @@ import numpy as np
 
 from rigid_env._types import BoolArray, FloatArray, IntArray
 from rigid_env.core.channel import log_range_coefficient
-from rigid_env.core.config import EstimatorConfig, ScenarioConfig
+from rigid_env.core.config import EstimatorConfig, ScenarioConfig, model_height_m
 from rigid_env.core.fim import fisher_coefficient
 from rigid_env.core.kernels import estimator as K
 
-__all__ = ["GridEstimator", "covariance_crlb", "refine_gauss_newton", "sse_at"]
+__all__ = ["GridEstimator", "covariance_crlb", "power_at", "refine_gauss_newton", "sse_at"]
 
 # The CRLB needs sigma > 0; a noise-free scenario gets the bound of a nearly noise-free one.
 MIN_SIGMA_DB = 1e-6
@@ -66,16 +73,41 @@ def sse_at(
     p0: float,
     c: float,
     s0: float,
+    dz: float = 0.0,
+    power_unknown: bool = False,
 ) -> FloatArray:
     """Sum of squared dB residuals at candidate targets ``x`` (B, 2); returns (B,).
 
     ``mask`` (B, N) marks the real measurements of a padded batch (None: all are real).
+    ``dz``: the height of the UAVs above the target [m]; with ``power_unknown`` the residuals
+    are taken at the ML transmit power of each point (:func:`power_at`).
     """
     pos, val, n = _counted(positions, rss, mask)
     assert val is not None
-    return np.asarray(
-        K.sse_batch(np.ascontiguousarray(x, dtype=np.float64), pos, val, n, p0, c, s0)
-    )
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    return np.asarray(K.sse_batch(x, pos, val, n, p0, c, s0, dz * dz, bool(power_unknown)))
+
+
+def power_at(
+    x: FloatArray,
+    positions: FloatArray,
+    rss: FloatArray,
+    mask: BoolArray | None,
+    *,
+    p0: float,
+    c: float,
+    s0: float,
+    dz: float = 0.0,
+) -> FloatArray:
+    """The ML transmit power [dBm] of a target at ``x`` (B, 2): ``P0`` plus the mean residual.
+
+    The model is linear in the power, so for a given position its ML value is closed-form;
+    ``p0`` is only the nominal value the residuals are measured from. Returns (B,).
+    """
+    pos, val, n = _counted(positions, rss, mask)
+    assert val is not None
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    return np.asarray(K.power_batch(x, pos, val, n, p0, c, s0, dz * dz))
 
 
 def refine_gauss_newton(
@@ -90,6 +122,8 @@ def refine_gauss_newton(
     iterations: int,
     region: tuple[float, float, float, float],
     tol_m: float = 1e-2,
+    dz: float = 0.0,
+    power_unknown: bool = False,
 ) -> FloatArray:
     """Levenberg-Marquardt refinement of the least-squares target fit.
 
@@ -112,6 +146,10 @@ def refine_gauss_newton(
         The estimate is kept inside the search region.
     tol_m : float
         Convergence tolerance on the step [m].
+    dz : float
+        Height of the UAVs above the target [m] (the model's range is 3-D).
+    power_unknown : bool
+        Fit ``(x, y, P0)``: ``P0`` profiled out at every iterate (``p0`` only the nominal).
 
     Returns
     -------
@@ -128,6 +166,8 @@ def refine_gauss_newton(
         p0,
         c,
         s0,
+        dz * dz,
+        bool(power_unknown),
         int(iterations),
         _region(region),
         float(tol_m),
@@ -144,16 +184,22 @@ def covariance_crlb(
     b: float,
     s0: float,
     prior_std: float,
+    dz: float = 0.0,
+    power_unknown: bool = False,
 ) -> tuple[FloatArray, FloatArray]:
     """Cramer-Rao covariance at ``x`` with a weak isotropic prior.
 
     Returns ``(C, J)``, both ``ndarray of shape (B, 2, 2)``; ``J`` includes the prior's
-    information ``I / prior_std^2``, so it is positive definite and ``C = J^-1`` finite.
+    information ``I / prior_std^2``, so it is positive definite and ``C = J^-1`` finite. With
+    ``power_unknown`` ``J`` is the position information left once the power is estimated too
+    (the Schur complement in the 3x3 Fisher information of ``(x, y, P0)``), so ``C`` is the
+    position block of the three-parameter bound; ``dz`` as :func:`refine_gauss_newton`.
     """
     pos, _, n = _counted(positions, None, mask)
     B = pos.shape[0]
     C, J = np.empty((B, 2, 2)), np.empty((B, 2, 2))
-    K.crlb_batch(np.ascontiguousarray(x, dtype=np.float64), pos, n, b, s0, prior_std, C, J)
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    K.crlb_batch(x, pos, n, b, s0, dz * dz, bool(power_unknown), prior_std, C, J)
     return C, J
 
 
@@ -169,7 +215,8 @@ class GridEstimator:
     scenario : ScenarioConfig
         Supplies the channel parameters ``P0``, ``beta``, ``s0``, ``sigma``.
     config : EstimatorConfig
-        Grid region and spacing, refinement, prior.
+        Grid region and spacing, refinement, prior, the model (transmit power known or not,
+        the UAVs' height above the target).
     batch : int
         Number of episodes ``B``.
 
@@ -178,7 +225,17 @@ class GridEstimator:
     grid_x, grid_y : ndarray of shape (nx,), (ny,)
         Cell centres [m].
     sse : ndarray of shape (B, ny, nx)
-        Sum of squared dB residuals of each cell over every measurement so far.
+        Sum of squared dB residuals of each cell over every measurement so far (with the
+        power unknown: at the cell's ML power).
+    moments : ndarray of shape (B, 2, ny, nx)
+        With the power unknown, each cell's sums of the residuals (at the nominal ``P0``) and
+        of their squares, from which ``sse`` is profiled; shape (0, 2, 1, 1) otherwise.
+    count : ndarray of shape (B,)
+        Measurements added through :meth:`add` since each episode's :meth:`reset`.
+    dz : float
+        The model's height of the UAVs above the target [m]
+        (:func:`~rigid_env.core.config.model_height_m`).
+    power_unknown : bool
     """
 
     def __init__(self, scenario: ScenarioConfig, config: EstimatorConfig, batch: int) -> None:
@@ -191,6 +248,10 @@ class GridEstimator:
         self.grid_x = x0 + 0.5 * ((x1 - x0) - (nx - 1) * h) + h * np.arange(nx)
         self.grid_y = y0 + 0.5 * ((y1 - y0) - (ny - 1) * h) + h * np.arange(ny)
         self.sse = np.zeros((batch, ny, nx))
+        self.power_unknown = config.power_unknown
+        self.moments = np.zeros((batch, 2, ny, nx) if self.power_unknown else (0, 2, 1, 1))
+        self.count = np.zeros(batch, dtype=np.int64)
+        self.dz = model_height_m(scenario, config)
         self.c = log_range_coefficient(scenario.path_loss_exponent)
         self.b = fisher_coefficient(
             scenario.path_loss_exponent, max(scenario.shadowing_std_db, MIN_SIGMA_DB)
@@ -201,6 +262,9 @@ class GridEstimator:
     def reset(self, idx: slice | IntArray) -> None:
         """Forget every measurement of the episodes ``idx``."""
         self.sse[idx] = 0.0
+        self.count[idx] = 0
+        if self.power_unknown:
+            self.moments[idx] = 0.0
 
     def add(self, idx: slice | IntArray, positions: FloatArray, rss: FloatArray) -> None:
         """Add the terms of new measurements to every cell.
@@ -208,17 +272,17 @@ class GridEstimator:
         ``positions`` has shape (b, I, 2) and ``rss`` shape (b, I) for the ``b`` episodes
         selected by ``idx``.
         """
-        K.grid_add_batch(
-            self.sse,
-            _rows(idx, self.sse.shape[0]),
-            self.grid_x,
-            self.grid_y,
-            np.ascontiguousarray(positions, dtype=np.float64),
-            np.ascontiguousarray(rss, dtype=np.float64),
-            self._kw["p0"],
-            self.c,
-            self._kw["s0"],
-        )
+        rows = _rows(idx, self.sse.shape[0])
+        pos = np.ascontiguousarray(positions, dtype=np.float64)
+        val = np.ascontiguousarray(rss, dtype=np.float64)
+        self.count[rows] += val.shape[1]
+        p0, s0, dz2 = self._kw["p0"], self._kw["s0"], self.dz * self.dz
+        if self.power_unknown:
+            K.grid_add_profiled_batch(self.sse, self.moments, self.count, rows, self.grid_x,
+                                      self.grid_y, pos, val, p0, self.c, s0, dz2)  # fmt: skip
+        else:
+            K.grid_add_batch(self.sse, rows, self.grid_x, self.grid_y, pos, val, p0, self.c, s0,
+                             dz2)  # fmt: skip
 
     def estimate(
         self,
@@ -254,9 +318,17 @@ class GridEstimator:
             self._kw["p0"],
             self.c,
             self._kw["s0"],
+            self.dz * self.dz,
+            self.power_unknown,
             out,
         )
         return out
+
+    def power(self, x: FloatArray, positions: FloatArray, rss: FloatArray, mask: BoolArray | None
+              ) -> FloatArray:  # fmt: skip
+        """The ML transmit power [dBm] at the estimates ``x`` (b, 2) (:func:`power_at`); with
+        the power known it is what the model would fit, not what it uses."""
+        return power_at(x, positions, rss, mask, **self._kw, dz=self.dz)
 
     def covariance(
         self, x: FloatArray, positions: FloatArray, mask: BoolArray | None
@@ -269,9 +341,12 @@ class GridEstimator:
             b=self.b,
             s0=self.scenario.reference_distance_m,
             prior_std=self.config.prior_std,
+            dz=self.dz,
+            power_unknown=self.power_unknown,
         )
 
     def log_likelihood(self, b: int) -> FloatArray:
-        """Log-likelihood grid of episode ``b`` up to a constant, ``(ny, nx)``, for plots."""
+        """Log-likelihood grid of episode ``b`` up to a constant, ``(ny, nx)``, for plots (with
+        the power unknown: the profile likelihood, each cell at its ML power)."""
         sigma = max(self.scenario.shadowing_std_db, MIN_SIGMA_DB)
         return np.asarray(-self.sse[b] / (2.0 * sigma * sigma))

@@ -182,7 +182,12 @@ class Simulation:
             ]
         )
         self._est = np.array(
-            [1.0 if estimator.refine != "none" else 0.0, float(estimator.refine_iterations)]
+            [
+                1.0 if estimator.refine != "none" else 0.0,
+                float(estimator.refine_iterations),
+                1.0 if est.power_unknown else 0.0,
+                est.dz * est.dz,
+            ]
         )
         # the kernel computes the potential, except for the fisher priority and sparse edges
         # (rare options, computed here in _potential)
@@ -314,6 +319,7 @@ class Simulation:
             self.hist_rss, self.last_rss, self.estimator.sse, self.estimate, self.covariance,
             self.information, self.error, self.search_epoch, self.kept_idx, self.kept_pri,
             self.kept_n, self.frame, self.frame_n, self.potential, self.sigma_k, self.done,
+            self.estimator.moments,
         )  # fmt: skip
 
     def _kept_slots(self, b: int) -> IntArray:
@@ -452,4 +458,5 @@ class Simulation:
             covariance=_frozen(self.covariance[b]),
             config=self.scenario,
             grid_sse=_frozen(self.estimator.sse[b]),
+            estimator=self.estimator_config,
         )

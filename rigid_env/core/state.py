@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rigid_env._types import FloatArray, IntArray
-from rigid_env.core.config import ScenarioConfig
+from rigid_env.core.config import EstimatorConfig, ScenarioConfig
 from rigid_env.core.kinematics import candidate_positions, turn_offsets
 
 __all__ = ["PlannerState"]
@@ -51,6 +51,11 @@ class PlannerState:
         the measurements only, kept so that the ``"likelihood"`` observation can be rebuilt
         from the state (:mod:`rigid_env.core.observation`); no planner reads it. None in states
         not made by a :class:`~rigid_env.core.simulation.Simulation`.
+    estimator : EstimatorConfig or None
+        The estimator that made ``estimate`` and ``covariance``: its model (transmit power
+        known or unknown, the UAVs' height above the target), which the FIM and rigidity
+        planners use for their Fisher information (:func:`rigid_env.core.fim.planner_model`).
+        None: the default model (power known, 2-D range).
     """
 
     epoch: int
@@ -64,6 +69,7 @@ class PlannerState:
     covariance: FloatArray
     config: ScenarioConfig
     grid_sse: FloatArray | None = None
+    estimator: EstimatorConfig | None = None
 
     @property
     def num_uavs(self) -> int:

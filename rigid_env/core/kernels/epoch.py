@@ -18,7 +18,12 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from rigid_env.core.kernels.estimator import crlb_one, estimate_one, grid_add_one
+from rigid_env.core.kernels.estimator import (
+    crlb_one,
+    estimate_one,
+    grid_add_one,
+    grid_add_profiled_one,
+)
 from rigid_env.core.kernels.rigidity import queue_push, sigma_k_one
 
 __all__ = [
@@ -57,7 +62,7 @@ def _epoch_one(
 ) -> None:
     (noise, target, positions, headings, epoch, hist_pos, hist_rss, last_rss, sse, estimate,
      covariance, information, error, search_epoch, kept_idx, kept_pri, kept_n, frame, frame_n,
-     potential, sigma_k, done) = state  # fmt: skip
+     potential, sigma_k, done, moments) = state  # fmt: skip
     grid_x, grid_y, chan, est, region, rew = const
     p0, c, s0, sigma, b, prior_std, radius = (
         chan[0],
@@ -92,7 +97,12 @@ def _epoch_one(
         hist_rss[e, base + i] = rss
         last_rss[e, i] = rss
     n = base + ni
-    grid_add_one(sse[e], grid_x, grid_y, positions[e], last_rss[e], p0, c, s0)
+    profiled, dz2 = est[2] > 0.0, est[3]  # the estimator's model: power unknown, height^2
+    if profiled:
+        grid_add_profiled_one(sse[e], moments[e], n, grid_x, grid_y, positions[e], last_rss[e],
+                              p0, c, s0, dz2)  # fmt: skip
+    else:
+        grid_add_one(sse[e], grid_x, grid_y, positions[e], last_rss[e], p0, c, s0, dz2)
     estimate_one(
         sse[e],
         grid_x,
@@ -108,9 +118,12 @@ def _epoch_one(
         p0,
         c,
         s0,
+        dz2,
+        profiled,
         estimate[e],
     )
-    crlb_one(estimate[e], hist_pos[e], n, b, s0, prior_std, covariance[e], information[e])
+    crlb_one(estimate[e], hist_pos[e], n, b, s0, dz2, profiled, prior_std, covariance[e],
+             information[e])  # fmt: skip
     err = math.hypot(estimate[e, 0] - target[e, 0], estimate[e, 1] - target[e, 1])
     error[e] = err
     if search_epoch[e] < 0 and err <= radius:
@@ -238,6 +251,7 @@ STATE_FIELDS = (
     "potential",
     "sigma_k",
     "done",
+    "moments",
 )
 """The order of the ``state`` tuple of :func:`epoch_batch` (the simulation's batch arrays)."""
 
@@ -273,10 +287,13 @@ def epoch_batch(
         ``kept_pri`` (B, K), ``kept_n`` (B,); written: the reward's framework ``frame``
         (B, K + 1, 2) (kept vertices, then the estimate) and ``frame_n`` (B,); the potential
         ``potential`` (B,), the framework's ``sigma_k`` (B,) (with :data:`REWARD_RIGIDITY`)
-        and ``done`` (B,) (after a step).
+        and ``done`` (B,) (after a step); ``moments`` (B, 2, ny, nx): the grid's residual sums
+        with the power unknown (:func:`~rigid_env.core.kernels.estimator.grid_add_profiled_one`;
+        not read otherwise).
     const : tuple of ndarray
         ``grid_x`` (nx,), ``grid_y`` (ny,); ``chan`` (7,) = ``P0, c, s0, sigma, b, prior_std,
-        success_radius``; ``est`` (2,) = ``refine (1 or 0), refine_iterations``; ``region``
+        success_radius``; ``est`` (4,) = ``refine (1 or 0), refine_iterations, power unknown
+        (1 or 0), dz^2`` (the model's squared height of the UAVs above the target [m^2]); ``region``
         (4,), the estimator's (x_min, x_max, y_min, y_max); ``rew`` (9,), the reward's
         parameters (see :func:`_reward`).
     out : ndarray of shape (5, b)

@@ -6,8 +6,21 @@ batch with ``numba.prange``. The residual of measurement ``k`` at a point ``x`` 
 ``r_k(x) = a_k + c ln(max(||x - p_k||^2, s0^2))``,  ``a_k = P_k - P0 - c ln s0^2``
 
 with ``c = 5 beta / ln 10`` (:func:`rigid_env.core.channel.log_range_coefficient`), so that the
-maximum-likelihood estimate minimises ``sum_k r_k^2`` (method.md section 2). The numpy
-implementation these replace is kept in ``tests/oracle_estimator.py`` as their oracle.
+maximum-likelihood estimate minimises ``sum_k r_k^2`` (method.md section 2). The model's range
+is three-dimensional: ``||x - p_k||^2`` stands for ``(x - p_k)^2 + (y - q_k)^2 + dz^2`` with the
+known height ``dz`` of the UAVs above the target (the argument ``dz2 = dz^2``; 0 gives the
+paper's 2-D range, bit for bit).
+
+Unknown transmit power (``profiled=True``): ``P0`` enters the residuals as a common offset, so
+its ML value at any point is the mean residual and the cost at the best power is the centred
+sum ``sum_k (r_k - r_bar)^2`` (``P0`` profiled out in closed form). The grid keeps the sums of
+``r_k`` and ``r_k^2`` per cell (``moments``), Levenberg-Marquardt runs on the profiled cost
+(its Newton matrix is the Schur complement of the three-parameter one), and the Cramer-Rao
+bound is the position block of the inverse 3x3 Fisher information (method.md section 2). The
+known-power path calls the functions it called before; the branch is taken once per call,
+outside the loops over cells and measurements. The numpy implementation these replace is kept
+in ``tests/oracle_estimator.py`` as their oracle, with the three-parameter fit as a slow
+oracle.
 """
 
 from __future__ import annotations
@@ -24,11 +37,15 @@ __all__ = [
     "estimate_one",
     "grid_add_batch",
     "grid_add_one",
+    "grid_add_profiled_batch",
+    "grid_add_profiled_one",
     "log_positive",
+    "power_batch",
     "refine_batch",
     "refine_one",
     "sse_batch",
     "sse_one",
+    "sse_profiled_one",
 ]
 
 
@@ -93,11 +110,13 @@ def grid_add_one(
     p0: float,
     c: float,
     s0: float,
+    dz2: float,
 ) -> None:
     """Add the squared residuals of the measurements ``pos`` (I, 2), ``rss`` (I,) to ``sse``.
 
     ``sse`` has shape (ny, nx) (cell ``(iy, ix)`` at ``(grid_x[ix], grid_y[iy])``) and is
-    updated in place; one epoch's ``I`` terms are summed in UAV order, then added.
+    updated in place; one epoch's ``I`` terms are summed in UAV order, then added. ``dz2``:
+    the squared height of the UAVs above the target [m^2].
     """
     ni = pos.shape[0]
     ny, nx = sse.shape
@@ -109,15 +128,7 @@ def grid_add_one(
     work = np.empty((2, m), dtype=np.int64)
     for i in range(ni):
         ai = rss[i] - p0 - c * math.log(s02)
-        px, py = pos[i, 0], pos[i, 1]
-        for iy in range(ny):
-            t = grid_y[iy] - py
-            dy2 = t * t
-            for ix in range(nx):
-                u = grid_x[ix] - px
-                v = u * u + dy2
-                d2[iy * nx + ix] = v if v > s02 else s02  # the clamp s >= s0
-        log_positive(d2, m, work, lg)
+        _cell_logs(grid_x, grid_y, pos[i, 0], pos[i, 1], s02, dz2, d2, work, lg)
         if i == 0:
             for q in range(m):
                 r = c * lg[q] + ai
@@ -132,6 +143,84 @@ def grid_add_one(
 
 
 @njit(cache=True, error_model="numpy")
+def _cell_logs(
+    grid_x: np.ndarray,
+    grid_y: np.ndarray,
+    px: float,
+    py: float,
+    s02: float,
+    dz2: float,
+    d2: np.ndarray,
+    work: np.ndarray,
+    lg: np.ndarray,
+) -> None:
+    """``lg = ln(max(s^2, s0^2))`` of every cell (row-major) for a measurement at ``(px, py)``.
+
+    ``s^2 = dx^2 + (dy^2 + dz^2)``: the height enters with the row's ``dy^2``, outside the
+    loop over the cells (with ``dz2 = 0`` the sum is the 2-D one, bit for bit).
+    """
+    ny, nx = grid_y.shape[0], grid_x.shape[0]
+    for iy in range(ny):
+        t = grid_y[iy] - py
+        dy2 = t * t + dz2
+        for ix in range(nx):
+            u = grid_x[ix] - px
+            v = u * u + dy2
+            d2[iy * nx + ix] = v if v > s02 else s02  # the clamp s >= s0
+    log_positive(d2, ny * nx, work, lg)
+
+
+@njit(cache=True, error_model="numpy")
+def grid_add_profiled_one(
+    sse: np.ndarray,
+    moments: np.ndarray,
+    n: int,
+    grid_x: np.ndarray,
+    grid_y: np.ndarray,
+    pos: np.ndarray,
+    rss: np.ndarray,
+    p0: float,
+    c: float,
+    s0: float,
+    dz2: float,
+) -> None:
+    """:func:`grid_add_one` with the transmit power profiled out of every cell.
+
+    ``moments`` (2, ny, nx) holds each cell's sums of the residuals ``r_k`` (at the nominal
+    ``p0``) and of ``r_k^2``; the measurements ``pos`` (I, 2), ``rss`` (I,) are added to both,
+    and ``sse`` (ny, nx) is overwritten with the cost at the cell's ML power, ``sum_k r_k^2 -
+    (sum_k r_k)^2 / n``, where ``n`` counts every measurement added so far, these included.
+    """
+    ni = pos.shape[0]
+    ny, nx = sse.shape
+    m = ny * nx
+    s02 = s0 * s0
+    d2 = np.empty(m)
+    lg = np.empty(m)
+    acc1 = np.zeros(m)
+    acc2 = np.zeros(m)
+    work = np.empty((2, m), dtype=np.int64)
+    for i in range(ni):
+        ai = rss[i] - p0 - c * math.log(s02)
+        _cell_logs(grid_x, grid_y, pos[i, 0], pos[i, 1], s02, dz2, d2, work, lg)
+        for q in range(m):
+            r = c * lg[q] + ai
+            acc1[q] += r
+            acc2[q] += r * r
+    m1 = moments[0].reshape(m)
+    m2 = moments[1].reshape(m)
+    flat = sse.reshape(m)
+    inv_n = 1.0 / n
+    for q in range(m):
+        s1 = m1[q] + acc1[q]
+        s2 = m2[q] + acc2[q]
+        m1[q] = s1
+        m2[q] = s2
+        v = s2 - s1 * s1 * inv_n
+        flat[q] = v if v > 0.0 else 0.0  # >= 0 up to rounding; the clamp keeps it a cost
+
+
+@njit(cache=True, error_model="numpy")
 def sse_one(
     x: float,
     y: float,
@@ -140,6 +229,7 @@ def sse_one(
     n: int,
     c: float,
     s02: float,
+    dz2: float,
     S: np.ndarray,
     T: np.ndarray,
     W: np.ndarray,
@@ -147,25 +237,64 @@ def sse_one(
     """Sum of squared residuals at ``(x, y)`` over the first ``n`` measurements.
 
     ``a`` holds the offsets ``a_k``. Written for the Jacobian: ``S`` (4, >= n) gets the
-    residuals, the offsets ``x - p_k`` (two rows) and the squared distances; ``T`` (2, >= n)
-    float and ``W`` (2, >= n) int64 are scratch.
+    residuals, the offsets ``x - p_k`` (two rows) and the squared ranges (``dz2`` included);
+    ``T`` (2, >= n) float and ``W`` (2, >= n) int64 are scratch.
     """
-    r, dx, dy, s2 = S[0], S[1], S[2], S[3]
+    _ranges(x, y, pos, n, s02, dz2, S, T, W)
+    return _residuals(T[1], a, n, c, S[0])
+
+
+@njit(cache=True, error_model="numpy")
+def sse_profiled_one(
+    x: float,
+    y: float,
+    pos: np.ndarray,
+    a: np.ndarray,
+    n: int,
+    c: float,
+    s02: float,
+    dz2: float,
+    S: np.ndarray,
+    T: np.ndarray,
+    W: np.ndarray,
+) -> float:
+    """:func:`sse_one` at the ML transmit power: ``sum_k (r_k - r_bar)^2``.
+
+    ``S[0]`` gets the centred residuals ``r_k - r_bar``; ``r_bar`` (the ML power's offset
+    from the nominal ``P0``) is :func:`_power_offset`.
+    """
+    _ranges(x, y, pos, n, s02, dz2, S, T, W)
+    return _residuals_profiled(T[1], a, n, c, S[0])
+
+
+@njit(cache=True, error_model="numpy")
+def _ranges(
+    x: float,
+    y: float,
+    pos: np.ndarray,
+    n: int,
+    s02: float,
+    dz2: float,
+    S: np.ndarray,
+    T: np.ndarray,
+    W: np.ndarray,
+) -> None:
+    """``S[1:4]`` = ``x - p_k`` (two rows) and ``s_k^2``; ``T[1] = ln(max(s_k^2, s0^2))``."""
+    dx, dy, s2 = S[1], S[2], S[3]
     d2, lg = T[0], T[1]
     for k in range(n):
         ddx = x - pos[k, 0]
         ddy = y - pos[k, 1]
-        v = ddx * ddx + ddy * ddy
+        v = ddx * ddx + ddy * ddy + dz2
         dx[k] = ddx
         dy[k] = ddy
         s2[k] = v
         d2[k] = v if v > s02 else s02
     log_positive(d2, n, W, lg)
-    return _residuals(lg, a, n, c, r)
 
 
 # The estimator's sums over measurements (the cost, Newton's matrix, the Fisher information)
-# are reassociated (fastmath={"reassoc"} on these three kernels only) so that LLVM vectorises
+# are reassociated (fastmath={"reassoc"} on these kernels only) so that LLVM vectorises
 # them; every term is computed as written, only the order of the additions is LLVM's. That
 # order is fixed in the compiled code, the same for every episode, batch and thread count; it
 # can differ in the last bits between CPUs of other vector widths (AVX2 against AVX-512).
@@ -178,6 +307,36 @@ def _residuals(lg: np.ndarray, a: np.ndarray, n: int, c: float, r: np.ndarray) -
         r[k] = rk
         cost += rk * rk
     return cost
+
+
+@njit(cache=True, error_model="numpy", fastmath={"reassoc"})
+def _residuals_profiled(lg: np.ndarray, a: np.ndarray, n: int, c: float, r: np.ndarray) -> float:
+    """``r_k = c lg_k + a_k - r_bar`` into ``r`` and ``sum_k r_k^2``: the cost at the ML power.
+
+    Two passes (the mean, then the centred squares), which keeps the cost accurate however
+    far the true power lies from the nominal one.
+    """
+    tot = 0.0
+    for k in range(n):
+        rk = c * lg[k] + a[k]
+        r[k] = rk
+        tot += rk
+    mean = tot / n
+    cost = 0.0
+    for k in range(n):
+        rk = r[k] - mean
+        r[k] = rk
+        cost += rk * rk
+    return cost
+
+
+@njit(cache=True, error_model="numpy", fastmath={"reassoc"})
+def _power_offset(lg: np.ndarray, a: np.ndarray, n: int, c: float) -> float:
+    """``r_bar = mean_k (c lg_k + a_k)``: the ML power minus the nominal ``P0`` [dB]."""
+    tot = 0.0
+    for k in range(n):
+        tot += c * lg[k] + a[k]
+    return tot / n
 
 
 @njit(cache=True, error_model="numpy", fastmath={"reassoc"})
@@ -213,6 +372,40 @@ def _newton_sums(S: np.ndarray, n: int, c: float, s02: float):
     return h00, h01, h11, g0, g1, sg, q00, q01, q11
 
 
+@njit(cache=True, error_model="numpy", fastmath={"reassoc"})
+def _jacobian_sums(S: np.ndarray, n: int, c: float, s02: float) -> tuple[float, float]:
+    """``sum_k dr_k/dx`` (2): the position block's coupling to the power, from ``S``."""
+    dx, dy, s2 = S[1], S[2], S[3]
+    j0 = j1 = 0.0
+    for k in range(n):
+        s2k = s2[k]
+        gk = 2.0 * c / s2k if s2k > s02 else 0.0
+        j0 += dx[k] * gk
+        j1 += dy[k] * gk
+    return j0, j1
+
+
+@njit(cache=True, error_model="numpy")
+def _cost(
+    x: float,
+    y: float,
+    pos: np.ndarray,
+    a: np.ndarray,
+    n: int,
+    c: float,
+    s02: float,
+    dz2: float,
+    profiled: bool,
+    S: np.ndarray,
+    T: np.ndarray,
+    W: np.ndarray,
+) -> float:
+    """:func:`sse_profiled_one` if ``profiled`` else :func:`sse_one` (one branch per call)."""
+    if profiled:
+        return sse_profiled_one(x, y, pos, a, n, c, s02, dz2, S, T, W)
+    return sse_one(x, y, pos, a, n, c, s02, dz2, S, T, W)
+
+
 @njit(cache=True, error_model="numpy")
 def refine_one(
     x: float,
@@ -223,18 +416,26 @@ def refine_one(
     n: int,
     c: float,
     s02: float,
+    dz2: float,
+    profiled: bool,
     iterations: int,
     region: np.ndarray,
     tol_m: float,
     S: np.ndarray,
 ) -> tuple[float, float]:
-    """Levenberg-Marquardt from ``(x, y)``, whose cost and ``S`` (:func:`sse_one`) are set.
+    """Levenberg-Marquardt from ``(x, y)``, whose cost and ``S`` (:func:`_cost`) are set.
 
     Newton's matrix (Gauss-Newton plus ``sum_k r_k Hess(r_k)``) where it is positive
     definite, else Gauss-Newton's; scale-aware damping ``mu tr(H)``; a step is kept only
     where it lowers the cost (then ``mu *= 0.3``, else ``mu *= 10``); the iterate stays in
     ``region`` = (x_min, x_max, y_min, y_max); a step shorter than ``tol_m`` ends the loop
     (and is taken without another evaluation).
+
+    With ``profiled`` the parameters are ``(x, y, P0)`` and ``P0`` sits at its closed-form
+    optimum at every iterate (its gradient is 0 there), so the three-parameter Newton step's
+    position part is the 2x2 step with the Schur complement ``H - j j^T / n`` of the 3x3
+    matrix (``j = sum_k dr_k/dx``, ``n = d^2 cost / dP0^2 / 2``); ``sum_k r_k Hess(r_k)`` has
+    no power terms (the model is linear in ``P0``). Only the position block is damped.
     """
     mu = 1e-6
     tol2 = tol_m * tol_m
@@ -244,6 +445,11 @@ def refine_one(
     for _ in range(iterations):
         # J^T J, J^T r, sum_k r_k g_k, sum_k q_k d_k d_k^T
         h00, h01, h11, g0, g1, sg, q00, q01, q11 = _newton_sums(S, n, c, s02)
+        if profiled:  # eliminate P0: the Schur complement of the 3x3 (Gauss-)Newton matrix
+            j0, j1 = _jacobian_sums(S, n, c, s02)
+            h00 -= j0 * j0 / n
+            h01 -= j0 * j1 / n
+            h11 -= j1 * j1 / n
         # Newton: add sum_k r_k Hess(r_k), Hess(r_k) = g_k (I - 2 d_k d_k^T / s_k^2); with
         # 5 dB residuals Gauss-Newton alone converges only linearly.
         n00 = h00 + sg - 2.0 * q00
@@ -261,7 +467,7 @@ def refine_one(
         yn = min(max(y + sy, region[2]), region[3])
         if sx * sx + sy * sy < tol2:
             return xn, yn
-        cn = sse_one(xn, yn, pos, a, n, c, s02, Sn, T, W)
+        cn = _cost(xn, yn, pos, a, n, c, s02, dz2, profiled, Sn, T, W)
         if cn < cost:
             x, y, cost = xn, yn, cn
             S, Sn = Sn, S
@@ -287,6 +493,8 @@ def estimate_one(
     p0: float,
     c: float,
     s0: float,
+    dz2: float,
+    profiled: bool,
     out: np.ndarray,
 ) -> None:
     """The ML estimate of one episode into ``out`` (2,).
@@ -299,7 +507,9 @@ def estimate_one(
     may mark another basin whose minimum is lower than ``prev``'s although its cell centre is
     not (a narrow basin, once a UAV has passed close to the target): then LM runs from both
     starts and the lower refined cost wins (``prev``'s on a tie).
-    ``pos`` (>= n, 2) and ``rss`` (>= n,) hold the episode's measurements so far.
+    ``pos`` (>= n, 2) and ``rss`` (>= n,) hold the episode's measurements so far. With
+    ``profiled`` (unknown power) ``sse`` is the profiled grid of :func:`grid_add_profiled_one`
+    and every cost is at the ML power.
     """
     ny, nx = sse.shape
     best = sse[0, 0]
@@ -316,25 +526,28 @@ def estimate_one(
     s02 = s0 * s0
     a, S, T, W = _episode_arrays(rss, n, p0, c, s02)
     tol = 1e-2
+    pr = profiled
     if use_prev:
-        cost = sse_one(prev[0], prev[1], pos, a, n, c, s02, S, T, W)
+        cost = _cost(prev[0], prev[1], pos, a, n, c, s02, dz2, pr, S, T, W)
         if cost <= best:
-            px, py = refine_one(prev[0], prev[1], cost, pos, a, n, c, s02, iterations, region,
-                                tol, S)  # fmt: skip
+            px, py = refine_one(prev[0], prev[1], cost, pos, a, n, c, s02, dz2, pr,
+                                iterations, region, tol, S)  # fmt: skip
             sx = grid_x[1] - grid_x[0] if nx > 1 else 0.0
             sy = grid_y[1] - grid_y[0] if ny > 1 else 0.0
             far = 2.0 * max(sx, sy)
             dx, dy = x - prev[0], y - prev[1]
             if far > 0.0 and dx * dx + dy * dy > far * far:
-                cost_p = sse_one(px, py, pos, a, n, c, s02, S, T, W)
-                cost = sse_one(x, y, pos, a, n, c, s02, S, T, W)
-                qx, qy = refine_one(x, y, cost, pos, a, n, c, s02, iterations, region, tol, S)
-                if sse_one(qx, qy, pos, a, n, c, s02, S, T, W) < cost_p:
+                cost_p = _cost(px, py, pos, a, n, c, s02, dz2, pr, S, T, W)
+                cost = _cost(x, y, pos, a, n, c, s02, dz2, pr, S, T, W)
+                qx, qy = refine_one(x, y, cost, pos, a, n, c, s02, dz2, pr, iterations,
+                                    region, tol, S)  # fmt: skip
+                if _cost(qx, qy, pos, a, n, c, s02, dz2, pr, S, T, W) < cost_p:
                     px, py = qx, qy
             out[0], out[1] = px, py
             return
-    cost = sse_one(x, y, pos, a, n, c, s02, S, T, W)
-    out[0], out[1] = refine_one(x, y, cost, pos, a, n, c, s02, iterations, region, tol, S)
+    cost = _cost(x, y, pos, a, n, c, s02, dz2, pr, S, T, W)
+    out[0], out[1] = refine_one(x, y, cost, pos, a, n, c, s02, dz2, pr, iterations, region,
+                                tol, S)  # fmt: skip
 
 
 @njit(cache=True, error_model="numpy")
@@ -360,6 +573,8 @@ def crlb_one(
     n: int,
     b: float,
     s0: float,
+    dz2: float,
+    profiled: bool,
     prior_std: float,
     C: np.ndarray,
     J: np.ndarray,
@@ -367,10 +582,16 @@ def crlb_one(
     """Cramer-Rao covariance ``C`` and information ``J`` (2, 2) at ``x`` (2,), in place.
 
     ``J = b sum_k d_k d_k^T / (s_k^2 max(s_k, s0)^2) + I / prior_std^2`` with ``d_k = x - p_k``
-    (a measurement closer than 1e-50 m to ``x`` has no direction and adds nothing), and
-    ``C = J^-1`` in closed form.
+    (horizontal; ``s_k^2 = |d_k|^2 + dz2``; a measurement closer than 1e-50 m to ``x`` has no
+    direction and adds nothing), and ``C = J^-1`` in closed form. With ``profiled`` (unknown
+    power) ``J`` is the Schur complement ``b (sum_k v_k v_k^T - (sum_k v_k)(sum_k v_k)^T / n)``,
+    ``v_k = d_k / (s_k max(s_k, s0))``, of the 3x3 Fisher information of ``(x, y, P0)``: ``C``
+    is the position block of its inverse (with the prior on the position).
     """
-    j00, j01, j11 = _fisher_sums(x[0], x[1], pos, n, b, s0 * s0)
+    if profiled:
+        j00, j01, j11 = _fisher_sums_profiled(x[0], x[1], pos, n, b, s0 * s0, dz2)
+    else:
+        j00, j01, j11 = _fisher_sums(x[0], x[1], pos, n, b, s0 * s0, dz2)
     pr = 1.0 / (prior_std * prior_std)
     j00 += pr
     j11 += pr
@@ -382,17 +603,47 @@ def crlb_one(
 
 
 @njit(cache=True, error_model="numpy", fastmath={"reassoc"})
-def _fisher_sums(x: float, y: float, pos: np.ndarray, n: int, b: float, s02: float):
+def _fisher_sums(x: float, y: float, pos: np.ndarray, n: int, b: float, s02: float, dz2: float):
     """``b sum_k d_k d_k^T / (s_k^2 max(s_k, s0)^2)`` (3 entries) at ``(x, y)``, branch-free."""
     j00 = j01 = j11 = 0.0
     for k in range(n):
         ddx = x - pos[k, 0]
         ddy = y - pos[k, 1]
-        s2 = ddx * ddx + ddy * ddy
+        s2 = ddx * ddx + ddy * ddy + dz2
         w = b / ((s2 if s2 > s02 else s02) * s2) if s2 > 1e-100 else 0.0
         j00 += w * ddx * ddx
         j01 += w * ddx * ddy
         j11 += w * ddy * ddy
+    return j00, j01, j11
+
+
+@njit(cache=True, error_model="numpy", fastmath={"reassoc"})
+def _fisher_sums_profiled(
+    x: float, y: float, pos: np.ndarray, n: int, b: float, s02: float, dz2: float
+):
+    """The Schur complement of the power in the 3x3 information (3 entries), branch-free.
+
+    Per measurement ``g_k = sqrt(w_k) d_k`` with ``w_k`` as :func:`_fisher_sums` (so
+    ``sum_k g_k g_k^T`` is its ``J``); the coupling to the power is ``-sum_k g_k`` (up to
+    the factor ``1 / sigma`` that cancels), and the power's own information is ``n``.
+    """
+    j00 = j01 = j11 = 0.0
+    m0 = m1 = 0.0
+    for k in range(n):
+        ddx = x - pos[k, 0]
+        ddy = y - pos[k, 1]
+        s2 = ddx * ddx + ddy * ddy + dz2
+        w = b / ((s2 if s2 > s02 else s02) * s2) if s2 > 1e-100 else 0.0
+        j00 += w * ddx * ddx
+        j01 += w * ddx * ddy
+        j11 += w * ddy * ddy
+        sw = math.sqrt(w)
+        m0 += sw * ddx
+        m1 += sw * ddy
+    if n > 0:
+        j00 -= m0 * m0 / n
+        j01 -= m0 * m1 / n
+        j11 -= m1 * m1 / n
     return j00, j01, j11
 
 
@@ -410,10 +661,34 @@ def grid_add_batch(
     p0: float,
     c: float,
     s0: float,
+    dz2: float,
 ) -> None:
     """:func:`grid_add_one` for episodes ``rows`` (b,) of ``sse`` (B, ny, nx); pos (b, I, 2)."""
     for j in prange(rows.shape[0]):
-        grid_add_one(sse[rows[j]], grid_x, grid_y, pos[j], rss[j], p0, c, s0)
+        grid_add_one(sse[rows[j]], grid_x, grid_y, pos[j], rss[j], p0, c, s0, dz2)
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def grid_add_profiled_batch(
+    sse: np.ndarray,
+    moments: np.ndarray,
+    count: np.ndarray,
+    rows: np.ndarray,
+    grid_x: np.ndarray,
+    grid_y: np.ndarray,
+    pos: np.ndarray,
+    rss: np.ndarray,
+    p0: float,
+    c: float,
+    s0: float,
+    dz2: float,
+) -> None:
+    """:func:`grid_add_profiled_one` for episodes ``rows`` (b,); ``moments`` (B, 2, ny, nx),
+    ``count`` (B,) the measurements of each episode with these included; pos (b, I, 2)."""
+    for j in prange(rows.shape[0]):
+        e = rows[j]
+        grid_add_profiled_one(sse[e], moments[e], count[e], grid_x, grid_y, pos[j], rss[j], p0,
+                              c, s0, dz2)  # fmt: skip
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
@@ -433,6 +708,8 @@ def estimate_batch(
     p0: float,
     c: float,
     s0: float,
+    dz2: float,
+    profiled: bool,
     out: np.ndarray,
 ) -> None:
     """:func:`estimate_one` for episodes ``rows`` (b,); pos (b, N, 2), rss (b, N), n (b,)."""
@@ -452,6 +729,8 @@ def estimate_batch(
             p0,
             c,
             s0,
+            dz2,
+            profiled,
             out[j],
         )
 
@@ -465,6 +744,8 @@ def refine_batch(
     p0: float,
     c: float,
     s0: float,
+    dz2: float,
+    profiled: bool,
     iterations: int,
     region: np.ndarray,
     tol_m: float,
@@ -475,23 +756,54 @@ def refine_batch(
     for j in prange(x0.shape[0]):
         m = n[j]
         a, S, T, W = _episode_arrays(rss[j], m, p0, c, s02)
-        cost = sse_one(x0[j, 0], x0[j, 1], pos[j], a, m, c, s02, S, T, W)
-        out[j, 0], out[j, 1] = refine_one(
-            x0[j, 0], x0[j, 1], cost, pos[j], a, m, c, s02, iterations, region, tol_m, S
-        )
+        cost = _cost(x0[j, 0], x0[j, 1], pos[j], a, m, c, s02, dz2, profiled, S, T, W)
+        out[j, 0], out[j, 1] = refine_one(x0[j, 0], x0[j, 1], cost, pos[j], a, m, c, s02, dz2,
+                                          profiled, iterations, region, tol_m, S)  # fmt: skip
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
 def sse_batch(
-    x: np.ndarray, pos: np.ndarray, rss: np.ndarray, n: np.ndarray, p0: float, c: float, s0: float
+    x: np.ndarray,
+    pos: np.ndarray,
+    rss: np.ndarray,
+    n: np.ndarray,
+    p0: float,
+    c: float,
+    s0: float,
+    dz2: float,
+    profiled: bool,
 ) -> np.ndarray:
-    """Sum of squared residuals at ``x`` (b, 2); pos (b, N, 2), rss (b, N), n (b,)."""
+    """Sum of squared residuals at ``x`` (b, 2) (at the ML power with ``profiled``); pos
+    (b, N, 2), rss (b, N), n (b,)."""
     s02 = s0 * s0
     out = np.empty(x.shape[0])
     for j in prange(x.shape[0]):
         m = n[j]
         a, S, T, W = _episode_arrays(rss[j], m, p0, c, s02)
-        out[j] = sse_one(x[j, 0], x[j, 1], pos[j], a, m, c, s02, S, T, W)
+        out[j] = _cost(x[j, 0], x[j, 1], pos[j], a, m, c, s02, dz2, profiled, S, T, W)
+    return out
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def power_batch(
+    x: np.ndarray,
+    pos: np.ndarray,
+    rss: np.ndarray,
+    n: np.ndarray,
+    p0: float,
+    c: float,
+    s0: float,
+    dz2: float,
+) -> np.ndarray:
+    """The ML transmit power [dBm] at the positions ``x`` (b, 2): ``P0 + r_bar``; pos
+    (b, N, 2), rss (b, N), n (b,)."""
+    s02 = s0 * s0
+    out = np.empty(x.shape[0])
+    for j in prange(x.shape[0]):
+        m = n[j]
+        a, S, T, W = _episode_arrays(rss[j], m, p0, c, s02)
+        _ranges(x[j, 0], x[j, 1], pos[j], m, s02, dz2, S, T, W)
+        out[j] = p0 + _power_offset(T[1], a, m, c)
     return out
 
 
@@ -502,10 +814,12 @@ def crlb_batch(
     n: np.ndarray,
     b: float,
     s0: float,
+    dz2: float,
+    profiled: bool,
     prior_std: float,
     C: np.ndarray,
     J: np.ndarray,
 ) -> None:
     """:func:`crlb_one` at ``x`` (b, 2) into ``C``, ``J`` (b, 2, 2); pos (b, N, 2), n (b,)."""
     for j in prange(x.shape[0]):
-        crlb_one(x[j], pos[j], n[j], b, s0, prior_std, C[j], J[j])
+        crlb_one(x[j], pos[j], n[j], b, s0, dz2, profiled, prior_std, C[j], J[j])
