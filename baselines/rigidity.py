@@ -42,7 +42,7 @@ from baselines.base import BasePolicy
 from baselines.fim import all_candidates, check_joint_size, joint_combinations
 from rigid_env._types import FloatArray, IntArray
 from rigid_env.core.config import ScenarioConfig
-from rigid_env.core.fim import fisher_weights, planner_fisher_coefficient
+from rigid_env.core.fim import fisher_weights, planner_model
 from rigid_env.core.kernels import rigidity as kr
 from rigid_env.core.rigidity import (
     PruningQueue,
@@ -98,7 +98,8 @@ class RigidityConfig:
     prune_k: int | None = None
     """UAV measurement vertices kept (highest priority); None keeps all"""
     priority: Priority = "rss"
-    """pruning priority: measured RSS, most recent, Fisher weight b / s_hat^2 at the estimate"""
+    """pruning priority: measured RSS, most recent, Fisher weight b / s_hat^2 at the estimate
+    (in the estimator's model: rigid_env.core.fim.fisher_weights)"""
     edges: Literal["complete", "sparse"] = "complete"
     """edge set of the framework (method.md section 3)"""
     unit_rows: bool = False
@@ -245,10 +246,16 @@ class RigidityPolicy(BasePolicy):
         if cfg.prune_k is None or (cfg.prune_k >= n and cfg.priority == "fisher"):
             return np.arange(n, dtype=np.int64)
         if cfg.priority == "fisher":
-            sc = state.config
-            b = planner_fisher_coefficient(sc.path_loss_exponent, sc.shadowing_std_db)
+            # the estimator's model: 3-D range; with the power unknown, each measurement's
+            # share of the Schur complement's trace (rigid_env.core.fim.fisher_weights)
+            model = planner_model(state)
             w = fisher_weights(
-                state.measurement_positions, state.estimate, b, s0=sc.reference_distance_m
+                state.measurement_positions,
+                state.estimate,
+                model.b,
+                s0=model.s0,
+                dz=model.dz,
+                power_unknown=model.power_unknown,
             )
             return top_k(w, cfg.prune_k)
         prio = state.measurement_rss_dbm if cfg.priority == "rss" else None

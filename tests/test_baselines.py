@@ -291,3 +291,53 @@ def test_joint_search_refuses_sizes_it_cannot_hold(name: str) -> None:
     env.reset(seed=0)
     with pytest.raises(ValueError, match="joint actions"):
         policy.act(env.state)
+
+
+# ------------------------------------------------- planners use the estimator's model
+
+
+def test_fim_planner_uses_the_estimators_model(episodes) -> None:
+    """With the power unknown the FIM planner maximises the determinant of the Schur
+    complement (numpy's argmax, UAV by UAV), with the height in the range; on these states
+    that is another decision than the known-power one at least once."""
+    from rigid_env.core.config import EstimatorConfig
+    from rigid_env.core.fim import fim_det
+
+    model = EstimatorConfig(transmit_power="unknown", height_difference_m=40.0)
+    differs = 0
+    for s in sample_states(episodes, step=5):
+        su = dataclasses.replace(s, estimator=model)
+        a = make_policy("fim").act(su)
+        b = fisher_coefficient(s.config.path_loss_exponent, s.config.shadowing_std_db)
+        placed = s.measurement_positions
+        for i in range(s.num_uavs):
+            cand = s.candidate_positions(i)
+            kw = {"dz": 40.0, "power_unknown": True}
+            stacked = [np.vstack((placed, c[None])) for c in cand]
+            det = [fim_det(fisher_information(q, s.estimate, b, **kw)) for q in stacked]
+            assert det[a[i]] == pytest.approx(max(det), rel=1e-9)
+            placed = np.vstack((placed, cand[a[i]][None]))
+        differs += int(not np.array_equal(a, make_policy("fim").act(s)))
+        joint = make_policy("fim", search="joint").act(su)
+        assert joint.shape == (s.num_uavs,)
+    assert differs > 0
+
+
+def test_rigidity_fisher_priority_uses_the_estimators_model(episodes) -> None:
+    from rigid_env.core.config import EstimatorConfig
+    from rigid_env.core.fim import fisher_weights
+    from rigid_env.core.rigidity import top_k
+
+    model = EstimatorConfig(transmit_power="unknown")
+    p = make_policy("rsv", solver="exact", prune_k=6, priority="fisher")
+    assert isinstance(p, RigidityPolicy)
+    differs = 0
+    for s in sample_states(episodes, step=3)[1:]:
+        su = dataclasses.replace(s, estimator=model)
+        b = fisher_coefficient(s.config.path_loss_exponent, s.config.shadowing_std_db)
+        w = fisher_weights(s.measurement_positions, s.estimate, b, power_unknown=True)
+        kept = p._retained(su)
+        np.testing.assert_array_equal(kept, top_k(w, 6))
+        differs += int(not np.array_equal(kept, p._retained(s)))
+        assert p.act(su).shape == (s.num_uavs,)
+    assert differs > 0

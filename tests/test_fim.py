@@ -89,3 +89,105 @@ def test_det_with_candidates_equals_accumulated() -> None:
     got = fim_det_with_candidates(J0, cands, x, b)
     want = [fim_det(fisher_information(np.vstack((past, c)), x, b)) for c in cands]
     np.testing.assert_allclose(got, want, rtol=1e-12)
+
+
+# --------------------------------------------- the estimator's model: power unknown, height
+
+
+def _mean3(theta: np.ndarray, p: np.ndarray, dz: float) -> np.ndarray:
+    """Mean RSS of the model with ``theta = (x, y, P0)`` and the 3-D range."""
+    s = np.maximum(np.sqrt(((theta[:2] - p) ** 2).sum(axis=-1) + dz * dz), S0)
+    return theta[2] - 10.0 * BETA * np.log10(s / S0)
+
+
+@pytest.mark.parametrize("dz", [0.0, 40.0], ids=["dz0", "dz40"])
+def test_three_parameter_information_and_its_schur_complement(dz: float) -> None:
+    from rigid_env.core.fim import fisher_information_full
+
+    rng = np.random.default_rng(21)
+    p = rng.uniform(-300.0, 300.0, (15, 2))
+    x = np.array([20.0, -35.0])
+    theta = np.array([x[0], x[1], P0])
+    # the 3x3 against the numerical Jacobian of the mean in (x, y, P0)
+    h = 1e-5
+    H = np.stack([(_mean3(theta + h * e, p, dz) - _mean3(theta - h * e, p, dz)) / (2 * h)
+                  for e in np.eye(3)], axis=1)  # fmt: skip
+    J3 = fisher_information_full(p, x, path_loss_exponent=BETA, shadowing_std_db=SIGMA, dz=dz)
+    np.testing.assert_allclose(J3, H.T @ H / SIGMA**2, rtol=1e-6, atol=1e-9)
+    assert J3[2, 2] == pytest.approx(15 / SIGMA**2)
+    # its position block is the known-power information; the bound's position block with the
+    # power unknown is the inverse of the Schur complement
+    b = fisher_coefficient(BETA, SIGMA)
+    np.testing.assert_allclose(J3[:2, :2], fisher_information(p, x, b, dz=dz), rtol=1e-12)
+    schur = fisher_information(p, x, b, dz=dz, power_unknown=True)
+    np.testing.assert_allclose(np.linalg.inv(np.linalg.inv(J3)[:2, :2]), schur, rtol=1e-9)
+    # a mask counts only its measurements, the count n included
+    mask = np.arange(15) < 9
+    np.testing.assert_allclose(
+        fisher_information(p, x, b, dz=dz, power_unknown=True, mask=mask),
+        fisher_information(p[:9], x, b, dz=dz, power_unknown=True),
+        rtol=1e-12,
+    )
+
+
+def test_a_ring_around_the_target_carries_no_power_coupling() -> None:
+    # sum_k d_k / s_k^2 over a ring of evenly spaced points vanishes inside it (the 2-D field
+    # of a uniform ring), so estimating the power costs nothing there
+    t = np.linspace(0.0, 2 * np.pi, 24, endpoint=False)
+    p = np.stack((200 * np.cos(t), 200 * np.sin(t)), axis=1)
+    x = np.array([30.0, -50.0])
+    known = fisher_information(p, x, 2.0)
+    np.testing.assert_allclose(fisher_information(p, x, 2.0, power_unknown=True), known, rtol=1e-9)
+    # while on one side of the target most of the information about the range goes with P0
+    side = p[:8] + np.array([300.0, 0.0])
+    unknown = fisher_information(side, x, 2.0, power_unknown=True)
+    assert fim_det(unknown) < 0.5 * fim_det(fisher_information(side, x, 2.0))
+
+
+@pytest.mark.parametrize("power_unknown", [False, True], ids=["known", "unknown"])
+def test_weights_are_the_traces_of_each_measurements_term(power_unknown: bool) -> None:
+    from rigid_env.core.fim import fisher_weights
+
+    rng = np.random.default_rng(4)
+    p = rng.uniform(-200.0, 200.0, (12, 2))
+    x = np.array([5.0, 9.0])
+    for dz in (0.0, 25.0):
+        w = fisher_weights(p, x, 3.0, dz=dz, power_unknown=power_unknown)
+        J = fisher_information(p, x, 3.0, dz=dz, power_unknown=power_unknown)
+        assert w.sum() == pytest.approx(np.trace(J), rel=1e-12)
+    if not power_unknown:  # 2-D: exactly the weight b / max(s, s0)^2 it always was
+        d2 = ((x - p) ** 2).sum(axis=1)
+        np.testing.assert_array_equal(fisher_weights(p, x, 3.0), 3.0 / np.maximum(d2, 1.0))
+
+
+def test_schur_kernels_match_numpy() -> None:
+    from rigid_env.core.kernels import fim as kfim
+
+    rng = np.random.default_rng(806)
+    meas = rng.uniform(-200, 200, (30, 2))
+    x = rng.uniform(-20, 20, 2)
+    meas[3] = x  # no direction, but counted for the power
+    b, dz = 3.0, 30.0
+    for dz2 in (0.0, dz * dz):
+        h = float(np.sqrt(dz2))
+        J = np.zeros((2, 2))
+        kfim.fim_add(J, meas, x, b, 1.0, dz2)
+        np.testing.assert_allclose(J, fisher_information(meas, x, b, dz=h), rtol=1e-13)
+        M = np.zeros(6)
+        kfim.moments_add(M, meas, x, b, 1.0, dz2)
+        want = fisher_information(meas, x, b, dz=h, power_unknown=True)
+        assert kfim.moments_det(M) == pytest.approx(float(fim_det(want)), rel=1e-10)
+        cand = rng.uniform(-200, 200, (41, 2, 2))
+        dets = [fim_det(fisher_information(np.vstack((meas, c)), x, b, dz=h, power_unknown=True))
+                for c in cand]  # fmt: skip
+        np.testing.assert_allclose(
+            kfim.moments_det_candidates(M, cand, x, b, 1.0, dz2), dets, rtol=1e-10
+        )
+        # the greedy decision, UAV by UAV, against numpy's argmax of the Schur determinant
+        per_uav = rng.uniform(-200, 200, (3, 41, 2))
+        placed = meas
+        for i, a in enumerate(kfim.moments_decide_sequential(meas, per_uav, x, b, 1.0, dz2)):
+            d = [fim_det(fisher_information(np.vstack((placed, c[None])), x, b, dz=h,
+                                            power_unknown=True)) for c in per_uav[i]]  # fmt: skip
+            assert d[a] == pytest.approx(max(d), rel=1e-12)
+            placed = np.vstack((placed, per_uav[i, a][None]))
