@@ -41,8 +41,8 @@ def test_new_draws_leave_the_target_and_shadowing_stream_alone(kw: dict[str, obj
 def test_default_channel_is_the_nominal_one() -> None:
     sim = _reset(0).sim
     cfg = sim.scenario
-    assert sim.chan_c[0] == log_range_coefficient(cfg.path_loss_exponent)
-    assert sim.chan_sigma[0] == cfg.shadowing_std_db
+    assert sim.chan["c"][0] == log_range_coefficient(cfg.path_loss_exponent)
+    assert sim.chan["sigma"][0] == cfg.shadowing_std_db
 
 
 def test_true_channel_is_drawn_per_episode_and_the_estimator_keeps_the_nominal() -> None:
@@ -50,15 +50,15 @@ def test_true_channel_is_drawn_per_episode_and_the_estimator_keeps_the_nominal()
     betas, sigmas = [], []
     for seed in range(6):
         sim = _reset(seed, **kw).sim
-        betas.append(sim.chan_c[0] * math.log(10.0) / 5.0)
-        sigmas.append(sim.chan_sigma[0])
+        betas.append(sim.chan["c"][0] * math.log(10.0) / 5.0)
+        sigmas.append(sim.chan["sigma"][0])
         est = sim._params[0]["estimator"]
         assert est["c"] == log_range_coefficient(2.0)  # the nominal beta
         assert est["c"] == sim.estimator.c
     assert all(1.5 <= b <= 4.0 for b in betas) and len(set(betas)) == 6
     assert all(2.0 <= s <= 8.0 for s in sigmas) and len(set(sigmas)) == 6
     # reproducible from the seed
-    assert _reset(3, **kw).sim.chan_c[0] == _reset(3, **kw).sim.chan_c[0]
+    assert _reset(3, **kw).sim.chan["c"][0] == _reset(3, **kw).sim.chan["c"][0]
 
 
 @pytest.mark.parametrize("alt", [(0.0, 0.0), (60.0, 0.0), (60.0, 1.5)])
@@ -77,7 +77,9 @@ def test_rss_uses_the_true_channel_over_the_3d_range(alt: tuple[float, float]) -
         ep = int(sim.epoch[0])
         d2 = ((sim.positions[0] - sim.target[0]) ** 2).sum(axis=1) + (alt[0] - alt[1]) ** 2
         want = (
-            3.0 - sim.chan_c[0] * np.log(np.maximum(d2, 1.0)) + sim.chan_sigma[0] * sim.noise[0, ep]
+            3.0
+            - sim.chan["c"][0] * np.log(np.maximum(d2, 1.0))
+            + sim.chan["sigma"][0] * sim.noise[0, ep]
         )
         np.testing.assert_allclose(sim.last_rss[0], want, rtol=0, atol=1e-9)
 

@@ -31,6 +31,7 @@ __all__ = [
     "check_observation",
     "coerce_config",
     "estimator_for",
+    "model_height_m",
     "resolve_env_configs",
     "split_overrides",
 ]
@@ -158,6 +159,10 @@ class ScenarioConfig:
     shadowing_std_range_db: tuple[float, float] | None = None
     """the true shadowing std of each episode [dB], drawn uniformly from (low, high) at reset;
     the estimator still assumes ``shadowing_std_db``. None: it is ``shadowing_std_db``"""
+    tx_power_range_dbm: tuple[float, float] | None = None
+    """the true ``P0`` of each episode [dBm], drawn uniformly from (low, high) at reset (a phone's
+    power set by its network); the estimator's model takes ``tx_power_dbm`` as known unless
+    ``EstimatorConfig.transmit_power == "unknown"``. None: it is ``tx_power_dbm``"""
     uav_altitude_m: float = 0.0
     """height of every UAV above ground [m]; the channel uses the 3-D range"""
     target_altitude_m: float = 0.0
@@ -207,7 +212,7 @@ class ScenarioConfig:
         _positive("success_radius_m", self.success_radius_m)
         _int_at_least("horizon_epochs", self.horizon_epochs, 1)
         for name, lo_ok in (("path_loss_exponent_range", _positive), ("shadowing_std_range_db",
-                            _non_negative)):  # fmt: skip
+                            _non_negative), ("tx_power_range_dbm", _finite)):  # fmt: skip
             rng = getattr(self, name)
             if rng is not None:
                 try:
@@ -267,6 +272,13 @@ class EstimatorConfig:
     prior_std_m: float | None = None
     """std of the weak isotropic prior added to the Fisher information so that the covariance
     stays finite with fewer than two independent bearings [m]; None: the region's half-diagonal"""
+    transmit_power: Literal["known", "unknown"] = "known"
+    """"known": the model's ``P0`` is the scenario's ``tx_power_dbm``; "unknown": ``P0`` is
+    estimated with the position (the ML estimate over position and power, profiled per grid
+    cell; the Cramer-Rao bound of the three-parameter model; method.md section 2)"""
+    height_difference_m: float | None = None
+    """known height ``dz`` of the UAVs above the target that the model assumes [m]: the range
+    is ``sqrt(dx^2 + dy^2 + dz^2)``; None: the scenario's (:func:`model_height_m`)"""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "region_m", _region("region_m", self.region_m))
@@ -278,6 +290,14 @@ class EstimatorConfig:
         _int_at_least("refine_iterations", self.refine_iterations, 0)
         if self.prior_std_m is not None:
             _positive("prior_std_m", self.prior_std_m)
+        _choice("transmit_power", self.transmit_power, ("known", "unknown"))
+        if self.height_difference_m is not None:
+            _non_negative("height_difference_m", self.height_difference_m)
+
+    @property
+    def power_unknown(self) -> bool:
+        """Whether the model estimates the transmit power (``transmit_power == "unknown"``)."""
+        return self.transmit_power == "unknown"
 
     @property
     def grid_shape(self) -> tuple[int, int]:
@@ -390,6 +410,27 @@ class ObservationConfig:
     def image_cells(self) -> int:
         """Values the image adds to the vector: ``G^2`` for "likelihood", else 0."""
         return self.likelihood_cells**2 if self.observation == "likelihood" else 0
+
+
+def model_height_m(scenario: ScenarioConfig, estimator: EstimatorConfig | None) -> float:
+    """The height ``dz`` of the UAVs above the target that the estimator's model assumes [m].
+
+    ``estimator.height_difference_m`` where given; else the scenario's true one,
+    ``|uav_altitude_m - target_altitude_m|`` (0 by default: the paper's 2-D range). The
+    estimator
+    (:class:`~rigid_env.core.estimator.GridEstimator`), the epoch kernel and the planners
+    (:func:`rigid_env.core.fim.planner_model`) all read ``dz`` from here.
+
+    >>> model_height_m(ScenarioConfig(), EstimatorConfig(height_difference_m=60.0))
+    60.0
+    >>> model_height_m(ScenarioConfig(), None)
+    0.0
+    >>> model_height_m(ScenarioConfig(uav_altitude_m=60.0, target_altitude_m=1.5), None)
+    58.5
+    """
+    if estimator is not None and estimator.height_difference_m is not None:
+        return float(estimator.height_difference_m)
+    return abs(float(scenario.uav_altitude_m) - float(scenario.target_altitude_m))
 
 
 def check_observation(observation: ObservationConfig, estimator: EstimatorConfig) -> None:

@@ -36,6 +36,7 @@ from rigid_env.core.config import (
 from rigid_env.core.estimator import GridEstimator
 from rigid_env.core.info import REWARD_TERMS
 from rigid_env.core.kernels import epoch as kernels
+from rigid_env.core.kernels.stages import TRUTH_DTYPE
 from rigid_env.core.kinematics import turn_offsets
 from rigid_env.core.motion import TARGET_MOTIONS
 from rigid_env.core.observation import ObservationBuilder
@@ -167,11 +168,14 @@ class Simulation:
         self._all = np.arange(B, dtype=np.int64)
         self._no_headings = np.zeros((B, I))
         # the episode's true channel: the nominal one unless drawn at reset from a range
-        self.chan_c = np.full(B, self.estimator.c)
-        self.chan_sigma = np.full(B, scenario.shadowing_std_db)
+        self.chan = np.zeros(B, dtype=TRUTH_DTYPE)
+        self.chan["tx_power_dbm"] = scenario.tx_power_dbm
+        self.chan["c"] = self.estimator.c
+        self.chan["sigma"] = scenario.shadowing_std_db
         self._channel_drawn = (
             scenario.path_loss_exponent_range is not None
             or scenario.shadowing_std_range_db is not None
+            or scenario.tx_power_range_dbm is not None
         )
         # the target's trajectory (drawn at reset; none for a static target)
         self._motion = (
@@ -184,9 +188,9 @@ class Simulation:
             scenario, estimator, reward, terminate_on_success=self.terminate_on_success
         )
         self._state_arrays = (
-            self.noise, self.chan_c, self.chan_sigma, self.target_path, self.target,
-            self.positions, self.headings, self.epoch, self.hist_pos, self.hist_rss,
-            self.last_rss, est.sse, self.estimate, self.covariance, self.information,
+            self.noise, self.chan, self.target_path, self.target, self.positions,
+            self.headings, self.epoch, self.hist_pos, self.hist_rss, self.last_rss, est.sse,
+            est.moments, self.estimate, self.covariance, self.information,
             self.error, self.search_epoch, self.kept_idx, self.kept_pri, self.kept_n,
             self.frame, self.frame_n, self.potential, self.sigma_k, self.done,
         )  # fmt: skip
@@ -214,7 +218,7 @@ class Simulation:
                 self.target[b] = cfg.target_position_m
             self.noise[b] = rng.standard_normal(shape)
             if self._channel_drawn:
-                self.chan_c[b], self.chan_sigma[b] = draw_channel(rng, cfg)
+                self.chan[b] = draw_channel(rng, cfg)
             if self._motion is not None:
                 path = np.asarray(self._motion(rng, self.target[b].copy(), cfg), dtype=np.float64)
                 if path.shape != self.target_path.shape[1:]:
@@ -375,4 +379,5 @@ class Simulation:
             covariance=_frozen(self.covariance[b]),
             config=self.scenario,
             grid_sse=_frozen(self.estimator.sse[b]),
+            estimator=self.estimator_config,
         )

@@ -6,7 +6,8 @@ termination); :func:`stage_params` builds their one parameter record from the co
 :class:`~rigid_env.core.simulation.Simulation` is built. What a stage draws per episode is
 drawn at reset from the episode's own generator, after the target and the shadowing (so that a
 scenario without the draw keeps the same random stream): :func:`draw_channel` (the true
-path-loss exponent and shadowing std, when drawn from a range), then the target's trajectory
+path-loss exponent, shadowing std and transmit power, when drawn from a range), then the
+target's trajectory
 (:mod:`rigid_env.core.motion`, when it moves).
 """
 
@@ -17,7 +18,7 @@ import math
 import numpy as np
 
 from rigid_env.core.channel import log_range_coefficient
-from rigid_env.core.config import EstimatorConfig, RewardConfig, ScenarioConfig
+from rigid_env.core.config import EstimatorConfig, RewardConfig, ScenarioConfig, model_height_m
 from rigid_env.core.estimator import MIN_SIGMA_DB
 from rigid_env.core.fim import fisher_coefficient
 from rigid_env.core.kernels import stages as ks
@@ -49,13 +50,14 @@ def stage_params(
     """The stages' parameter record, ``ndarray of shape (1,)`` of dtype ``PARAMS_DTYPE``.
 
     The estimator model is the nominal channel of ``scenario`` (its ``tx_power_dbm``,
-    ``path_loss_exponent`` and ``shadowing_std_db``), whatever the episode's true channel.
+    ``path_loss_exponent`` and ``shadowing_std_db``), whatever the episode's true channel, with
+    the transmit power known or not and the height ``dz`` of ``estimator``
+    (:func:`~rigid_env.core.config.model_height_m`).
     """
     p = np.zeros(1, dtype=ks.PARAMS_DTYPE)
     r = p[0]
     r["motion"]["moving"] = scenario.target_motion != "static"
     ch = r["channel"]
-    ch["tx_power_dbm"] = scenario.tx_power_dbm
     ch["s0"] = scenario.reference_distance_m
     dz = scenario.uav_altitude_m - scenario.target_altitude_m
     ch["dz2"] = dz * dz
@@ -69,6 +71,8 @@ def stage_params(
     es["prior_std"] = estimator.prior_std
     es["refine"] = estimator.refine != "none"
     es["refine_iterations"] = estimator.refine_iterations
+    es["profiled"] = estimator.power_unknown
+    es["dz2"] = model_height_m(scenario, estimator) ** 2
     rw = r["reward"]
     rw["kind"] = REWARD_KIND_CODES[reward.kind]
     rw["priority"] = (
@@ -93,13 +97,13 @@ def stage_params(
     return p
 
 
-def draw_channel(rng: np.random.Generator, scenario: ScenarioConfig) -> tuple[float, float]:
-    """The episode's true channel: ``(c, sigma)``, the path-loss coefficient
-    ``5 beta / ln 10`` and the shadowing std [dB].
+def draw_channel(rng: np.random.Generator, scenario: ScenarioConfig) -> tuple[float, float, float]:
+    """The episode's true channel: ``(P0, c, sigma)``, the transmit power [dBm], the path-loss
+    coefficient ``5 beta / ln 10`` and the shadowing std [dB].
 
-    ``beta`` is drawn uniformly from ``path_loss_exponent_range`` and then ``sigma`` from
-    ``shadowing_std_range_db`` where these are set (one uniform each, in that order); else the
-    nominal value, and nothing is drawn.
+    ``beta`` is drawn uniformly from ``path_loss_exponent_range``, then ``sigma`` from
+    ``shadowing_std_range_db``, then ``P0`` from ``tx_power_range_dbm``, each where it is set
+    (one uniform each, in that order); else the nominal value, and nothing is drawn.
     """
     beta = scenario.path_loss_exponent
     if scenario.path_loss_exponent_range is not None:
@@ -107,5 +111,8 @@ def draw_channel(rng: np.random.Generator, scenario: ScenarioConfig) -> tuple[fl
     sigma = scenario.shadowing_std_db
     if scenario.shadowing_std_range_db is not None:
         sigma = float(rng.uniform(*scenario.shadowing_std_range_db))
-    assert math.isfinite(beta) and math.isfinite(sigma)
-    return log_range_coefficient(beta), sigma
+    p0 = scenario.tx_power_dbm
+    if scenario.tx_power_range_dbm is not None:
+        p0 = float(rng.uniform(*scenario.tx_power_range_dbm))
+    assert math.isfinite(beta) and math.isfinite(sigma) and math.isfinite(p0)
+    return p0, log_range_coefficient(beta), sigma

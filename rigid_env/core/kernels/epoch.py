@@ -41,8 +41,7 @@ __all__ = [
 
 STATE_FIELDS = (
     "noise",
-    "chan_c",
-    "chan_sigma",
+    "chan",
     "target_path",
     "target",
     "positions",
@@ -52,6 +51,7 @@ STATE_FIELDS = (
     "hist_rss",
     "last_rss",
     "sse",
+    "moments",
     "estimate",
     "covariance",
     "information",
@@ -83,8 +83,8 @@ def _epoch_one(
     j: int,
     out: np.ndarray,
 ) -> None:
-    (noise, chan_c, chan_sigma, target_path, target, positions, headings, epoch, hist_pos,
-     hist_rss, last_rss, sse, estimate, covariance, information, error, search_epoch, kept_idx,
+    (noise, chan, target_path, target, positions, headings, epoch, hist_pos, hist_rss,
+     last_rss, sse, moments, estimate, covariance, information, error, search_epoch, kept_idx,
      kept_pri, kept_n, frame, frame_n, phi_prev, sigma_k, done) = state  # fmt: skip
     grid_x, grid_y, region = const
     p = params[0]
@@ -101,14 +101,15 @@ def _epoch_one(
     move_target(p.motion, e, ep, target_path, target)
     base = ep * ni
     for i in range(ni):
-        rss = measure(p.channel, e, i, ep, positions, target, chan_c, chan_sigma, noise)
+        rss = measure(p.channel, e, i, ep, positions, target, chan, noise)
         hist_pos[e, base + i, 0] = positions[e, i, 0]
         hist_pos[e, base + i, 1] = positions[e, i, 1]
         hist_rss[e, base + i] = rss
         last_rss[e, i] = rss
     n = base + ni
     update_estimate(p.estimator, e, ep, n, grid_x, grid_y, region, positions, last_rss,
-                    hist_pos, hist_rss, sse, estimate, covariance, information)  # fmt: skip
+                    hist_pos, hist_rss, sse, moments, estimate, covariance,
+                    information)  # fmt: skip
     err = math.hypot(estimate[e, 0] - target[e, 0], estimate[e, 1] - target[e, 1])
     error[e] = err
     success, terminated, truncated = terminate(p.termination, err, ep)
@@ -151,16 +152,18 @@ def epoch_batch(
         where the UAVs are (a reset).
     state : tuple of ndarray, in the order of :data:`STATE_FIELDS`
         ``noise`` (B, H + 1, I): the standard-normal shadowing of every epoch, drawn at reset;
-        the episode's true channel ``chan_c`` (B,) (path-loss coefficient ``5 beta / ln 10``)
-        and ``chan_sigma`` (B,) (shadowing std [dB]); ``target_path`` (B, H + 1, 2), the
-        target's trajectory (read only for a moving target); ``target`` (B, 2), ``positions``
-        (B, I, 2), ``headings`` (B, I), ``epoch`` (B,), ``hist_pos`` (B, N, 2), ``hist_rss``
-        (B, N), ``last_rss`` (B, I), ``sse`` (B, ny, nx), ``estimate`` (B, 2), ``covariance``
-        and ``information`` (B, 2, 2), ``error`` (B,), ``search_epoch`` (B,); the reward's
-        pruning queue ``kept_idx``, ``kept_pri`` (B, K), ``kept_n`` (B,); written: the
-        reward's framework ``frame`` (B, K + 1, 2) (kept vertices, then the estimate) and
-        ``frame_n`` (B,); the potential ``potential`` (B,), the framework's ``sigma_k`` (B,)
-        (rigidity reward) and ``done`` (B,) (after a step).
+        ``chan`` (B,): the episode's true channel (``TRUTH_DTYPE`` of
+        :mod:`~rigid_env.core.kernels.stages`: transmit power, path-loss coefficient, shadowing
+        std); ``target_path`` (B, H + 1, 2): the target's trajectory (read only for a moving
+        target); ``target`` (B, 2), ``positions`` (B, I, 2), ``headings`` (B, I), ``epoch``
+        (B,), ``hist_pos`` (B, N, 2), ``hist_rss`` (B, N), ``last_rss`` (B, I), ``sse``
+        (B, ny, nx), ``moments`` (B, 2, ny, nx) (the grid's residual sums with the power
+        unknown; not read otherwise), ``estimate`` (B, 2), ``covariance`` and ``information``
+        (B, 2, 2), ``error`` (B,), ``search_epoch`` (B,); the reward's pruning queue
+        ``kept_idx``, ``kept_pri`` (B, K), ``kept_n`` (B,); written: the reward's framework
+        ``frame`` (B, K + 1, 2) (kept vertices, then the estimate) and ``frame_n`` (B,); the
+        potential ``potential`` (B,), the framework's ``sigma_k`` (B,) (rigidity reward) and
+        ``done`` (B,) (after a step).
     const : tuple of ndarray
         ``grid_x`` (nx,), ``grid_y`` (ny,): the estimator's cell centres; ``region`` (4,): its
         search region (x_min, x_max, y_min, y_max).

@@ -10,7 +10,8 @@ in this order for every epoch:
 1. :func:`move_target` (target motion): the target's position at this epoch, read from its
    trajectory, which :mod:`rigid_env.core.motion` draws at reset.
 2. :func:`measure` (channel): the RSS of one UAV: the true channel of the episode (its own
-   path-loss coefficient and shadowing std, drawn at reset) over the 3-D range.
+   transmit power, path-loss coefficient and shadowing std, drawn at reset: the state array
+   ``chan`` of :data:`TRUTH_DTYPE`) over the 3-D range.
 3. :func:`update_estimate` (estimator model): add the epoch's measurements to the likelihood
    grid, refit, and the Cramer-Rao covariance, under the model the estimator assumes.
 4. :func:`update_framework`, :func:`potential` and :func:`shaped_reward` (reward): the
@@ -29,7 +30,12 @@ import math
 import numpy as np
 from numba import njit
 
-from rigid_env.core.kernels.estimator import crlb_one, estimate_one, grid_add_one
+from rigid_env.core.kernels.estimator import (
+    crlb_one,
+    estimate_one,
+    grid_add_one,
+    grid_add_profiled_one,
+)
 from rigid_env.core.kernels.rigidity import queue_push, sigma_k_dense, sigma_k_one
 
 __all__ = [
@@ -47,6 +53,7 @@ __all__ = [
     "REWARD_RIGIDITY",
     "REWARD_SPARSE",
     "TERMINATION_DTYPE",
+    "TRUTH_DTYPE",
     "measure",
     "move_target",
     "potential",
@@ -66,10 +73,13 @@ the framework's pruning queue: measured RSS, most recent, Fisher weight at the e
 MOTION_DTYPE = np.dtype([("moving", "?")])
 """Target motion: ``moving``: read the target from its trajectory each epoch (False: it stays
 where reset put it; no trajectory is drawn)."""
-CHANNEL_DTYPE = np.dtype([("tx_power_dbm", "f8"), ("s0", "f8"), ("dz2", "f8")])
-"""The true channel's fixed parameters: ``P0`` [dBm], the reference distance ``s0`` [m] and
-the squared height difference UAV - target ``dz^2`` [m^2]. The path-loss coefficient and the
-shadowing std are the episode's own (state arrays ``chan_c``, ``chan_sigma``)."""
+CHANNEL_DTYPE = np.dtype([("s0", "f8"), ("dz2", "f8")])
+"""The true channel's fixed parameters: the reference distance ``s0`` [m] and the squared
+height difference UAV - target ``dz^2`` [m^2]. The transmit power, path-loss coefficient and
+shadowing std are the episode's own (the state array ``chan``, :data:`TRUTH_DTYPE`)."""
+TRUTH_DTYPE = np.dtype([("tx_power_dbm", "f8"), ("c", "f8"), ("sigma", "f8")])
+"""One episode's true channel (state ``chan`` (B,)): ``P0`` [dBm], ``c = 5 beta / ln 10``, the
+shadowing std [dB]; the nominal values unless the scenario draws them at reset."""
 ESTIMATOR_DTYPE = np.dtype(
     [
         ("p0", "f8"),
@@ -79,11 +89,15 @@ ESTIMATOR_DTYPE = np.dtype(
         ("prior_std", "f8"),
         ("refine", "?"),
         ("refine_iterations", "i8"),
+        ("profiled", "?"),
+        ("dz2", "f8"),
     ]
 )
 """The model the estimator assumes (the nominal channel): ``P0``, ``c = 5 beta / ln 10``,
 ``s0``, the Fisher coefficient ``b``, the prior's std [m]; Levenberg-Marquardt on/off and its
-most iterations."""
+most iterations; ``profiled``: the transmit power unknown (estimated with the position,
+profiled out per grid cell); ``dz2``: the squared height of the UAVs above the target it
+assumes [m^2]."""
 REWARD_DTYPE = np.dtype(
     [
         ("kind", "i8"),
@@ -136,15 +150,14 @@ def measure(
     ep: int,
     positions: np.ndarray,
     target: np.ndarray,
-    chan_c: np.ndarray,
-    chan_sigma: np.ndarray,
+    chan: np.ndarray,
     noise: np.ndarray,
 ) -> float:
     """Channel: the RSS [dBm] UAV ``i`` of episode ``e`` measures at epoch ``ep``.
 
-    ``P0 - c_e ln(max(s^2, s0^2) / s0^2) + sigma_e n`` with the 3-D range
-    ``s^2 = dx^2 + dy^2 + dz^2``, the episode's true ``c_e`` (``chan_c``) and ``sigma_e``
-    (``chan_sigma``), and its pre-drawn standard normal ``n = noise[e, ep, i]``.
+    ``P0_e - c_e ln(max(s^2, s0^2) / s0^2) + sigma_e n`` with the 3-D range
+    ``s^2 = dx^2 + dy^2 + dz^2``, the episode's true ``P0_e``, ``c_e`` and ``sigma_e``
+    (``chan[e]``), and its pre-drawn standard normal ``n = noise[e, ep, i]``.
     """
     ddx = positions[e, i, 0] - target[e, 0]
     ddy = positions[e, i, 1] - target[e, 1]
@@ -152,7 +165,8 @@ def measure(
     s02 = ch.s0 * ch.s0
     if s2 < s02:
         s2 = s02
-    return ch.tx_power_dbm - chan_c[e] * math.log(s2 / s02) + chan_sigma[e] * noise[e, ep, i]
+    t = chan[e]
+    return t.tx_power_dbm - t.c * math.log(s2 / s02) + t.sigma * noise[e, ep, i]
 
 
 @njit(cache=True, error_model="numpy")
@@ -169,6 +183,7 @@ def update_estimate(
     hist_pos: np.ndarray,
     hist_rss: np.ndarray,
     sse: np.ndarray,
+    moments: np.ndarray,
     estimate: np.ndarray,
     covariance: np.ndarray,
     information: np.ndarray,
@@ -178,9 +193,16 @@ def update_estimate(
     The grid (``grid_x``, ``grid_y``, ``sse``) gets the ``I`` new terms, the estimate is the
     best cell refined by Levenberg-Marquardt over the ``n`` measurements (from the previous
     estimate after epoch 0), kept in ``region``; ``covariance`` and ``information`` are the
-    Cramer-Rao bound's at the estimate.
+    Cramer-Rao bound's at the estimate. With ``es.profiled`` (the power unknown) the grid holds
+    each cell's cost at its ML power, from the residual sums ``moments`` (B, 2, ny, nx), and
+    the fit and the bound are the three-parameter ones.
     """
-    grid_add_one(sse[e], grid_x, grid_y, positions[e], last_rss[e], es.p0, es.c, es.s0)
+    if es.profiled:
+        grid_add_profiled_one(sse[e], moments[e], n, grid_x, grid_y, positions[e], last_rss[e],
+                              es.p0, es.c, es.s0, es.dz2)  # fmt: skip
+    else:
+        grid_add_one(sse[e], grid_x, grid_y, positions[e], last_rss[e], es.p0, es.c, es.s0,
+                     es.dz2)  # fmt: skip
     estimate_one(
         sse[e],
         grid_x,
@@ -196,9 +218,12 @@ def update_estimate(
         es.p0,
         es.c,
         es.s0,
+        es.dz2,
+        es.profiled,
         estimate[e],
     )
-    crlb_one(estimate[e], hist_pos[e], n, es.b, es.s0, es.prior_std, covariance[e], information[e])
+    crlb_one(estimate[e], hist_pos[e], n, es.b, es.s0, es.dz2, es.profiled, es.prior_std,
+             covariance[e], information[e])  # fmt: skip
 
 
 @njit(cache=True, error_model="numpy")
