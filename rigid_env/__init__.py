@@ -68,7 +68,7 @@ for _id, _scenario in SCENARIOS.items():
             id=_id,
             entry_point="rigid_env.envs.gym_env:RSSLocalizationEnv",
             vector_entry_point="rigid_env.envs.vector_env:RSSLocalizationVectorEnv",
-            kwargs=dict(_scenario.kwargs),
+            kwargs=_scenario.registry_kwargs(),
         )
 
 

@@ -31,7 +31,7 @@ def test_scenarios_and_the_registry_agree() -> None:
     assert ours == set(SCENARIOS)
     for sid, sc in SCENARIOS.items():
         assert sc.id == sid and sc.tests and sc.title
-        assert dict(gym.spec(sid).kwargs) == dict(sc.kwargs)
+        assert dict(gym.spec(sid).kwargs) == sc.registry_kwargs()
     assert SCENARIOS[rigid_env.ENV_ID].kwargs == {}  # the paper's scenario is the defaults
 
 
@@ -57,7 +57,37 @@ def test_scenarios_differ_in_what_they_name() -> None:
     assert cfg["rigid_env/RSSSearchMismatch-v0"].path_loss_exponent == 2.0  # assumed
     assert cfg["rigid_env/RSSSearchMoving-v0"].target_motion == "random_walk"
     assert cfg["rigid_env/RSSSearchAltitude-v0"].uav_altitude_m == 60.0
+    unknown = SCENARIOS["rigid_env/RSSSearchUnknownPower-v0"]
+    assert cfg[unknown.id].tx_power_range_dbm == (-7.0, 13.0)
+    assert unknown.estimator_config().power_unknown
+    assert gym.make(unknown.id).unwrapped.sim.estimator_config.power_unknown
+    assert not any(sc.estimator for sid, sc in SCENARIOS.items() if sid != unknown.id)
     assert len(set(cfg.values())) == len(cfg)
+
+
+def test_the_unknown_power_scenario_reaches_every_view() -> None:
+    """The scenario's estimator (power unknown) in Gymnasium, PettingZoo, the batched env and
+    the evaluation; a scenario field overridden resolves the region against the new config."""
+    from rigid_env.evaluation import EvaluationConfig
+
+    sid = "rigid_env/RSSSearchUnknownPower-v0"
+    sc = SCENARIOS[sid]
+    views = {
+        "gym": gym.make(sid).unwrapped.sim,
+        "pettingzoo": sc.parallel_env().sim,
+        "vector": gym.make_vec(sid, num_envs=2, vectorization_mode="vector_entry_point").sim,
+    }
+    for name, sim in views.items():
+        assert sim.estimator_config == sc.estimator_config(), name
+        assert sim.estimator_config.transmit_power == "unknown", name
+        assert sim.scenario.tx_power_range_dbm == (-7.0, 13.0), name
+    assert EvaluationConfig(scenario=sc.config(), estimator=sc.estimator_config()).estimator == (
+        sc.estimator_config()
+    )
+    small = (-150.0, 150.0, -150.0, 150.0)  # holds the UAVs' base at (-125, -125)
+    penv = sc.parallel_env(target_region_m=small)
+    assert penv.sim.estimator_config.region_m == small
+    assert penv.sim.estimator_config.transmit_power == "unknown"
 
 
 def test_the_oracle_is_not_a_planner() -> None:

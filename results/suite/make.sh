@@ -33,9 +33,9 @@ JOBS=${JOBS:-2} # runs training at a time
 # folder (under results/suite)/name mode reward seed [options], the leaderboard's runs first:
 # the search task's reward ablation (3 seeds each; "error": the privileged error potential,
 # docs/method.md section 6) and one sparse-reward model per other scenario (the mismatched
-# channel, moving target and altitude scenarios of issue 23 included: 500,000 steps each);
-# then the ablation's: the PPO tuning ablation (discount 0.995, no entropy bonus, 5x the error
-# shaping, the 3M-step wider network; one seed each) and the observation ablation.
+# channel, moving target, altitude and unknown-power scenarios of issue 23 included: 500,000
+# steps each); then the ablation's: the PPO tuning ablation (discount 0.995, no entropy bonus,
+# 5x the error shaping, the 3M-step wider network; one seed each) and the observation ablation.
 RUNS=(
   "models/RSSSearch-v0/central-sparse-s0 central sparse 0 ${UNIFORM[*]}"
   "models/RSSSearchHarsh-v0/central-sparse-s0 central sparse 0 ${UNIFORM[*]} --shadowing-std-db 8 --steps 500000"
@@ -55,6 +55,7 @@ RUNS=(
   "models/RSSSearchMismatch-v0/central-sparse-s0 central sparse 0 ${UNIFORM[*]} --path-loss-exponent-range [1.5,4.1] --shadowing-std-range-db [2.2,5.3] --steps 500000"
   "models/RSSSearchMoving-v0/central-sparse-s0 central sparse 0 ${UNIFORM[*]} --target-motion random_walk --steps 500000"
   "models/RSSSearchAltitude-v0/central-sparse-s0 central sparse 0 ${UNIFORM[*]} --uav-altitude-m 60 --steps 500000"
+  "models/RSSSearchUnknownPower-v0/central-sparse-s0 central sparse 0 ${UNIFORM[*]} --tx-power-range-dbm [-7,13] --estimator-transmit-power unknown --steps 500000"
   "models/RSSSearch-v0/central-sparse-term-s0 central sparse 0 ${UNIFORM[*]} --terminate-on-success true --steps 500000"
   "models/RSSSearch-v0/central-rigidity-term-s0 central rigidity 0 ${UNIFORM[*]} --terminate-on-success true --steps 500000"
   "ablation/models/central-fim-g995-s0 central fim 0 ${UNIFORM[*]} --reward-gamma 0.995"

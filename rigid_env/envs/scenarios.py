@@ -17,6 +17,7 @@ id                                     what it tests
 ``rigid_env/RSSSearchMismatch-v0``     the search when the true channel is not the assumed one
 ``rigid_env/RSSSearchMoving-v0``       the search for a target walking at 1.4 m/s
 ``rigid_env/RSSSearchAltitude-v0``     the search with the UAVs flying 60 m above ground
+``rigid_env/RSSSearchUnknownPower-v0`` the search for a target of unknown transmit power
 =====================================  ===================================================
 
 >>> sorted(SCENARIOS)[:2]
@@ -32,7 +33,7 @@ from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any
 
-from rigid_env.core.config import ScenarioConfig
+from rigid_env.core.config import EstimatorConfig, ScenarioConfig, estimator_for
 
 __all__ = ["SCENARIOS", "Scenario", "scenario_slug"]
 
@@ -49,15 +50,33 @@ class Scenario:
     """what the scenario tests, and why policies should differ on it"""
     kwargs: Mapping[str, Any] = field(default_factory=dict)
     """the ScenarioConfig fields it sets (the registry's kwargs)"""
+    estimator: Mapping[str, Any] = field(default_factory=dict)
+    """the EstimatorConfig fields it sets: the model the searcher assumes, where the scenario
+    is about it (the registry passes them as the env's ``estimator`` keyword; the region stays
+    :func:`~rigid_env.core.config.estimator_for`'s)"""
 
     def config(self) -> ScenarioConfig:
         """The scenario's :class:`~rigid_env.core.config.ScenarioConfig`."""
         return ScenarioConfig(**dict(self.kwargs))
 
+    def estimator_config(self) -> EstimatorConfig:
+        """The scenario's estimator: :attr:`estimator`'s fields, the region resolved."""
+        return estimator_for(self.config(), dict(self.estimator))
+
+    def registry_kwargs(self) -> dict[str, Any]:
+        """The keywords Gymnasium's registry passes to the env: :attr:`kwargs`, and
+        ``estimator`` where the scenario sets estimator fields."""
+        out = dict(self.kwargs)
+        if self.estimator:
+            out["estimator"] = dict(self.estimator)
+        return out
+
     def parallel_env(self, **kwargs: Any) -> Any:
         """The scenario as a PettingZoo parallel env (kwargs: as ``rigid_env.parallel_env``)."""
         from rigid_env.envs.pettingzoo_env import parallel_env
 
+        if self.estimator:  # a dict: its region resolved against the overridden config
+            kwargs.setdefault("estimator", dict(self.estimator))
         return parallel_env(config=self.config(), **kwargs)
 
 
@@ -145,11 +164,23 @@ _SCENARIOS = (
         id="rigid_env/RSSSearchAltitude-v0",
         title="altitude 60 m",
         tests="The search with the UAVs 60 m above a target on the ground: the channel uses the "
-        "3-D range, so within ~60 m of the target the RSS hardly changes with the ground "
-        "distance, and flying over the target, which the oracle and near-field geometry rely "
-        "on, tells little. It tests which policies still locate the target to 50 m when the "
-        "closest range is 60 m.",
+        "3-D range (the estimator, its bound and the planners know the height), so within ~60 m "
+        "of the target the RSS hardly changes with the ground distance, and flying over the "
+        "target, which the oracle and near-field geometry rely on, tells little. It tests "
+        "which policies still locate the target to 50 m when the closest range is 60 m.",
         kwargs={"target_sampling": "uniform", "uav_altitude_m": 60.0},
+    ),
+    Scenario(
+        id="rigid_env/RSSSearchUnknownPower-v0",
+        title="unknown transmit power",
+        tests="The search for a phone whose transmit power its network's power control sets: "
+        "each episode's true P0 is drawn from -7 to 13 dBm (the nominal 3 dBm +- 10 dB) and the "
+        "estimator fits it with the position (the ML estimate over position and power, the "
+        "three-parameter Cramer-Rao bound; the FIM and rigidity planners on the same model). "
+        "Without the power one RSS says nothing about the range, only differences between "
+        "measurements do: it tests which policies gather informative differences fastest.",
+        kwargs={"target_sampling": "uniform", "tx_power_range_dbm": (-7.0, 13.0)},
+        estimator={"transmit_power": "unknown"},
     ),
 )
 

@@ -159,6 +159,7 @@ def run_suite(
                 base_seed=config.base_seed,
                 timing_episodes=0,
                 scenario=SCENARIOS[sid].config(),
+                estimator=SCENARIOS[sid].estimator_config(),
             )
             started = (sub / "config.json").exists()
             print(f"suite: {sid} -> {sub}", file=err)
