@@ -336,6 +336,10 @@ def _missing_rl_packages() -> list[str]:
 def _train(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
     import dataclasses
 
+    if getattr(ns, "algo", "ppo") != "ppo":
+        return _train_marl(ns, argv)
+    if hasattr(ns, "critic_arch"):
+        raise ValueError("--critic-arch is an option of --algo mappo|ippo (PPO's net_arch is both)")
     missing = _missing_rl_packages()
     if missing:
         print(
@@ -395,6 +399,83 @@ def _train(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
         print("env steps/s       - (the run had already reached its timesteps)")
     if res.model_path is None:
         print(f"interrupted; continue with: rigid-env train --out {res.out} --resume")
+        return EXIT_INTERRUPTED
+    print(f"wrote             {res.model_path}")
+    return EXIT_OK
+
+
+def _train_marl(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
+    """``rigid-env train --algo mappo|ippo``: :func:`agents.marl.train_marl`."""
+    import dataclasses
+    import importlib.util
+
+    missing = [m for m in ("torch", "torchrl", "tensordict") if importlib.util.find_spec(m) is None]
+    if missing:
+        print(
+            f"rigid-env: error: --algo {ns.algo} needs the marl extra ({', '.join(missing)} not "
+            'installed); install it with: pip install "rigid-env[marl]"',
+            file=sys.stderr,
+        )
+        return EXIT_USAGE
+    from agents.marl import MarlConfig, load_marl_run_config, train_marl
+    from agents.ppo import TrainConfig
+
+    marl_fields = {f.name for f in dataclasses.fields(MarlConfig)}
+    ppo_only = sorted(k for k in given_options(TrainConfig, ns) if k not in marl_fields)
+    if ppo_only:
+        flags = ", ".join("--" + k.replace("_", "-") for k in ppo_only)
+        raise ValueError(f"{flags}: option(s) of --algo ppo, not of --algo {ns.algo}")
+    command = ["rigid-env", *(argv if argv is not None else sys.argv[1:])]
+    if ns.resume:
+        if not hasattr(ns, "out"):
+            raise ValueError("--resume needs --out, the folder of the run to continue")
+        allowed = {"out", "timesteps", "func", "command", "algo", *_TRAIN_RUN_OPTIONS}
+        extra = sorted(k for k in vars(ns) if k not in allowed)
+        if extra:
+            flags = ", ".join("--" + k.replace("_", "-") for k in extra)
+            raise ValueError(
+                f"with --resume the saved config.json is used; only --timesteps may change, "
+                f"got {flags}"
+            )
+        try:
+            saved = load_marl_run_config(ns.out)[0]
+        except FileNotFoundError as exc:
+            print(f"rigid-env: error: {exc}", file=sys.stderr)
+            return EXIT_USAGE
+        if saved.algo != ns.algo:
+            raise ValueError(f"the run in {ns.out} is --algo {saved.algo}, not {ns.algo}")
+        cfg = dataclasses.replace(
+            saved, out=ns.out, timesteps=getattr(ns, "timesteps", saved.timesteps)
+        )
+        scenario = estimator = reward = None
+    else:
+        cfg = MarlConfig(algo=ns.algo, **given_options(MarlConfig, ns))
+        scenario = dataclass_from_options(ScenarioConfig, ns)
+        estimator = _estimator_from_options(ns, scenario)
+        reward = dataclass_from_options(RewardConfig, ns, prefix="reward_")
+    try:
+        res = train_marl(
+            cfg,
+            scenario,
+            estimator,
+            reward,
+            resume=ns.resume,
+            force=ns.force,
+            progress=not ns.no_progress,
+            command=command,
+        )
+    except FileNotFoundError as exc:
+        print(f"rigid-env: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    print(f"algo              {cfg.algo}")
+    print(f"env steps         {res.env_steps_total}")
+    if res.env_steps:
+        print(f"env steps/s       {res.env_steps_per_s:.1f}")
+    else:
+        print("env steps/s       - (the run had already reached its timesteps)")
+    if res.model_path is None:
+        print(f"interrupted; continue with: rigid-env train --algo {cfg.algo} --out {res.out} "
+              "--resume")  # fmt: skip
         return EXIT_INTERRUPTED
     print(f"wrote             {res.model_path}")
     return EXIT_OK
@@ -569,6 +650,21 @@ def build_parser() -> argparse.ArgumentParser:
         choices=list(REWARD_KINDS),
         default=argparse.SUPPRESS,
         help="the reward's kind (short for --reward-kind; default: 'rigidity')",
+    )
+    t.add_argument(
+        "--algo",
+        choices=("ppo", "mappo", "ippo"),
+        default="ppo",
+        help="ppo: stable-baselines3 PPO (--mode central|shared); mappo, ippo: TorchRL's PPO "
+        "loss on the batched multi-agent env, one actor shared by the UAVs (extra marl; "
+        "timesteps are env steps; agents.marl.MarlConfig's defaults: 1024 envs, 32-step "
+        "rollouts, minibatches of 8192, 4 epochs, --agent-id onehot)",
+    )
+    t.add_argument(
+        "--critic-arch",
+        type=lambda v: tuple(int(x) for x in v.replace(",", " ").split()),
+        default=argparse.SUPPRESS,
+        help="--algo mappo|ippo: hidden layers of the critic, e.g. '128,128' (default: 128,128)",
     )
     t.add_argument("--resume", action="store_true", help="continue the run in --out")
     t.add_argument(

@@ -14,7 +14,11 @@ import re
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["PAPER_POLICIES", "PolicySpec"]
+__all__ = ["LEARNED_POLICIES", "PAPER_POLICIES", "PolicySpec"]
+
+LEARNED_POLICIES: tuple[str, ...] = ("ppo", "marl")
+"""The names of trained models: ``ppo:<model.zip>`` (SB3) and ``marl:<run folder>`` (MAPPO,
+IPPO); the text after the colon is their ``path``."""
 
 PAPER_POLICIES: tuple[str, ...] = (
     "fim",
@@ -81,7 +85,7 @@ class PolicySpec:
         label, eq, name = head.partition("=")
         if not eq:
             label, name = "", head
-        if name.strip() == "ppo" and opts and "=" not in opts:
+        if name.strip() in LEARNED_POLICIES and opts and "=" not in opts:
             opts = "path=" + opts  # ppo:<model.zip> is short for ppo:path=<model.zip>
         options: list[tuple[str, Any]] = []
         for item in filter(None, (s.strip() for s in opts.split(","))):
@@ -110,6 +114,8 @@ class PolicySpec:
         opts = self.literal_options() if literal else dict(self.options)
         if self.name == "ppo":  # a trained PPO model (extra "rl"); see agents.ppo_policy
             return importlib.import_module("agents.ppo_policy").PPOPolicy(**opts)
+        if self.name == "marl":  # a MAPPO/IPPO run (extra "marl"); see agents.marl_policy
+            return importlib.import_module("agents.marl_policy").MarlPolicy(**opts)
         if self.name == "oracle":  # the suite's cheating reference, never a planner
             from rigid_env.evaluation.oracle import OraclePolicy
 

@@ -39,7 +39,7 @@ from rigid_env.envs.scenarios import SCENARIOS, scenario_slug
 from rigid_env.evaluation.config import EvaluationConfig
 from rigid_env.evaluation.metrics import censored_quantile, first_time_at_least
 from rigid_env.evaluation.orchestrate import run_evaluation
-from rigid_env.evaluation.policies import PolicySpec
+from rigid_env.evaluation.policies import LEARNED_POLICIES, PolicySpec
 from rigid_env.fileio import FolderLock, atomic_write
 
 __all__ = [
@@ -251,7 +251,9 @@ def _scenario_board(folder: Path, samples: int, seed: int = 0) -> dict[str, Any]
                 else [None, None]
             ),
         }
-    learned = {label for label, s in summary["policies"].items() if s.get("name") == "ppo"}
+    learned = {
+        label for label, s in summary["policies"].items() if s.get("name") in LEARNED_POLICIES
+    }
     at60 = {label: (row["success_rate_60s"] or 0.0) for label, row in board.items()}
     return {
         "horizon_s": horizon,
