@@ -6,11 +6,19 @@ Two modes (method.md section 6):
     one policy over the Gymnasium env (:class:`rigid_env.envs.gym_env.RSSLocalizationEnv`), one
     ``MultiDiscrete([41] * I)`` action per step (a heading index per UAV);
 ``shared``
-    one policy shared by every UAV of the PettingZoo env
-    (:class:`rigid_env.envs.pettingzoo_env.RSSLocalizationParallelEnv`), each UAV acting on its own
-    observation (own block first); every ``(copy, UAV)`` pair is one slot of
-    :class:`agents.sb3_adapters.ParallelEnvVecEnv`, so SB3's timesteps count UAV steps (one epoch
-    of a copy is ``I`` timesteps).
+    one policy shared by every UAV, each acting on its own per-agent observation (own block
+    first; ``TrainConfig.agent_id`` appends its identity); every ``(episode, UAV)`` pair is one
+    SB3 slot: of :class:`agents.sb3_adapters.SharedBatchedVecEnv` (``vec`` "auto"/"batched":
+    ``n_envs`` episodes in one batched simulation call per step) or of
+    :class:`agents.sb3_adapters.ParallelEnvVecEnv` (``vec="pettingzoo"``: ``n_envs`` copies of
+    :class:`rigid_env.envs.pettingzoo_env.RSSLocalizationParallelEnv`, the earlier path).
+
+``TrainConfig.timesteps`` counts env steps (epochs of one episode) in both modes. In the shared
+mode SB3 counts one timestep per slot, ``I`` per env step, so the run asks SB3 for
+``timesteps * I`` (``config.json``: ``"timesteps_unit": "env_steps"`` and
+``"sb3_total_timesteps"``); checkpoint names and ``curves.csv`` keep SB3's count. A shared run
+written before this (no ``timesteps_unit`` in its ``config.json``) counted SB3 timesteps and
+resumes as it was, on the PettingZoo copies.
 
 Training episodes end on success (``terminate_on_success``). The discount of PPO is the reward's
 ``gamma`` (:class:`rigid_env.core.config.RewardConfig`), so the potential-based shaping is exact for
@@ -46,6 +54,7 @@ from typing import Any, Literal
 import numpy as np
 
 from rigid_env.core.config import (
+    AgentIdKind,
     EstimatorConfig,
     ObservationConfig,
     ObservationKind,
@@ -82,17 +91,20 @@ class TrainConfig:
     """"central": one policy steers every UAV (Gymnasium env); "shared": one policy shared by
     every UAV, each on its own observation (PettingZoo env)"""
     timesteps: int = 1_000_000
-    """total SB3 timesteps of the run (shared mode: UAV steps, I per epoch of a copy)"""
+    """total env steps of the run (epochs of one episode; shared mode: SB3 counts I timesteps,
+    one per UAV, per env step, and is asked for timesteps * I)"""
     seed: int = 0
     """seed of PPO (torch, numpy) and of the envs (copy c gets seed + c)"""
     out: str | None = None
     """run folder (default: a new out/train-<date>-<time>)"""
     n_envs: int = 8
     """env copies stepped together (shared mode: each holds I slots)"""
-    vec: Literal["auto", "dummy", "subproc", "batched"] = "auto"
+    vec: Literal["auto", "dummy", "subproc", "batched", "pettingzoo"] = "auto"
     """central mode: "batched" (one numpy-batched RSSLocalizationVectorEnv; what "auto" picks),
     "dummy" (SB3 DummyVecEnv of single envs, one process) or "subproc" (SB3 SubprocVecEnv, one
-    process per copy); the shared mode always uses the PettingZoo adapter ("auto")"""
+    process per copy); shared mode: "batched" (n_envs episodes x I UAVs as SB3 slots from one
+    simulation call per step; what "auto" picks) or "pettingzoo" ("dummy" too: n_envs copies
+    of the PettingZoo env, one step call each)"""
     terminate_on_success: bool = True
     """end a training episode at its first success (method.md section 6)"""
     observation: ObservationKind = "vector"
@@ -102,6 +114,10 @@ class TrainConfig:
     the model build the same (a config.json without it: "vector")"""
     likelihood_cells: int = 10
     """cells per side of the likelihood image (observation "likelihood" only)"""
+    agent_id: AgentIdKind = "none"
+    """shared mode: the agent identity appended to each UAV's observation ("none", "onehot",
+    "index"; rigid_env.core.config.ObservationConfig); UAVs that start together at one base
+    look alike to a shared policy without it (docs/method.md)"""
     learning_rate: float = 3e-4
     """Adam step size"""
     n_steps: int = 256
@@ -123,7 +139,7 @@ class TrainConfig:
     net_arch: tuple[int, ...] = (64, 64)
     """hidden layers of the policy and of the (separate) value network"""
     checkpoint_every: int = 50_000
-    """timesteps between checkpoints (0: only at the end)"""
+    """env steps between checkpoints (0: only at the end); the files are named by SB3's count"""
     device: str = "cpu"
     """torch device ("cpu", "cuda", "auto"); an MLP this small runs fastest on the CPU"""
     torch_threads: int = 1
@@ -135,10 +151,14 @@ class TrainConfig:
 
         if self.mode not in ("central", "shared"):
             fail("mode", "must be one of ('central', 'shared')")
-        if self.vec not in ("auto", "dummy", "subproc", "batched"):
-            fail("vec", "must be one of ('auto', 'dummy', 'subproc', 'batched')")
-        if self.vec not in ("auto", "dummy") and self.mode != "central":
+        if self.vec not in ("auto", "dummy", "subproc", "batched", "pettingzoo"):
+            fail("vec", "must be one of ('auto', 'dummy', 'subproc', 'batched', 'pettingzoo')")
+        if self.vec == "subproc" and self.mode != "central":
             fail("vec", f"{self.vec!r} needs mode='central'")
+        if self.vec == "pettingzoo" and self.mode != "shared":
+            fail("vec", f"{self.vec!r} needs mode='shared'")
+        if self.agent_id != "none" and self.mode != "shared":
+            fail("agent_id", "needs mode='shared' (the central observation has no agent identity)")
         for name, lo in (
             ("timesteps", 1),
             ("seed", 0),
@@ -169,13 +189,20 @@ class TrainConfig:
         if not isinstance(self.terminate_on_success, bool):
             fail("terminate_on_success", "must be a bool")
         # a bad observation option: ObservationConfig's ValueError, naming the field
-        ObservationConfig(observation=self.observation, likelihood_cells=self.likelihood_cells)
+        ObservationConfig(
+            observation=self.observation,
+            likelihood_cells=self.likelihood_cells,
+            agent_id=self.agent_id,
+        )
 
     @property
     def observation_config(self) -> ObservationConfig:
-        """The env observation of the run (``observation``, ``likelihood_cells``)."""
+        """The env observation of the run (``observation``, ``likelihood_cells``,
+        ``agent_id``)."""
         return ObservationConfig(
-            observation=self.observation, likelihood_cells=self.likelihood_cells
+            observation=self.observation,
+            likelihood_cells=self.likelihood_cells,
+            agent_id=self.agent_id,
         )
 
 
@@ -188,7 +215,7 @@ class TrainResult:
     model_path: Path | None
     """``model.zip`` (None when the run was interrupted)"""
     num_timesteps: int
-    """SB3 timesteps reached (all runs of the folder together)"""
+    """SB3 timesteps reached (all runs of the folder together; shared mode: I per env step)"""
     env_steps: int
     """env epochs stepped in this call (timesteps / I in the shared mode)"""
     wall_time_s: float
@@ -220,6 +247,11 @@ def make_vec_env(
         "likelihood_cells": cfg.likelihood_cells,
     }
     if cfg.mode == "shared":
+        kw["agent_id"] = cfg.agent_id
+        if cfg.vec in ("batched", "auto"):
+            from agents.sb3_adapters import SharedBatchedVecEnv
+
+            return VecMonitor(SharedBatchedVecEnv(cfg.n_envs, scenario, **kw))
         from agents.sb3_adapters import ParallelEnvVecEnv
         from rigid_env.envs.pettingzoo_env import RSSLocalizationParallelEnv
 
@@ -340,14 +372,15 @@ def _safe_objects(path: Path, cfg: TrainConfig, scenario: ScenarioConfig) -> dic
     except ImportError:  # stable-baselines3 < 2.6
         from stable_baselines3.common.utils import get_schedule_fn  # type: ignore[assignment]
 
-    from rigid_env.core.observation import obs_bounds
+    from rigid_env.core.observation import agent_obs_bounds, obs_bounds
 
     try:
         with zipfile.ZipFile(path) as z:
             data = json.loads(z.read("data"))
     except (zipfile.BadZipFile, KeyError, ValueError, OSError) as exc:
         raise ValueError(f"{path} is not a stable-baselines3 model archive: {exc}") from exc
-    lo, hi = obs_bounds(scenario.num_uavs, cfg.observation_config)
+    bounds = obs_bounds if cfg.mode == "central" else agent_obs_bounds
+    lo, hi = bounds(scenario.num_uavs, cfg.observation_config)
     known: dict[str, Any] = {
         "policy_class": ActorCriticPolicy,  # what PPO("MlpPolicy") uses
         "observation_space": spaces.Box(lo, hi, dtype=np.float32),
@@ -383,6 +416,17 @@ def load_ppo(
     path = Path(path)
     objects = _safe_objects(path, cfg, scenario)
     return PPO.load(path, env=env, device=device, custom_objects=objects, **kwargs)
+
+
+_ENV_UNIT, _SB3_UNIT = "env_steps", "sb3_timesteps"
+"""``config.json``'s ``timesteps_unit``: what ``TrainConfig.timesteps`` counts (a file without
+it is older: SB3 timesteps, which differ from env steps in the shared mode only)."""
+
+
+def _sb3_per_env_step(cfg: TrainConfig, scenario: ScenarioConfig, unit: str) -> int:
+    """SB3 timesteps per unit of ``cfg.timesteps``: ``I`` for a shared run counted in env
+    steps (SB3 counts one timestep per UAV slot), else 1."""
+    return scenario.num_uavs if cfg.mode == "shared" and unit == _ENV_UNIT else 1
 
 
 def _derived_seed(seed: int, timesteps: int) -> int:
@@ -523,12 +567,16 @@ def _train_locked(
             )
         saved, scenario, estimator, reward = load_run_config(out)
         cfg = dataclasses.replace(saved, timesteps=cfg.timesteps, out=str(out))
+        unit = json.loads((out / "config.json").read_text()).get("timesteps_unit", _SB3_UNIT)
+        if unit == _SB3_UNIT and cfg.mode == "shared":  # a shared run of the PettingZoo path
+            cfg = dataclasses.replace(cfg, vec="pettingzoo")
+        scale = _sb3_per_env_step(cfg, scenario, unit)
         good = complete_checkpoints(ckpt_dir, warn=sys.stderr)
         last = good[0] if good else None
-        if last is not None and cfg.timesteps < last[1]:
+        if last is not None and cfg.timesteps * scale < last[1]:
             raise ValueError(
-                f"--timesteps {cfg.timesteps} is below the {last[1]} timesteps the run in {out} "
-                f"has done; give a larger total (the saved one is {saved.timesteps})"
+                f"--timesteps {cfg.timesteps} is below the {last[1] // scale} timesteps the run "
+                f"in {out} has done; give a larger total (the saved one is {saved.timesteps})"
             )
         if last is None:
             print(
@@ -550,6 +598,8 @@ def _train_locked(
                 )
             _remove_run(out)
         out.mkdir(parents=True, exist_ok=True)
+        unit = _ENV_UNIT
+        scale = _sb3_per_env_step(cfg, scenario, unit)
     assert estimator is not None and reward is not None
     config_doc = {
         "train": _to_json(cfg),
@@ -557,6 +607,8 @@ def _train_locked(
         "estimator": _to_json(estimator),
         "reward": _to_json(reward),
         "ppo_gamma": reward.gamma,
+        "timesteps_unit": unit,
+        "sb3_total_timesteps": cfg.timesteps * scale,
         "versions": _versions(),
         "command": list(command) if command is not None else None,
     }
@@ -569,7 +621,7 @@ def _train_locked(
     if cfg.torch_threads:
         torch.set_num_threads(cfg.torch_threads)
     venv = make_vec_env(cfg, scenario, estimator, reward)
-    group = scenario.num_uavs if cfg.mode == "shared" else 1
+    group = scenario.num_uavs if cfg.mode == "shared" else 1  # slots per episode
     if last is not None:
         model = load_ppo(
             last[0], cfg, scenario, env=venv, device=cfg.device, tensorboard_log=str(tb_dir)
@@ -600,19 +652,20 @@ def _train_locked(
             verbose=verbose,
         )
     start = int(model.num_timesteps)
-    remaining = cfg.timesteps - start
+    total = cfg.timesteps * scale  # in SB3 timesteps (slots)
+    remaining = total - start
     model_path = out / "model.zip"
     if remaining <= 0:  # the run is complete (its last checkpoint is its end)
         venv.close()
         if not model_path.exists():
             save_model(model, model_path)
         return TrainResult(out, model_path, start, 0, 0.0, model)
-    ckpt = CheckpointCallback(ckpt_dir, cfg.checkpoint_every)
+    ckpt = CheckpointCallback(ckpt_dir, cfg.checkpoint_every * scale)
     callbacks = CallbackList(
         [
             EpisodeStatsCallback(group_size=group, csv_path=out / "curves.csv"),
             ckpt,
-            ProgressCallback(cfg.timesteps, desc=f"train {cfg.mode}", enabled=progress),
+            ProgressCallback(total, desc=f"train {cfg.mode}", enabled=progress),
         ]
     )
     t0 = time.perf_counter()

@@ -1,11 +1,18 @@
-"""stable-baselines3 ``VecEnv`` adapters: a PettingZoo parallel env, and the batched vector env.
+"""stable-baselines3 ``VecEnv`` adapters: a PettingZoo parallel env, and the batched kernel.
 
+:class:`SharedBatchedVecEnv`
+    ``N`` episodes of the multi-agent scenario stepped in one
+    :class:`~rigid_env.core.simulation.Simulation` call, as ``N * I`` SB3 slots: slot ``k`` is
+    UAV ``k % I`` of episode ``k // I``, on its own per-agent observation (with the agent
+    identity option). One policy acting in every slot is a policy *shared* by all UAVs
+    (parameter sharing). Used for ``rigid-env train --mode shared`` (``--vec auto``/``batched``).
 :class:`ParallelEnvVecEnv`
     ``n`` copies of a PettingZoo ``ParallelEnv`` whose agents are homogeneous (one observation
-    and one action space) as ``n * I`` SB3 slots: slot ``k`` is agent ``k % I`` of copy
-    ``k // I``. One policy acting in every slot is a policy *shared* by all agents (parameter
-    sharing), each agent acting on its own observation. Used for ``rigid-env train --mode
-    shared`` (no SuperSuit).
+    and one action space) as ``n * I`` SB3 slots, the same slot order: for any PettingZoo env
+    (a user's own included; no SuperSuit), one ``env.step`` per copy and step. ``rigid-env
+    train --mode shared --vec pettingzoo`` runs it on copies of
+    :class:`~rigid_env.envs.pettingzoo_env.RSSLocalizationParallelEnv` (the path before the
+    batched one; slot for slot the same trajectories).
 :class:`BatchedVecEnv`
     :class:`rigid_env.envs.vector_env.RSSLocalizationVectorEnv` (``N`` episodes stepped in one
     numpy call) as an SB3 ``VecEnv`` with ``N`` slots, for ``--mode central --vec batched``.
@@ -21,11 +28,13 @@ the same call, its last observation is in ``infos[k]["terminal_observation"]``, 
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
 from stable_baselines3.common.vec_env.base_vec_env import (
     VecEnv,
     VecEnvIndices,
@@ -33,9 +42,22 @@ from stable_baselines3.common.vec_env.base_vec_env import (
     VecEnvStepReturn,
 )
 
+from rigid_env.core.config import (
+    AgentIdKind,
+    EstimatorConfig,
+    ObservationConfig,
+    ObservationKind,
+    RewardConfig,
+    ScenarioConfig,
+    resolve_env_configs,
+)
+from rigid_env.core.kernels import check_num_threads, kernel_threads
+from rigid_env.core.observation import agent_obs_bounds
+from rigid_env.core.simulation import build_simulation
+from rigid_env.envs.gym_env import check_action, check_flag
 from rigid_env.envs.vector_env import RSSLocalizationVectorEnv
 
-__all__ = ["BatchedVecEnv", "ParallelEnvVecEnv"]
+__all__ = ["BatchedVecEnv", "ParallelEnvVecEnv", "SharedBatchedVecEnv"]
 
 
 class ParallelEnvVecEnv(VecEnv):
@@ -274,6 +296,197 @@ class BatchedVecEnv(VecEnv):
         self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None
     ) -> list[bool]:
         return [False for _ in _slots(indices, self.num_envs)]
+
+
+class SharedBatchedVecEnv(VecEnv):
+    """``N`` batched episodes x ``I`` UAVs as one SB3 ``VecEnv`` of ``N * I`` slots.
+
+    Parameters
+    ----------
+    num_envs : int
+        Episodes ``N`` stepped together (each holds ``I`` slots), >= 1.
+    config, estimator, reward, terminate_on_success, **overrides
+        As :class:`~rigid_env.envs.pettingzoo_env.RSSLocalizationParallelEnv` (discrete
+        actions only: ``Discrete(num_headings)`` per slot).
+    observation, likelihood_cells, agent_id
+        The per-agent observation (:class:`~rigid_env.core.config.ObservationConfig`), as the
+        PettingZoo env's keywords of the same names.
+    num_threads : int, optional
+        Threads of the simulation kernels (as
+        :class:`~rigid_env.envs.vector_env.RSSLocalizationVectorEnv`; results do not depend
+        on it).
+
+    Notes
+    -----
+    Slot ``k`` is UAV ``k % I`` of episode ``k // I``; its observation is row ``k % I`` of
+    :meth:`Simulation.agent_observations` (one vectorised computation for all slots), its
+    reward the team reward, its done the episode's. Each step is one
+    :meth:`Simulation.step` of all ``N`` episodes. Every slot's info holds the PettingZoo
+    env's info (:data:`rigid_env.core.info.INFO_KEYS`) plus ``"TimeLimit.truncated"``; an
+    episode that ends is reset in the same call (SB3's autoreset), continuing its own
+    generator as ``env.reset()`` of the PettingZoo env does, each of its slots' last
+    observations under ``"terminal_observation"``, and the reset infos in ``reset_infos``.
+    ``seed(s)`` seeds episode ``c`` with ``s + c`` at the next ``reset()``, so slot ``k``
+    follows, bit for bit, agent ``k % I`` of a PettingZoo env seeded ``s + k // I`` given the
+    same actions. An SB3 model on this env counts ``N * I`` timesteps per step (one per
+    slot): ``I`` per env step.
+    """
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        config: ScenarioConfig | Mapping[str, Any] | None = None,
+        *,
+        estimator: EstimatorConfig | Mapping[str, Any] | None = None,
+        reward: RewardConfig | Mapping[str, Any] | None = None,
+        terminate_on_success: bool = False,
+        observation: ObservationKind = "vector",
+        likelihood_cells: int = 10,
+        agent_id: AgentIdKind = "none",
+        num_threads: int | None = None,
+        **overrides: Any,
+    ) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)):
+            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        if num_envs < 1:
+            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        self.num_threads = check_num_threads(num_threads)
+        scenario, est, rew = resolve_env_configs(
+            "SharedBatchedVecEnv.__init__", config, estimator, reward, overrides
+        )
+        self.observation_config = ObservationConfig(
+            observation=observation, likelihood_cells=likelihood_cells, agent_id=agent_id
+        )
+        self.sim = build_simulation(
+            scenario,
+            {},
+            estimator=est,
+            reward=rew,
+            terminate_on_success=check_flag("terminate_on_success", terminate_on_success),
+            render_mode=None,
+            render_modes=(),
+            batch=int(num_envs),
+            observation=self.observation_config,
+        )
+        self.config = self.sim.scenario
+        self.num_copies = int(num_envs)
+        self.num_agents = I = self.config.num_uavs
+        self.render_mode = None
+        lo, hi = agent_obs_bounds(I, self.observation_config)
+        obs_space = spaces.Box(lo, hi, dtype=np.float32)
+        act_space = spaces.Discrete(self.config.num_headings)
+        super().__init__(self.num_copies * I, obs_space, act_space)
+        self._copy_seeds: list[int | None] = [None] * self.num_copies
+        self._actions: np.ndarray | None = None
+
+    # ------------------------------------------------------------------ SB3 VecEnv API
+    def seed(self, seed: int | None = None) -> list[int | None]:
+        """Seed episode ``c`` with ``seed + c`` at the next ``reset()``; return each slot's."""
+        if seed is None:
+            seed = int(np.random.default_rng().integers(0, np.iinfo(np.uint32).max))
+        self._copy_seeds = [seed + c for c in range(self.num_copies)]
+        return [self._copy_seeds[k // self.num_agents] for k in range(self.num_envs)]
+
+    def reset(self) -> VecEnvObs:
+        sim = self.sim
+        rngs = [
+            sim.rngs[c]
+            if s is None and sim.started[c]
+            else seeding.np_random(s)[0]  # as the PettingZoo env's reset(seed=s)
+            for c, s in enumerate(self._copy_seeds)
+        ]
+        idx = np.arange(self.num_copies)
+        with kernel_threads(self.num_threads):
+            sim.reset(idx, rngs)
+        self._copy_seeds = [None] * self.num_copies  # seeds are used once, as in SB3
+        self.reset_infos = self._slot_infos(sim.info_arrays())
+        return self._flat_obs()
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = np.asarray(actions)
+
+    def step_wait(self) -> VecEnvStepReturn:
+        if self._actions is None:
+            raise RuntimeError("step_wait() called without step_async()")
+        N, I, sim = self.num_copies, self.num_agents, self.sim
+        if not sim.started.all():
+            raise RuntimeError("step() called before reset(): call reset() first")
+        a = check_action(
+            self._actions.reshape(N, -1),
+            num_uavs=I,
+            num_headings=self.config.num_headings,
+            continuous=False,
+            batch=N,
+        )
+        self._actions = None
+        with kernel_threads(self.num_threads):
+            res = sim.step(sim.headings_from_actions(a))
+            ended = res.terminated | res.truncated
+            infos = self._slot_infos(sim.info_arrays(res.terms))
+            cut = (res.truncated & ~res.terminated).tolist()
+            for k, info in enumerate(infos):
+                info["TimeLimit.truncated"] = cut[k // I]
+            obs = self._flat_obs()
+            if ended.any():
+                idx = np.flatnonzero(ended)
+                for c in idx.tolist():
+                    for k in range(c * I, (c + 1) * I):
+                        infos[k]["terminal_observation"] = obs[k].copy()
+                sim.reset(idx, [sim.rngs[c] for c in idx.tolist()])
+                fresh = self._slot_infos(sim.info_arrays(idx=idx), idx)
+                for j, c in enumerate(idx.tolist()):
+                    self.reset_infos[c * I : (c + 1) * I] = fresh[j * I : (j + 1) * I]
+                obs = self._flat_obs()
+        rewards = np.repeat(res.reward.astype(np.float32), I)
+        return obs, rewards, np.repeat(ended, I), infos
+
+    def close(self) -> None:
+        pass
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        value = getattr(self, attr_name)
+        return [value for _ in _slots(indices, self.num_envs)]
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        setattr(self, attr_name, value)
+
+    def env_method(
+        self,
+        method_name: str,
+        *method_args: Any,
+        indices: VecEnvIndices = None,
+        **method_kwargs: Any,
+    ) -> list[Any]:
+        """``"planner_state"``: each slot's episode's; ``"state"``: each slot's episode's
+        central observation (the PettingZoo env's ``state()``)."""
+        slots = _slots(indices, self.num_envs)
+        if method_name == "planner_state":
+            return [self.sim.planner_state(k // self.num_agents) for k in slots]
+        if method_name == "state":
+            central = self.sim.central_observations()
+            return [central[k // self.num_agents] for k in slots]
+        raise AttributeError(f"SharedBatchedVecEnv has no env method {method_name!r}")
+
+    def env_is_wrapped(
+        self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None
+    ) -> list[bool]:
+        return [False for _ in _slots(indices, self.num_envs)]
+
+    # ------------------------------------------------------------------ internals
+    def _flat_obs(self) -> np.ndarray:
+        per = self.sim.agent_observations()  # (N, I, D'): one computation for every slot
+        return per.reshape(self.num_envs, per.shape[2])
+
+    def _slot_infos(
+        self, arrays: dict[str, np.ndarray], idx: np.ndarray | None = None
+    ) -> list[dict[str, Any]]:
+        """One info dict per slot of episodes ``idx`` (default all), the PettingZoo env's
+        values and types (numpy scalars, a ``(2,)`` estimate shared by a copy's slots, as the
+        PettingZoo env's per-agent infos share it)."""
+        n = self.num_copies if idx is None else len(idx)
+        cols = [(key, list(value)) for key, value in arrays.items()]  # numpy scalars / rows
+        per_copy = [{key: col[c] for key, col in cols} for c in range(n)]
+        return [dict(d) for d in per_copy for _ in range(self.num_agents)]
 
 
 def _slots(indices: VecEnvIndices, n: int) -> list[int]:

@@ -268,8 +268,10 @@ def _evaluate(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
 _TRAIN_EPILOG = (
     """\
 modes: central  one policy steers every UAV (Gymnasium env, MultiDiscrete([41] * I))
-       shared   one policy shared by every UAV, each on its own observation (PettingZoo env);
-                timesteps count UAV steps (I per epoch)
+       shared   one policy shared by every UAV, each on its own observation (--agent-id
+                onehot|index adds its identity); --num-envs N episodes x I UAVs are SB3 slots
+                of one batched simulation call per step (--vec pettingzoo: N copies of the
+                PettingZoo env); --timesteps counts env steps (SB3 gets timesteps x I)
 rewards (--reward, or --reward-kind): rigidity (sigma_k shaping), sparse, fim (log det J
   shaping), error (the estimate's error against the true target: a privileged potential);
   weights --reward-w-shaping, --reward-w-success, --reward-w-time; --reward-gamma is also

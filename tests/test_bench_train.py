@@ -72,15 +72,20 @@ def test_subproc_vec_env_steps_the_same_episodes_as_dummy() -> None:
 
 
 def test_auto_vec_is_the_batched_env_in_the_central_mode() -> None:
-    from agents.sb3_adapters import BatchedVecEnv, ParallelEnvVecEnv
+    from agents.sb3_adapters import BatchedVecEnv, ParallelEnvVecEnv, SharedBatchedVecEnv
 
     scenario, est, rew = ScenarioConfig(horizon_epochs=5), EstimatorConfig(), RewardConfig()
     central = make_vec_env(TrainConfig(n_envs=3), scenario, est, rew)
     shared = make_vec_env(TrainConfig(mode="shared", n_envs=3), scenario, est, rew)
+    copies = make_vec_env(
+        TrainConfig(mode="shared", n_envs=3, vec="pettingzoo"), scenario, est, rew
+    )
     try:
         assert isinstance(central.venv, BatchedVecEnv) and central.num_envs == 3
-        assert isinstance(shared.venv, ParallelEnvVecEnv)
-        assert shared.num_envs == 3 * scenario.num_uavs  # one slot per UAV of each copy
+        assert isinstance(shared.venv, SharedBatchedVecEnv)
+        assert isinstance(copies.venv, ParallelEnvVecEnv)
+        assert shared.num_envs == copies.num_envs == 3 * scenario.num_uavs  # a slot per UAV
     finally:
         central.close()
         shared.close()
+        copies.close()

@@ -50,7 +50,7 @@ def _params(model: PPO) -> dict[str, torch.Tensor]:
     ("mode", "kind", "vec"),
     [
         ("central", "rigidity", "dummy"),
-        ("shared", "fim", "dummy"),
+        ("shared", "fim", "auto"),
         ("central", "sparse", "batched"),
     ],
     ids=["central-rigidity", "shared-fim", "central-sparse-batched"],
@@ -58,20 +58,22 @@ def _params(model: PPO) -> dict[str, torch.Tensor]:
 def test_smoke_train_save_load_act(tmp_path: Path, mode: str, kind: str, vec: str) -> None:
     cfg = _tiny(tmp_path / "run", mode=mode, timesteps=1024, n_envs=2, vec=vec)
     res = train(cfg, SCENARIO, ESTIMATOR, RewardConfig(kind=kind), progress=False)
-    assert res.num_timesteps == 1024 and res.model_path is not None
     I = SCENARIO.num_uavs
-    assert res.env_steps == (1024 // I if mode == "shared" else 1024)
+    s = I if mode == "shared" else 1  # SB3 timesteps per env step
+    assert res.num_timesteps == 1024 * s and res.model_path is not None
+    assert res.env_steps == 1024  # --timesteps counts env steps in both modes
     run = tmp_path / "run"
     assert (run / "model.zip").is_file()
     assert {p.name for p in (run / "checkpoints").iterdir()} == {
         f"model_{t}_steps.zip"
-        for t in range(128, 1025, 128)  # checked after every env step: each 128 is met
+        for t in range(128 * s, 1024 * s + 1, 128 * s)  # every 128 env steps: each is met
     }
     train_cfg, scenario, estimator, reward = load_run_config(run)
     assert train_cfg == dataclasses.replace(cfg, out=str(run))
     assert (scenario, estimator, reward) == (SCENARIO, ESTIMATOR, RewardConfig(kind=kind))
     doc = json.loads((run / "config.json").read_text())
     assert doc["ppo_gamma"] == reward.gamma == res.model.gamma
+    assert doc["timesteps_unit"] == "env_steps" and doc["sb3_total_timesteps"] == 1024 * s
     # TensorBoard: the reward terms, success rate and search time were logged
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
@@ -117,17 +119,21 @@ def test_same_seed_same_model(tmp_path: Path) -> None:
 
 def test_resume_continues_the_timestep_count(tmp_path: Path) -> None:
     run = tmp_path / "run"
-    first = train(_tiny(run, mode="shared"), SCENARIO, progress=False)
-    assert first.num_timesteps == 256
+    first = train(
+        _tiny(run, mode="shared", timesteps=128, checkpoint_every=64), SCENARIO, progress=False
+    )
+    assert first.num_timesteps == 256  # 128 env steps x 2 UAV slots
     assert latest_checkpoint(run / "checkpoints") == (
         run / "checkpoints" / "model_256_steps.zip",
         256,
     )
     with pytest.raises(FileExistsError, match="resume"):
         train(_tiny(run, mode="shared"), SCENARIO, progress=False)
-    again = train(_tiny(run, timesteps=512), resume=True, progress=False)
+    with pytest.raises(ValueError, match="below the 128 timesteps"):  # env steps, as given
+        train(_tiny(run, timesteps=100), resume=True, progress=False)
+    again = train(_tiny(run, timesteps=256), resume=True, progress=False)
     assert again.num_timesteps == 512  # continued from 256, not restarted at 0
-    assert again.env_steps == 256 // SCENARIO.num_uavs  # only the new ones (shared mode)
+    assert again.env_steps == 128  # only the new ones
     assert latest_checkpoint(run / "checkpoints") == (
         run / "checkpoints" / "model_512_steps.zip",
         512,
@@ -352,3 +358,46 @@ def test_models_load_without_unpickling(tmp_path: Path, monkeypatch: pytest.Monk
     assert policy.act(env.state).shape == (2,)
     # resuming loads its checkpoint the same way
     assert train(_tiny(run, timesteps=128), resume=True, progress=False).num_timesteps == 128
+
+
+def test_resume_of_a_shared_run_counted_in_sb3_timesteps(tmp_path: Path) -> None:
+    """A shared run written before --timesteps counted env steps (no timesteps_unit in its
+    config.json) resumes as it was: its timesteps are SB3's, on the PettingZoo copies."""
+    run = tmp_path / "run"
+    train(_tiny(run, mode="shared", timesteps=64, checkpoint_every=0), SCENARIO, progress=False)
+    doc = json.loads((run / "config.json").read_text())
+    del doc["timesteps_unit"], doc["sb3_total_timesteps"]
+    doc["train"]["timesteps"] = 128  # what the old run asked SB3 for
+    (run / "config.json").write_text(json.dumps(doc))
+    again = train(_tiny(run, timesteps=256), resume=True, progress=False)
+    assert again.num_timesteps == 256 and again.env_steps == 64
+    doc = json.loads((run / "config.json").read_text())
+    assert doc["timesteps_unit"] == "sb3_timesteps" and doc["train"]["vec"] == "pettingzoo"
+
+
+@pytest.mark.slow
+def test_shared_agent_id_run_acts_in_the_harness(tmp_path: Path) -> None:
+    """A shared model with the one-hot identity: saved, loaded without unpickling, and the
+    harness's policy rebuilds its (I, D + I) observation from the state."""
+    run = tmp_path / "run"
+    cfg = _tiny(run, mode="shared", timesteps=128, agent_id="onehot", vec="pettingzoo")
+    res = train(cfg, SCENARIO, ESTIMATOR, progress=False)
+    assert res.model.observation_space.shape == (6 * 2 + 7 + 2,)
+    policy = PPOPolicy(run / "model.zip")
+    policy.reset(seed=0)
+    env = RSSLocalizationEnv(SCENARIO, estimator=ESTIMATOR)
+    env.reset(seed=1)
+    x = policy.observation(env.state)
+    assert x.shape == (2, 6 * 2 + 7 + 2)
+    np.testing.assert_array_equal(x[:, -2:], np.eye(2))
+    a, _ = res.model.predict(x, deterministic=True)
+    np.testing.assert_array_equal(policy.act(env.state), np.asarray(a).reshape(2))
+
+
+def test_train_option_checks_for_the_shared_paths() -> None:
+    with pytest.raises(ValueError, match="agent_id needs mode='shared'"):
+        TrainConfig(agent_id="onehot")
+    with pytest.raises(ValueError, match="'pettingzoo' needs mode='shared'"):
+        TrainConfig(vec="pettingzoo")
+    with pytest.raises(ValueError, match="agent_id must be one of"):
+        TrainConfig(mode="shared", agent_id="id")  # type: ignore[arg-type]

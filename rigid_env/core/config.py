@@ -19,7 +19,9 @@ from dataclasses import dataclass, fields
 from typing import Any, Literal, NoReturn, TypeVar, get_args
 
 __all__ = [
+    "AGENT_ID_KINDS",
     "REWARD_KINDS",
+    "AgentIdKind",
     "EstimatorConfig",
     "ObservationConfig",
     "ObservationKind",
@@ -40,6 +42,11 @@ Region = tuple[float, float, float, float]
 
 ObservationKind = Literal["vector", "likelihood"]
 """The observation layouts (:class:`ObservationConfig`)."""
+
+AgentIdKind = Literal["none", "onehot", "index"]
+"""The agent-identity options of the per-agent observations (:class:`ObservationConfig`)."""
+AGENT_ID_KINDS: tuple[str, ...] = get_args(AgentIdKind)
+"""The same, as a tuple (validation, the CLI's choices)."""
 
 RewardKind = Literal["rigidity", "sparse", "fim", "error"]
 """The shaping potentials of :class:`RewardConfig` (its ``kind``)."""
@@ -318,7 +325,8 @@ class RewardConfig:
 @dataclass(frozen=True, kw_only=True)
 class ObservationConfig:
     """What the learner observes (:mod:`rigid_env.core.observation`); the envs' ``observation``
-    and ``likelihood_cells`` keywords, and the fields of the same names of ``TrainConfig``.
+    and ``likelihood_cells`` keywords (and the multi-agent views' ``agent_id``), and the fields
+    of the same names of ``TrainConfig``.
 
     Its own small dataclass rather than a field of :class:`ScenarioConfig`: the observation is a
     view of the episode for a learned policy, not part of the task. The scenario is what the
@@ -335,15 +343,25 @@ class ObservationConfig:
     likelihood_cells: int = 10
     """cells per side ``G`` of the likelihood image (``"likelihood"`` only); at most the grid's
     cells per axis (:attr:`EstimatorConfig.grid_shape`)"""
+    agent_id: AgentIdKind = "none"
+    """the agent's identity, appended to each per-agent observation (the multi-agent views
+    only; the central observation is unchanged): "none", "onehot" (``I`` values, 1 at the
+    agent's index) or "index" (one value ``i / (I - 1)`` in [0, 1]; 0 for one UAV); a policy
+    shared by UAVs that start together needs it to tell them apart (docs/method.md)"""
 
     def __post_init__(self) -> None:
         _choice("observation", self.observation, ("vector", "likelihood"))
         _int_at_least("likelihood_cells", self.likelihood_cells, 1)
+        _choice("agent_id", self.agent_id, AGENT_ID_KINDS)
 
     @property
     def image_cells(self) -> int:
         """Values the image adds to the vector: ``G^2`` for "likelihood", else 0."""
         return self.likelihood_cells**2 if self.observation == "likelihood" else 0
+
+    def agent_id_size(self, num_uavs: int) -> int:
+        """Values the agent identity adds to a per-agent observation: ``I``, 1 or 0."""
+        return {"none": 0, "onehot": num_uavs, "index": 1}[self.agent_id]
 
 
 def check_observation(observation: ObservationConfig, estimator: EstimatorConfig) -> None:

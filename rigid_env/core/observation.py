@@ -33,7 +33,11 @@ likelihood image (``observation="likelihood"`` only: ``G x G`` values after the 
   blocks), which the point estimate and its CRLB ellipse above cannot.
 
 The per-UAV view of UAV ``i`` (PettingZoo) lists its own block first, then the other UAVs in
-cyclic order ``i + 1, ..., i - 1``, then the global block (and the image, which is global).
+cyclic order ``i + 1, ..., i - 1``, then the global block (and the image, which is global), then
+the agent identity (``ObservationConfig.agent_id``; none by default): ``"onehot"``, ``I`` values
+with a 1 at ``i``; ``"index"``, the one value ``i / (I - 1)`` in [0, 1] (0 for ``I = 1``). The
+per-agent length is :func:`agent_obs_size`, its bounds :func:`agent_obs_bounds`; the central
+observation has no identity (it already lists every UAV in a fixed order).
 
 Everything here is computable from a :class:`~rigid_env.core.state.PlannerState` plus the
 estimator's config (:meth:`ObservationBuilder.from_state`; the image from
@@ -60,6 +64,9 @@ __all__ = [
     "OBS_GLOBAL",
     "OBS_PER_UAV",
     "ObservationBuilder",
+    "agent_id_features",
+    "agent_obs_bounds",
+    "agent_obs_size",
     "likelihood_image",
     "obs_bounds",
     "obs_size",
@@ -95,6 +102,41 @@ def obs_bounds(
     lo = np.array(lo_u * num_uavs + lo_g + [0.0] * extra, dtype=np.float32)
     hi = np.array(hi_u * num_uavs + hi_g + [1.0] * extra, dtype=np.float32)
     return lo, hi
+
+
+def agent_id_features(num_uavs: int, observation: ObservationConfig | None = None) -> FloatArray:
+    """The identity values of every agent, ``ndarray of shape (I, k)``, float32.
+
+    ``k`` is 0 (``agent_id="none"``), ``I`` (``"onehot"``: row ``i`` is the ``i``-th unit
+    vector) or 1 (``"index"``: ``i / (I - 1)``, 0 for one UAV).
+
+    >>> agent_id_features(3, ObservationConfig(agent_id="index")).ravel().tolist()
+    [0.0, 0.5, 1.0]
+    """
+    kind = "none" if observation is None else observation.agent_id
+    if kind == "onehot":
+        return np.eye(num_uavs, dtype=np.float32)
+    if kind == "index":
+        return (np.arange(num_uavs, dtype=np.float64) / max(num_uavs - 1, 1))[:, None].astype(
+            np.float32
+        )
+    return np.zeros((num_uavs, 0), dtype=np.float32)
+
+
+def agent_obs_size(num_uavs: int, observation: ObservationConfig | None = None) -> int:
+    """Length of one per-agent observation: :func:`obs_size` plus the agent identity."""
+    extra = 0 if observation is None else observation.agent_id_size(num_uavs)
+    return obs_size(num_uavs, observation) + extra
+
+
+def agent_obs_bounds(
+    num_uavs: int, observation: ObservationConfig | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds of a per-agent observation: :func:`obs_bounds`, then [0, 1] per identity value."""
+    lo, hi = obs_bounds(num_uavs, observation)
+    k = 0 if observation is None else observation.agent_id_size(num_uavs)
+    zeros, ones = np.zeros(k, dtype=np.float32), np.ones(k, dtype=np.float32)
+    return np.concatenate((lo, zeros)), np.concatenate((hi, ones))
 
 
 _ROW_LOOP_MIN = 16
@@ -183,6 +225,8 @@ class ObservationBuilder:
              float(scenario.horizon_epochs)]
         )  # fmt: skip
         self._cyclic = (np.arange(I)[:, None] + np.arange(I)[None, :]) % I  # row i: i, i+1, ...
+        self._ids = agent_id_features(I, self.observation)  # (I, k), appended per agent
+        self.agent_size = self.size + self._ids.shape[1]
 
     def central(
         self,
@@ -213,15 +257,22 @@ class ObservationBuilder:
         return np.concatenate((out, img.reshape(B, self.cells * self.cells)), axis=1)
 
     def per_agent(self, central: FloatArray) -> FloatArray:
-        """Per-UAV observations ``(B, I, D)`` from central ones ``(B, D)``."""
+        """Per-UAV observations ``(B, I, D')`` from central ones ``(B, D)``, float32.
+
+        ``D' = D`` plus the agent identity (:func:`agent_obs_size`); one vectorised gather and
+        one concatenation for every episode and agent.
+        """
         B, I = central.shape[0], self._cyclic.shape[0]
         blocks = central[:, : I * OBS_PER_UAV].reshape(B, I, OBS_PER_UAV)[:, self._cyclic]
         tail = central.shape[1] - I * OBS_PER_UAV  # the global block (and the image)
         glob = np.broadcast_to(central[:, None, I * OBS_PER_UAV :], (B, I, tail))
-        return np.concatenate((blocks.reshape(B, I, I * OBS_PER_UAV), glob), axis=2)
+        parts = [blocks.reshape(B, I, I * OBS_PER_UAV), glob]
+        if self._ids.shape[1]:
+            parts.append(np.broadcast_to(self._ids[None], (B, I, self._ids.shape[1])))
+        return np.concatenate(parts, axis=2)
 
     def from_state(self, state: PlannerState) -> tuple[FloatArray, FloatArray]:
-        """``(central (D,), per_agent (I, D))`` of the episode in ``state``.
+        """``(central (D,), per_agent (I, D'))`` of the episode in ``state``.
 
         The latest RSS of each UAV is the last ``I`` measurements (they are epoch-major); the
         likelihood image comes from ``state.grid_sse``, which must have the estimator's

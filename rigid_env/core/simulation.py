@@ -380,7 +380,11 @@ class Simulation:
         )  # fmt: skip
 
     def agent_observations(self, central: FloatArray | None = None) -> FloatArray:
-        """Per-UAV observations, ``ndarray of shape (B, I, D)``, float32."""
+        """Per-UAV observations, ``ndarray of shape (B, I, D')``, float32: row ``i`` of an
+        episode is UAV ``i``'s view (own block first), followed by its identity when the
+        observation option asks for one (``D' = D + I``, ``D + 1`` or ``D``;
+        :func:`~rigid_env.core.observation.agent_obs_size`). Every multi-agent view reads
+        this one computation."""
         return self.obs.per_agent(self.central_observations() if central is None else central)
 
     def info(self, b: int, terms: dict[str, FloatArray] | None = None) -> dict[str, object]:

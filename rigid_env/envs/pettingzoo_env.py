@@ -1,28 +1,35 @@
 """PettingZoo view of the search scenario: one agent per UAV, a shared team reward.
 
-| Import             | `from rigid_env import parallel_env` (or `env` for AEC)        |
-|--------------------|----------------------------------------------------------------|
-| Actions            | Discrete (Box with `continuous_actions=True`)                  |
-| Parallel API       | Yes                                                            |
-| Manual Control     | No                                                             |
-| Agents             | `agents = ['uav_0', 'uav_1', ...]`                             |
-| Number of agents   | `num_uavs` (2)                                                 |
-| Action shape       | `()` (`(1,)` continuous)                                       |
-| Action values      | `Discrete(41)`: candidate heading, 20 keeps it (`[-1, 1]`)     |
-| Observation shape  | `(6 I + 7,)`; `(6 I + 7 + G^2,)` with `observation="likelihood"` |
+| Import             | `from rigid_env import parallel_env` (or `env` for AEC)              |
+|--------------------|----------------------------------------------------------------------|
+| Actions            | Discrete (Box with `continuous_actions=True`)                        |
+| Parallel API       | Yes                                                                  |
+| Manual Control     | No                                                                   |
+| Agents             | `agents = ['uav_0', 'uav_1', ...]`                                   |
+| Number of agents   | `num_uavs` (2)                                                       |
+| Action shape       | `()` (`(1,)` continuous)                                             |
+| Action values      | `Discrete(41)`: candidate heading, 20 keeps it (`[-1, 1]`)           |
+| Observation shape  | `(6 I + 7 + G^2 + k,)`: `G^2` with `observation="likelihood"`, else 0 |
+| Agent identity     | `agent_id`: `"none"` (k = 0), `"onehot"` (k = I), `"index"` (k = 1)  |
 | Observation values | normalised, see :class:`rigid_env.envs.gym_env.RSSLocalizationEnv`   |
-| State shape        | the Gymnasium env's observation                                |
+| State shape        | the Gymnasium env's observation (no identity)                        |
 
 Each UAV observes the same features as the Gymnasium observation, with its own block first and
 the other UAVs in cyclic order after it, so a policy shared by all UAVs sees "itself" in the
 same place; with ``observation="likelihood"`` the ``G x G`` likelihood image (global, the same
-for every UAV) follows each agent's vector. Every agent gets the team reward (the Gymnasium
-env's reward), the same ``terminations`` / ``truncations``, and the Gymnasium env's info: the
-same flat keys at ``reset`` and every ``step`` (:data:`rigid_env.core.info.INFO_KEYS`, each a
-number or a ``(2,)`` array), so TorchRL's and BenchMARL's ``PettingZooWrapper`` can give them
-specs. ``observation_spaces`` / ``action_spaces`` dicts sit beside the methods.
-``max_cycles`` is the horizon in epochs (``horizon_epochs``). The simulation is the Gymnasium
-env's (:class:`rigid_env.core.simulation.Simulation`): there is one implementation of the physics.
+for every UAV) follows each agent's vector. ``agent_id`` (``"none"`` by default, ``"onehot"``,
+``"index"``) appends the agent's identity last (:mod:`rigid_env.core.observation`): the UAVs of
+the default scenarios start 2.5 m apart from one base with one heading, so their views are
+nearly identical, and one deterministic policy shared by all of them (parameter sharing, SB3's
+``--mode shared``) then flies them together; the identity lets it send them apart. The state
+(``state()``, ``state_space``) is the central observation, without identity. Every agent gets
+the team reward (the Gymnasium env's reward), the same ``terminations`` / ``truncations``, and
+the Gymnasium env's info: the same flat keys at ``reset`` and every ``step``
+(:data:`rigid_env.core.info.INFO_KEYS`, each a number or a ``(2,)`` array), so TorchRL's and
+BenchMARL's ``PettingZooWrapper`` can give them specs. ``observation_spaces`` /
+``action_spaces`` dicts sit beside the methods. ``max_cycles`` is the horizon in epochs
+(``horizon_epochs``). The simulation is the Gymnasium env's
+(:class:`rigid_env.core.simulation.Simulation`): there is one implementation of the physics.
 """
 
 from __future__ import annotations
@@ -37,6 +44,7 @@ from pettingzoo import ParallelEnv
 from pettingzoo.utils import parallel_to_aec, wrappers
 
 from rigid_env.core.config import (
+    AgentIdKind,
     EstimatorConfig,
     ObservationConfig,
     ObservationKind,
@@ -44,7 +52,7 @@ from rigid_env.core.config import (
     ScenarioConfig,
     resolve_env_configs,
 )
-from rigid_env.core.observation import obs_bounds
+from rigid_env.core.observation import agent_obs_bounds, obs_bounds
 from rigid_env.core.simulation import build_simulation
 from rigid_env.core.state import PlannerState
 from rigid_env.envs.gym_env import check_action, check_flag
@@ -88,6 +96,7 @@ class RSSLocalizationParallelEnv(ParallelEnv[str, np.ndarray, Any]):
         render_likelihood: bool = False,
         observation: ObservationKind = "vector",
         likelihood_cells: int = 10,
+        agent_id: AgentIdKind = "none",
         **overrides: Any,
     ) -> None:
         if max_cycles is not None:
@@ -95,7 +104,9 @@ class RSSLocalizationParallelEnv(ParallelEnv[str, np.ndarray, Any]):
         scenario_cfg, estimator_cfg, reward_cfg = resolve_env_configs(
             "RSSLocalizationParallelEnv.__init__", config, estimator, reward, overrides
         )
-        obs_cfg = ObservationConfig(observation=observation, likelihood_cells=likelihood_cells)
+        obs_cfg = ObservationConfig(
+            observation=observation, likelihood_cells=likelihood_cells, agent_id=agent_id
+        )
         self.observation_config = obs_cfg
         self.sim = build_simulation(
             scenario_cfg,
@@ -114,9 +125,9 @@ class RSSLocalizationParallelEnv(ParallelEnv[str, np.ndarray, Any]):
         self.possible_agents = [f"uav_{i}" for i in range(scenario.num_uavs)]
         self.agents: list[str] = []
         self.max_cycles = scenario.horizon_epochs
-        lo, hi = obs_bounds(scenario.num_uavs, obs_cfg)
+        lo, hi = agent_obs_bounds(scenario.num_uavs, obs_cfg)
         self._obs_space = spaces.Box(lo, hi, dtype=np.float32)
-        self.state_space = spaces.Box(lo, hi, dtype=np.float32)
+        self.state_space = spaces.Box(*obs_bounds(scenario.num_uavs, obs_cfg), dtype=np.float32)
         self._act_space: spaces.Space[Any] = (
             spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
             if self.continuous_actions
