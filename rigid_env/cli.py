@@ -15,7 +15,12 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from rigid_env.cliargs import add_dataclass_options, dataclass_from_options, given_options
+from rigid_env.cliargs import (
+    _parser_for,
+    add_dataclass_options,
+    dataclass_from_options,
+    given_options,
+)
 from rigid_env.core.config import (
     REWARD_KINDS,
     EstimatorConfig,
@@ -451,7 +456,7 @@ def _train_marl(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
         )
         scenario = estimator = reward = None
     else:
-        cfg = MarlConfig(algo=ns.algo, **given_options(MarlConfig, ns))
+        cfg = dataclass_from_options(MarlConfig, ns)
         scenario = dataclass_from_options(ScenarioConfig, ns)
         estimator = _estimator_from_options(ns, scenario)
         reward = dataclass_from_options(RewardConfig, ns, prefix="reward_")
@@ -664,9 +669,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     t.add_argument(
         "--critic-arch",
-        type=lambda v: tuple(int(x) for x in v.replace(",", " ").split()),
+        type=_parser_for(tuple[int, ...], "critic-arch")[0],
+        metavar="JSON",
         default=argparse.SUPPRESS,
-        help="--algo mappo|ippo: hidden layers of the critic, e.g. '128,128' (default: 128,128)",
+        help="--algo mappo|ippo: hidden layers of the critic, e.g. '[128, 128]' (the default)",
     )
     t.add_argument("--resume", action="store_true", help="continue the run in --out")
     t.add_argument(

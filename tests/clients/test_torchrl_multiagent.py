@@ -144,8 +144,8 @@ def test_benchmarl_tasks_match_the_registry() -> None:
     env = task.get_env_fun(num_envs=2, continuous_actions=False, seed=0, device="cpu")()
     assert task.group_map(env) == {"agents": ["uav_0", "uav_1", "uav_2", "uav_3"]}
     assert task.max_steps(env) == 200
-    assert "state" in task.state_spec(env).keys()
-    assert "state" not in task.observation_spec(env).keys()
+    assert "state" in task.state_spec(env)
+    assert "state" not in task.observation_spec(env)
 
 
 @pytest.mark.parametrize("algo", ["mappo", "ippo"])
