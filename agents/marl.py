@@ -121,7 +121,7 @@ class MarlConfig:
     """gradient-norm clip"""
     net_arch: tuple[int, ...] = (64, 64)
     """hidden layers of the shared actor"""
-    critic_arch: tuple[int, ...] = (128, 128)
+    critic_arch: tuple[int, ...] = (64, 64)
     """hidden layers of the critic"""
     agent_id: AgentIdKind = "onehot"
     """agent identity in each UAV's observation ("none", "onehot", "index"): one shared actor
@@ -136,8 +136,9 @@ class MarlConfig:
     """env steps between checkpoints (0: only at the end)"""
     device: str = "cpu"
     """torch device of the learner ("cpu" or "cuda"; the env runs on the CPU)"""
-    torch_threads: int = 0
-    """torch intra-op threads (0: torch's default, one per core)"""
+    torch_threads: int = 1
+    """torch intra-op threads (0: torch's default, one per core); 1: torch's threads would
+    compete with the env kernel's (numba) threads and run many times slower when they do"""
 
     def __post_init__(self) -> None:
         def fail(name: str, why: str) -> None:
@@ -529,7 +530,6 @@ def _train_locked(
     command: Sequence[str] | None,
 ) -> MarlResult:
     import torch
-    from torchrl.collectors import SyncDataCollector
     from torchrl.objectives import ClipPPOLoss, ValueEstimators
     from tqdm import tqdm
 
@@ -588,6 +588,7 @@ def _train_locked(
         critic_coeff=cfg.vf_coef,
         loss_critic_type="l2",
         normalize_advantage=True,
+        normalize_advantage_exclude_dims=(-2,),  # each UAV's advantages on their own
     )
     loss.set_keys(
         reward=(GROUP, "reward"),
@@ -600,7 +601,7 @@ def _train_locked(
         value_target=(GROUP, "value_target"),
     )
     loss.make_value_estimator(ValueEstimators.GAE, gamma=reward.gamma, lmbda=cfg.gae_lambda)
-    optim = torch.optim.Adam(loss.parameters(), lr=cfg.learning_rate)
+    optim = _adam(loss.parameters(), cfg.learning_rate)
     if state is not None:
         ckpt_path = out / "checkpoints" / f"marl_{done_steps}_steps.pt"
         _load_state(actor.module[0].module, state["actor"], ckpt_path, "actor")
@@ -616,7 +617,7 @@ def _train_locked(
         return MarlResult(out, model_path, done_steps, 0, 0.0)
     fpb = cfg.frames_per_batch
     n_batches = math.ceil(remaining / fpb)
-    collector = SyncDataCollector(
+    collector = _collector_class()(
         env, actor, frames_per_batch=fpb, total_frames=n_batches * fpb, device=device
     )
     window: deque[tuple[float, float, bool, float, int]] = deque(maxlen=max(100, cfg.n_envs))
@@ -639,7 +640,9 @@ def _train_locked(
                     params=loss.critic_network_params,
                     target_params=loss.target_critic_network_params,
                 )
-            flat = data.reshape(-1)
+            # only what the loss reads: a minibatch gathers each of these (the infos and the
+            # "next" entries would triple the gather's cost)
+            flat = data.select(*_loss_keys(cfg.algo)).reshape(-1)
             n = flat.shape[0]
             for _ in range(cfg.n_epochs):
                 perm = torch.randperm(n, generator=gen)
@@ -676,6 +679,34 @@ def _train_locked(
         return MarlResult(out, None, done_steps, stepped, wall)
     _save(model_path, {"actor": actor.module[0].module.state_dict()})
     return MarlResult(out, model_path, done_steps, stepped, wall)
+
+
+def _loss_keys(algo: str) -> list[Any]:
+    """The entries of a rollout that ClipPPOLoss reads (after GAE wrote the advantage)."""
+    from rigid_env.envs.torchrl_env import GROUP
+
+    keys: list[Any] = [(GROUP, k) for k in ("observation", "action", "sample_log_prob",
+                                             "advantage", "value_target")]  # fmt: skip
+    return [*keys, "state"] if algo == "mappo" else keys
+
+
+def _adam(params: Any, lr: float) -> Any:
+    """Adam, fused where this torch has the fused CPU kernel (one call for every parameter)."""
+    import torch
+
+    params = list(params)
+    try:
+        return torch.optim.Adam(params, lr=lr, fused=True)
+    except (RuntimeError, TypeError, ValueError):
+        return torch.optim.Adam(params, lr=lr)
+
+
+def _collector_class() -> Any:
+    """TorchRL's single-process collector: ``Collector`` (TorchRL >= 0.11), else the older
+    ``SyncDataCollector`` (the same class under its deprecated name)."""
+    import torchrl.collectors as collectors
+
+    return getattr(collectors, "Collector", None) or collectors.SyncDataCollector
 
 
 def _next_multiple(n: int, every: int) -> int:

@@ -672,7 +672,7 @@ def build_parser() -> argparse.ArgumentParser:
         type=_parser_for(tuple[int, ...], "critic-arch")[0],
         metavar="JSON",
         default=argparse.SUPPRESS,
-        help="--algo mappo|ippo: hidden layers of the critic, e.g. '[128, 128]' (the default)",
+        help="--algo mappo|ippo: hidden layers of the critic, e.g. '[64, 64]' (the default)",
     )
     t.add_argument("--resume", action="store_true", help="continue the run in --out")
     t.add_argument(

@@ -11,7 +11,7 @@ def test_core_imports_no_rl_dependencies() -> None:
         "import sys, gymnasium as gym, rigid_env, baselines, rigid_env.evaluation, rigid_env.cli\n"
         "env = gym.make('rigid_env/RSSLocalization-v0'); env.reset(seed=0)\n"
         "rigid_env.parallel_env().reset(seed=0)\n"
-        "rl = ('torch', 'stable_baselines3', 'tensorboard', 'ray')\n"
+        "rl = ('torch', 'stable_baselines3', 'tensorboard', 'ray', 'torchrl', 'benchmarl')\n"
         "bad = [m for m in rl if m in sys.modules]\n"
         "assert not bad, bad\n"
     )
