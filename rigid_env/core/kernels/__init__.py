@@ -1,85 +1,54 @@
 """numba kernels: plain arrays in, plain arrays out, a leading episode or framework axis.
 
-They import only numpy, math and numba, never gymnasium, pettingzoo or the rest of rigid_env,
-so they can be tested against their numpy oracles (kept in ``tests/``), timed and reused on
-their own. Every kernel is ``@numba.njit(cache=True)``, and an episode's (or a framework's)
-result is computed serially, so it does not depend on the batch it is in nor on the number of
-threads that ``numba.prange`` spreads the batch over. ``fastmath`` is off except for one flag,
-``reassoc``, on the few kernels that are long sums (the estimator's cost, Newton matrix and
-Fisher information over the measurements; the rigidity solver's secular sums over the
-vertices): LLVM may then reorder those additions and vectorise them (2-4x faster). The order it
-picks is fixed in the compiled code, so the results stay deterministic and batch- and
-thread-independent on a machine; they can differ in the last bits between CPUs with other
-vector widths (AVX2 against AVX-512), as LAPACK's do.
+They import only numpy, math and numba (and their cache, :mod:`._cache`), never gymnasium,
+pettingzoo or the rest of rigid_env, so they can be tested against their numpy oracles (kept in
+``tests/``), timed and reused on their own. An episode's (or a framework's) result is computed
+serially, so it does not depend on the batch it is in nor on the number of threads that
+``numba.prange`` spreads the batch over. ``fastmath`` is off except for one flag, ``reassoc``,
+on the few kernels that are long sums (the estimator's cost, Newton matrix and Fisher
+information over the measurements; the rigidity solver's secular sums over the vertices): LLVM
+may then reorder those additions and vectorise them (2-4x faster). The order it picks is fixed
+in the compiled code, so the results stay deterministic and batch- and thread-independent on a
+machine; they can differ in the last bits between CPUs with other vector widths (AVX2 against
+AVX-512), as LAPACK's do.
 
-numba's cache keys a function on its own source file only, so a kernel whose callee in another
-file changed would load stale machine code. The kernels are therefore cached in a folder named
-after a hash of every kernel source file (:func:`kernel_cache_dir`): any change to any kernel
-compiles them all afresh, once.
+Every kernel is decorated with :func:`~rigid_env.core.kernels._cache.cached_njit`: numba's
+``njit`` with a cache of this package's own, in one folder per version of the kernel sources
+(:func:`kernel_cache_dir`). It never loads code compiled from other sources, never deletes a
+folder it did not make, uses a warm cache in a read-only install, and turns any cache fault
+(read-only, corrupt file, disk full, no home folder) into a recompile or an uncached run with one
+:class:`KernelCacheWarning`; :mod:`rigid_env.core.kernels._cache` says how.
 """
 
 from __future__ import annotations
 
-import hashlib
-import os
-import shutil
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
 
 import numba
-import numpy as np
+
+from rigid_env.core.kernels import _cache, epoch, estimator, fim, rigidity  # noqa: F401
+from rigid_env.core.kernels._cache import KernelCacheWarning
 
 __all__ = [
+    "KernelCacheWarning",
     "check_num_threads",
     "kernel_cache_dir",
     "kernel_threads",
     "numba_threads_available",
 ]
 
-_HERE = Path(__file__).resolve().parent
 
+def kernel_cache_dir() -> Path | None:
+    """The folder this process caches the kernels in (None: uncached); chosen at import.
 
-def _source_hash(files: list[Path]) -> str:
-    """A hash of the kernel sources and of the numba and numpy versions they compile with."""
-    h = hashlib.sha256(f"{numba.__version__} {np.__version__}".encode())
-    for f in sorted(files):
-        h.update(f.name.encode())
-        h.update(f.read_bytes())
-    return h.hexdigest()[:16]
-
-
-def kernel_cache_dir() -> Path:
-    """Where numba caches the kernels: a folder per version of the kernel sources.
-
-    ``<NUMBA_CACHE_DIR>/rigid-env-<hash>`` when the user set ``NUMBA_CACHE_DIR``; else
-    ``rigid_env/core/kernels/__pycache__/numba-<hash>`` (numba's own default place) when writable;
-    else ``~/.cache/rigid-env/numba-<hash>`` (``XDG_CACHE_HOME`` is honoured).
+    ``<NUMBA_CACHE_DIR>/rigid-env/<hash>`` when ``NUMBA_CACHE_DIR`` is set; else
+    ``rigid_env/core/kernels/__pycache__/rigid-env/<hash>`` beside the package, or
+    ``~/.cache/rigid-env/numba/<hash>`` (``XDG_CACHE_HOME`` is honoured) where that cannot be
+    written; a warm folder of the same hash found in one of these is used even if read-only.
     """
-    tag = _source_hash(list(_HERE.glob("*.py")))
-    if os.environ.get("NUMBA_CACHE_DIR"):
-        return Path(os.environ["NUMBA_CACHE_DIR"]) / f"rigid-env-{tag}"
-    local = _HERE / "__pycache__"
-    try:
-        local.mkdir(exist_ok=True)
-        if os.access(local, os.W_OK):
-            return local / f"numba-{tag}"
-    except OSError:
-        pass
-    home = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
-    return home / "rigid-env" / f"numba-{tag}"
-
-
-def _prune_stale(current: Path) -> None:
-    """Remove the caches of earlier kernel versions beside ``current`` (best effort)."""
-    prefix = current.name.rsplit("-", 1)[0] + "-"
-    try:
-        for old in current.parent.glob(prefix + "*"):
-            if old != current and old.is_dir():
-                shutil.rmtree(old, ignore_errors=True)
-    except OSError:
-        pass
+    return _cache.FOLDER
 
 
 def numba_threads_available() -> int:
@@ -115,17 +84,3 @@ def kernel_threads(num_threads: int | None) -> Iterator[None]:
         yield
     finally:
         numba.set_num_threads(old)
-
-
-# Decorate the kernels with numba's cache pointed at kernel_cache_dir(): the locator reads
-# numba.config.CACHE_DIR when a cached function is defined, so the setting is needed only while
-# the kernel modules are imported, and other libraries' numba caches are left where they are.
-_CACHE = kernel_cache_dir()
-_prune_stale(_CACHE)
-_config: Any = numba.config  # attributes set at import from the environment (untyped)
-_saved = _config.CACHE_DIR
-_config.CACHE_DIR = str(_CACHE)
-try:
-    from rigid_env.core.kernels import epoch, estimator, fim, rigidity  # noqa: F401
-finally:
-    _config.CACHE_DIR = _saved

@@ -16,8 +16,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import prange
 
+from rigid_env.core.kernels._cache import cached_njit
 from rigid_env.core.kernels.estimator import crlb_one, estimate_one, grid_add_one
 from rigid_env.core.kernels.rigidity import queue_push, sigma_k_one
 
@@ -43,7 +44,7 @@ REWARD_SPARSE, REWARD_FIM, REWARD_RIGIDITY, REWARD_OUTSIDE, REWARD_ERROR = 0, 1,
 """``rew[0]`` of :func:`epoch_batch`: which potential the kernel computes."""
 
 
-@njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def _epoch_one(
     e: int,
     fly: bool,
@@ -122,7 +123,7 @@ def _epoch_one(
             done, j, out)  # fmt: skip
 
 
-@njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def _push_and_gather(
     e: int,
     ni: int,
@@ -153,7 +154,7 @@ def _push_and_gather(
     frame_n[e] = count + 1
 
 
-@njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def _reward(
     e: int,
     fly: bool,
@@ -242,7 +243,7 @@ STATE_FIELDS = (
 """The order of the ``state`` tuple of :func:`epoch_batch` (the simulation's batch arrays)."""
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
+@cached_njit(parallel=True, error_model="numpy")
 def epoch_batch(
     idx: np.ndarray,
     fly: bool,
@@ -286,7 +287,7 @@ def epoch_batch(
         _epoch_one(idx[j], fly, new_headings[j], step_m, queue, state, const, j, out)
 
 
-@njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def epoch_serial(
     idx: np.ndarray,
     fly: bool,
@@ -302,7 +303,7 @@ def epoch_serial(
         _epoch_one(idx[j], fly, new_headings[j], step_m, queue, state, const, j, out)
 
 
-@njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def observe_batch(
     positions: np.ndarray,
     headings: np.ndarray,

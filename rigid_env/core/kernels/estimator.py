@@ -15,7 +15,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import prange
+
+from rigid_env.core.kernels._cache import cached_njit
 
 __all__ = [
     "crlb_batch",
@@ -54,7 +56,7 @@ _MAGIC = 0x4330000000000000  # 2^52: the integer e in the low bits of 2^52 + e
 _TWO52 = 4503599627370496.0
 
 
-@njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def log_positive(x: np.ndarray, n: int, work: np.ndarray, out: np.ndarray) -> None:
     """``out[:n] = log(x[:n])`` for positive normal ``x`` (float64), within 1 ulp of libm.
 
@@ -83,7 +85,7 @@ def log_positive(x: np.ndarray, n: int, work: np.ndarray, out: np.ndarray) -> No
         out[j] = k * _LN2_HI - ((hfsq - (s * (hfsq + (t2 + t1)) + k * _LN2_LO)) - f)
 
 
-@njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def grid_add_one(
     sse: np.ndarray,
     grid_x: np.ndarray,
@@ -131,7 +133,7 @@ def grid_add_one(
         flat[q] += acc[q]
 
 
-@njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def sse_one(
     x: float,
     y: float,
@@ -169,7 +171,7 @@ def sse_one(
 # them; every term is computed as written, only the order of the additions is LLVM's. That
 # order is fixed in the compiled code, the same for every episode, batch and thread count; it
 # can differ in the last bits between CPUs of other vector widths (AVX2 against AVX-512).
-@njit(cache=True, error_model="numpy", fastmath={"reassoc"})
+@cached_njit(error_model="numpy", fastmath={"reassoc"})
 def _residuals(lg: np.ndarray, a: np.ndarray, n: int, c: float, r: np.ndarray) -> float:
     """``r_k = c lg_k + a_k`` into ``r`` and ``sum_k r_k^2`` (the first ``n``)."""
     cost = 0.0
@@ -180,7 +182,7 @@ def _residuals(lg: np.ndarray, a: np.ndarray, n: int, c: float, r: np.ndarray) -
     return cost
 
 
-@njit(cache=True, error_model="numpy", fastmath={"reassoc"})
+@cached_njit(error_model="numpy", fastmath={"reassoc"})
 def _newton_sums(S: np.ndarray, n: int, c: float, s02: float):
     """``J^T J`` (3), ``J^T r`` (2), ``sum r_k g_k`` and ``sum q_k d_k d_k^T`` (3) from ``S``.
 
@@ -213,7 +215,7 @@ def _newton_sums(S: np.ndarray, n: int, c: float, s02: float):
     return h00, h01, h11, g0, g1, sg, q00, q01, q11
 
 
-@njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def refine_one(
     x: float,
     y: float,
@@ -271,7 +273,7 @@ def refine_one(
     return x, y
 
 
-@njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def estimate_one(
     sse: np.ndarray,
     grid_x: np.ndarray,
@@ -337,7 +339,7 @@ def estimate_one(
     out[0], out[1] = refine_one(x, y, cost, pos, a, n, c, s02, iterations, region, tol, S)
 
 
-@njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def _episode_arrays(
     rss: np.ndarray, n: int, p0: float, c: float, s02: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -353,7 +355,7 @@ def _episode_arrays(
     return a, S, T, W
 
 
-@njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def crlb_one(
     x: np.ndarray,
     pos: np.ndarray,
@@ -381,7 +383,7 @@ def crlb_one(
     C[0, 1] = C[1, 0] = -j01 / det
 
 
-@njit(cache=True, error_model="numpy", fastmath={"reassoc"})
+@cached_njit(error_model="numpy", fastmath={"reassoc"})
 def _fisher_sums(x: float, y: float, pos: np.ndarray, n: int, b: float, s02: float):
     """``b sum_k d_k d_k^T / (s_k^2 max(s_k, s0)^2)`` (3 entries) at ``(x, y)``, branch-free."""
     j00 = j01 = j11 = 0.0
@@ -399,7 +401,7 @@ def _fisher_sums(x: float, y: float, pos: np.ndarray, n: int, b: float, s02: flo
 # ---------------------------------------------------------------- batches (one episode a row)
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
+@cached_njit(parallel=True, error_model="numpy")
 def grid_add_batch(
     sse: np.ndarray,
     rows: np.ndarray,
@@ -416,7 +418,7 @@ def grid_add_batch(
         grid_add_one(sse[rows[j]], grid_x, grid_y, pos[j], rss[j], p0, c, s0)
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
+@cached_njit(parallel=True, error_model="numpy")
 def estimate_batch(
     sse: np.ndarray,
     rows: np.ndarray,
@@ -456,7 +458,7 @@ def estimate_batch(
         )
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
+@cached_njit(parallel=True, error_model="numpy")
 def refine_batch(
     x0: np.ndarray,
     pos: np.ndarray,
@@ -481,7 +483,7 @@ def refine_batch(
         )
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
+@cached_njit(parallel=True, error_model="numpy")
 def sse_batch(
     x: np.ndarray, pos: np.ndarray, rss: np.ndarray, n: np.ndarray, p0: float, c: float, s0: float
 ) -> np.ndarray:
@@ -495,7 +497,7 @@ def sse_batch(
     return out
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
+@cached_njit(parallel=True, error_model="numpy")
 def crlb_batch(
     x: np.ndarray,
     pos: np.ndarray,

@@ -7,13 +7,14 @@
 
 from __future__ import annotations
 
-import numba
 import numpy as np
+
+from rigid_env.core.kernels._cache import cached_njit
 
 __all__ = ["fim_add", "fim_decide_sequential", "fim_det_candidates"]
 
 
-@numba.njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def fim_add(J: np.ndarray, pos: np.ndarray, x: np.ndarray, b: float, s0: float) -> None:
     """Add the information of the measurement positions ``pos`` (N, 2) to ``J`` (2, 2) at ``x``."""
     for k in range(pos.shape[0]):
@@ -28,7 +29,7 @@ def fim_add(J: np.ndarray, pos: np.ndarray, x: np.ndarray, b: float, s0: float) 
             J[1, 1] += w * dy * dy
 
 
-@numba.njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def fim_det_candidates(
     J0: np.ndarray, cand: np.ndarray, x: np.ndarray, b: float, s0: float
 ) -> np.ndarray:
@@ -42,7 +43,7 @@ def fim_det_candidates(
     return out
 
 
-@numba.njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def fim_decide_sequential(
     measurements: np.ndarray, cand: np.ndarray, x: np.ndarray, b: float, s0: float
 ) -> np.ndarray:

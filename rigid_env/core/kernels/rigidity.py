@@ -47,6 +47,8 @@ import math
 import numba
 import numpy as np
 
+from rigid_env.core.kernels._cache import cached_njit
+
 __all__ = [
     "PRUNE_NONE",
     "PRUNE_RECENT",
@@ -112,7 +114,7 @@ _GAMMA = _gamma()
 # ---------------------------------------------------------------------------------------------
 
 
-@numba.njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def _moments(p: np.ndarray) -> tuple[float, float, float, float, float]:
     """Centroid and centred second moments of ``(V, 2)`` points: ``mx, my, sxx, syy, sxy``."""
     v = p.shape[0]
@@ -135,7 +137,7 @@ def _moments(p: np.ndarray) -> tuple[float, float, float, float, float]:
     return mx, my, sxx, syy, sxy
 
 
-@numba.njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def _is_flat(p: np.ndarray) -> bool:
     """Whether ``(V, 2)`` points span at most one dimension (to relative rounding)."""
     _, _, sxx, syy, sxy = _moments(p)
@@ -153,7 +155,7 @@ def _is_flat(p: np.ndarray) -> bool:
 # ---------------------------------------------------------------------------------------------
 
 
-@numba.njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def _gram(p: np.ndarray, edges: np.ndarray, complete: bool, unit_rows: bool) -> np.ndarray:
     """``R^T R`` assembled edge by edge, ``(2V, 2V)``; ``complete`` ignores ``edges``."""
     v = p.shape[0]
@@ -187,7 +189,7 @@ def _gram(p: np.ndarray, edges: np.ndarray, complete: bool, unit_rows: bool) -> 
     return G
 
 
-@numba.njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def _deflated(c: np.ndarray, G: np.ndarray) -> tuple[np.ndarray, int]:
     """``G + tr(G) Z Z^T`` for the orthonormal trivial motions ``Z`` of centred ``c``.
 
@@ -223,7 +225,7 @@ def _deflated(c: np.ndarray, G: np.ndarray) -> tuple[np.ndarray, int]:
     return H, rz
 
 
-@numba.njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def _centred(p: np.ndarray) -> np.ndarray:
     v = p.shape[0]
     c = np.empty((v, 2))
@@ -240,7 +242,7 @@ def _centred(p: np.ndarray) -> np.ndarray:
     return c
 
 
-@numba.njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def _dense_index(v: int, rz: int) -> int:
     """Ascending index of ``sigma_k^2`` in the deflated spectrum (``n - k - rz``)."""
     n = 2 * v
@@ -249,7 +251,7 @@ def _dense_index(v: int, rz: int) -> int:
     return min(max(idx, 0), n - 1)
 
 
-@numba.njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def _rayleigh_complete(p: np.ndarray, z: np.ndarray) -> float:
     """``||R z||^2 / ||z||^2`` of the complete raw-row framework in edge form (accurate)."""
     v = p.shape[0]
@@ -265,7 +267,7 @@ def _rayleigh_complete(p: np.ndarray, z: np.ndarray) -> float:
     return num / den
 
 
-@numba.njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def sigma_k_dense(p: np.ndarray, edges: np.ndarray, complete: bool, unit_rows: bool) -> float:
     """``sigma_k`` of one framework by the dense route (deflated ``eigvalsh`` of ``R^T R``).
 
@@ -333,7 +335,7 @@ def sigma_k_dense(p: np.ndarray, edges: np.ndarray, complete: bool, unit_rows: b
     return math.sqrt(max(lk, 0.0))
 
 
-@numba.njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def _dense_triplet(
     p: np.ndarray, edges: np.ndarray, complete: bool, unit_rows: bool
 ) -> tuple[float, np.ndarray]:
@@ -355,7 +357,7 @@ def _dense_triplet(
 # ---------------------------------------------------------------------------------------------
 
 
-@numba.njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def _laguerre_setup(p: np.ndarray, nj: int):
     """Scaled, centred points in principal axes and the poles of the blocks ``D_i``.
 
@@ -498,7 +500,7 @@ def _laguerre_setup(p: np.ndarray, nj: int):
     return scale, flatness, poles, qq, aff, poles_j, vecs_j, pole_next, xy, rot, jidx
 
 
-@numba.njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def _pole_vector(qq: np.ndarray, k: int) -> tuple[float, float]:
     """Eigenvector ``q`` of pole ``k`` from the products ``qq`` of :func:`_laguerre_setup`.
 
@@ -514,7 +516,7 @@ def _pole_vector(qq: np.ndarray, k: int) -> tuple[float, float]:
     return cphi, sphi
 
 
-@numba.njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def _pole_vectors(qq: np.ndarray) -> np.ndarray:
     """Every pole's eigenvector ``(2V, 2)`` (:func:`_pole_vector`)."""
     q = np.empty((qq.shape[1], 2))
@@ -528,7 +530,7 @@ def _pole_vectors(qq: np.ndarray) -> np.ndarray:
 # timed at 202 vertices; the estimator's sums are the others). The order it picks is
 # fixed in the compiled code, the same for every framework, batch and thread count; it can
 # differ in the last bits between CPUs of other vector widths (AVX2 against AVX-512).
-@numba.njit(cache=True, error_model="numpy", fastmath={"reassoc"})
+@cached_njit(error_model="numpy", fastmath={"reassoc"})
 def _secular_sums(
     poles: np.ndarray,
     qq: np.ndarray,
@@ -567,7 +569,7 @@ def _secular_sums(
             Rs[o], Rs[o + 1], Rs[o + 2], Rs[o + 3], Rs[o + 4], Rs[o + 5] = r0, r1, r2, r3, r4, r5
 
 
-@numba.njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def _n_matrix(Rs: np.ndarray, m: int, N: np.ndarray) -> None:
     """Entry ``(2 a + c, 2 b + e)`` of ``sum_k w_k^(m+1) v_k v_k^T`` from the sums ``Rs``."""
     for a in range(3):
@@ -577,7 +579,7 @@ def _n_matrix(Rs: np.ndarray, m: int, N: np.ndarray) -> None:
                     N[2 * a + c, 2 * b + e] = Rs[(_PAIR2[c, e] * 3 + m) * 6 + _PAIR3[a, b]]
 
 
-@numba.njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def _spd_inverse_into(A: np.ndarray, M: np.ndarray) -> bool:
     """``M = A^-1`` of a symmetric ``(n, n)`` matrix by the sweep; whether ``A`` is definite.
 
@@ -608,7 +610,7 @@ def _spd_inverse_into(A: np.ndarray, M: np.ndarray) -> bool:
     return definite
 
 
-@numba.njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def _workspace(nj: int, v: int):
     """Scratch arrays of :func:`_laguerre_eval` (allocated once per solve, ``v`` vertices)."""
     return (
@@ -629,7 +631,7 @@ def _workspace(nj: int, v: int):
     )
 
 
-@numba.njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def _laguerre_eval(
     poles: np.ndarray,
     qq: np.ndarray,
@@ -723,7 +725,7 @@ def _laguerre_eval(
     return g1, g2, ok
 
 
-@numba.njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def _laguerre_lambda4(
     poles: np.ndarray,
     qq: np.ndarray,
@@ -786,7 +788,7 @@ def _laguerre_lambda4(
     return np.nan
 
 
-@numba.njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def _fast_lambda(p: np.ndarray, nj: int, warm: float, ws: tuple):
     """Setup and ``lambda_4`` (scaled units; NaN where unresolved) with ``nj`` poles in ``J``.
 
@@ -810,7 +812,7 @@ def _fast_lambda(p: np.ndarray, nj: int, warm: float, ws: tuple):
     return lam, setup
 
 
-@numba.njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def _fast_sigma(p: np.ndarray, warm: float):
     """``(sigma_k, lambda, setup)`` by the Laguerre route; NaN sigma where it does not resolve.
 
@@ -827,7 +829,7 @@ def _fast_sigma(p: np.ndarray, warm: float):
     return np.nan, lam, setup
 
 
-@numba.njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def _fast_sigma_ws(p: np.ndarray, warm: float, ws3: tuple, ws6: tuple) -> float:
     """``sigma_k`` of :func:`_fast_sigma` with caller-held workspaces (3 and 6 poles in ``J``)."""
     lam, setup = _fast_lambda(p, 3, warm, ws3)
@@ -838,7 +840,7 @@ def _fast_sigma_ws(p: np.ndarray, warm: float, ws3: tuple, ws6: tuple) -> float:
     return np.nan
 
 
-@numba.njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def sigma_k_one(p: np.ndarray, unit_rows: bool) -> float:
     """``sigma_k`` of one complete framework ``(V, 2)``: Laguerre where it applies, else dense."""
     v = p.shape[0]
@@ -858,7 +860,7 @@ def sigma_k_one(p: np.ndarray, unit_rows: bool) -> float:
     return sigma_k_dense(p, noedges, True, unit_rows)
 
 
-@numba.njit(cache=True, parallel=True, error_model="numpy")
+@cached_njit(parallel=True, error_model="numpy")
 def sigma_k_batch_kernel(points: np.ndarray, unit_rows: bool) -> np.ndarray:
     """``sigma_k`` of complete frameworks ``(B, V, 2)`` -> ``(B,)``, threads over ``B``."""
     bsz = points.shape[0]
@@ -868,7 +870,7 @@ def sigma_k_batch_kernel(points: np.ndarray, unit_rows: bool) -> np.ndarray:
     return out
 
 
-@numba.njit(cache=True, parallel=True, error_model="numpy")
+@cached_njit(parallel=True, error_model="numpy")
 def sigma_k_sizes(points: np.ndarray, sizes: np.ndarray, unit_rows: bool) -> np.ndarray:
     """``sigma_k`` of complete frameworks of different sizes, threads over ``B``.
 
@@ -897,7 +899,7 @@ def sigma_k_sizes(points: np.ndarray, sizes: np.ndarray, unit_rows: bool) -> np.
 # ---------------------------------------------------------------------------------------------
 
 
-@numba.njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def _gram_apply_complete(xy: np.ndarray, z: np.ndarray) -> np.ndarray:
     """``G z`` of the complete raw-row framework on centred ``xy`` (V, 2) in ``O(|V|)``.
 
@@ -936,7 +938,7 @@ def _gram_apply_complete(xy: np.ndarray, z: np.ndarray) -> np.ndarray:
     return out
 
 
-@numba.njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def fast_sigma_triplet(p: np.ndarray) -> tuple[float, np.ndarray, bool]:
     """``(sigma_k, v_k, ok)`` of a complete raw-row framework by the Laguerre route.
 
@@ -1021,7 +1023,7 @@ def fast_sigma_triplet(p: np.ndarray) -> tuple[float, np.ndarray, bool]:
     return sigma, vec, True
 
 
-@numba.njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def sigma_triplet(
     p: np.ndarray, edges: np.ndarray, complete: bool, unit_rows: bool
 ) -> tuple[float, np.ndarray]:
@@ -1048,7 +1050,7 @@ def sigma_triplet(
     return _dense_triplet(p, edges, complete, unit_rows)
 
 
-@numba.njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def _row(p: np.ndarray, i: int, j: int, unit_rows: bool) -> tuple[float, float]:
     rx = p[i, 0] - p[j, 0]
     ry = p[i, 1] - p[j, 1]
@@ -1060,7 +1062,7 @@ def _row(p: np.ndarray, i: int, j: int, unit_rows: bool) -> tuple[float, float]:
     return rx, ry
 
 
-@numba.njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def left_rows_incident(
     p: np.ndarray,
     edges: np.ndarray,
@@ -1112,7 +1114,7 @@ def left_rows_incident(
     return inc, u
 
 
-@numba.njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def _exact_candidates(
     base: np.ndarray,
     free: int,
@@ -1146,7 +1148,7 @@ def _exact_candidates(
     return out
 
 
-@numba.njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def _warm_guess(prev: np.ndarray, c: int) -> float:
     """A start below ``sigma_k`` of candidate ``c`` from candidates ``< c`` (0: none).
 
@@ -1173,7 +1175,7 @@ def _warm_guess(prev: np.ndarray, c: int) -> float:
     return guess
 
 
-@numba.njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def score_candidates(
     base: np.ndarray,
     free: int,
@@ -1240,7 +1242,7 @@ def score_candidates(
     return out
 
 
-@numba.njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def _decide_into(
     retained: np.ndarray,
     cand: np.ndarray,
@@ -1272,7 +1274,7 @@ def _decide_into(
         out[i] = np.argmax(sc)
 
 
-@numba.njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def decide_sequential(
     retained: np.ndarray,
     cand: np.ndarray,
@@ -1308,7 +1310,7 @@ PRUNE_NONE, PRUNE_RSS, PRUNE_RECENT = 0, 1, 2
 highest RSS; the ``K`` most recent."""
 
 
-@numba.njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def queue_push(kept: np.ndarray, pri: np.ndarray, count: int, new: int, new_pri: float) -> int:
     """Push ``(new_pri, new)`` into a size-``K`` queue of the K largest (priority, index).
 
@@ -1332,7 +1334,7 @@ def queue_push(kept: np.ndarray, pri: np.ndarray, count: int, new: int, new_pri:
     return count
 
 
-@numba.njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def decide_sequential_running(
     meas_pos: np.ndarray,
     meas_pri: np.ndarray,
