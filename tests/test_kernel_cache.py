@@ -163,10 +163,10 @@ def test_prune_removes_only_its_own_old_folders(tmp_path: Path) -> None:
     for tag, age in ages.items():
         _mark(nc / "rigid-env" / tag, age)
     out = probe(src, tmp_path / "home", numba_cache_dir=nc)
-    assert out["cache"] is not None and Path(out["cache"]).parent == nc / "rigid-env"
     assert (nc / "rigid-env-runs" / ".git" / "HEAD").read_text() == "ref: refs/heads/main\n"
     assert (nc / "rigid-env-0123456789abcdef").is_dir()
     assert (unmarked / "data.txt").read_text() == "keep me"
+    assert out["cache"] is not None and Path(out["cache"]).parent == nc / "rigid-env"
     kept = sorted(p.name for p in (nc / "rigid-env").iterdir() if p.name in ages)
     assert kept == sorted(ages)[: _cache.KEEP - 1]  # the current one and the 3 most recent
 
