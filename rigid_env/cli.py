@@ -453,7 +453,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     su.add_argument("--episodes", type=int, default=250, help="episodes per policy (default 250)")
     su.add_argument("--seed", type=int, default=0, help="base seed of the episodes (default 0)")
-    su.add_argument("--workers", type=int, help="parallel episodes (default: os.cpu_count())")
+    su.add_argument(
+        "--workers",
+        type=int,
+        help="parallel episodes (default: os.cpu_count(); never more than a scenario's episodes)",
+    )
     su.add_argument("--backend", choices=["process", "ray"], default="process")
     su.add_argument("--resume", action="store_true", help="continue the suite in --out")
     su.add_argument("--force", action="store_true", help="replace the suite in --out")
@@ -535,7 +539,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     e.add_argument("--out", help="output folder (default: a new out/evaluate-<date>-<time>)")
     e.add_argument(
-        "--workers", type=int, help="parallel episodes (default: os.cpu_count(); 1: in-process)"
+        "--workers",
+        type=int,
+        help="parallel episodes (default: os.cpu_count(); never more than the episodes to run; "
+        "1: in-process); each policy's first episode runs alone first, to compile the kernels once",
     )
     e.add_argument(
         "--backend",

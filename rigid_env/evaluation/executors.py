@@ -3,6 +3,13 @@
 Both executors take the tasks of a phase and yield ``(task, result)`` pairs in completion
 order; a worker that dies comes back as a failed result, like an episode that raised. Local
 workers end with the evaluation, also when it is killed (:func:`_exit_with_parent`).
+
+There are never more workers than tasks. The first episode of each policy runs alone, one
+after another (:func:`_pilots`), before the others start: it compiles the numba kernels that
+the policy and the env need (or loads them) and writes numba's cache, which every later worker
+then loads; started together on a cold cache, every worker compiled the same kernels (twice
+the CPU with two workers). They run in a worker, not in this process: a parallel kernel run
+here would start GNU OpenMP's threads, and a process forked after that aborts.
 """
 
 from __future__ import annotations
@@ -47,25 +54,48 @@ def _exit_with_parent() -> None:
     threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
 
 
+def _pilots(tasks: list[_Task]) -> tuple[list[_Task], list[_Task]]:
+    """The first task of each policy (by label), and the others, each in their order."""
+    seen: set[str] = set()
+    pilots: list[_Task] = []
+    rest: list[_Task] = []
+    for t in tasks:
+        (rest if t.spec.label in seen else pilots).append(t)
+        seen.add(t.spec.label)
+    return pilots, rest
+
+
+def _died(exc: Exception) -> dict[str, Any]:
+    """The result of a task whose worker died (killed, out of memory)."""
+    return {
+        "ok": False,
+        "error": f"{type(exc).__name__}: {exc}",
+        "traceback": traceback.format_exc(),
+    }
+
+
 def _local_results(tasks: list[_Task], workers: int) -> Iterator[tuple[_Task, dict[str, Any]]]:
+    workers = min(workers, len(tasks))
     if workers <= 1:
         for t in tasks:
             yield t, _run_task(t)
         return
+    pilots, rest = _pilots(tasks)
     with cf.ProcessPoolExecutor(max_workers=workers, initializer=_exit_with_parent) as pool:
-        futs = {pool.submit(_run_task, t): t for t in tasks}
+        for t in pilots:  # one at a time: see the module
+            try:
+                res = pool.submit(_run_task, t).result()
+            except Exception as exc:
+                res = _died(exc)
+            yield t, res
+        futs = {pool.submit(_run_task, t): t for t in rest}
         try:
             for fut in cf.as_completed(futs):
-                task = futs[fut]
                 try:
                     res = fut.result()
-                except Exception as exc:  # the worker process died (e.g. killed, out of memory)
-                    res = {
-                        "ok": False,
-                        "error": f"{type(exc).__name__}: {exc}",
-                        "traceback": traceback.format_exc(),
-                    }
-                yield task, res
+                except Exception as exc:
+                    res = _died(exc)
+                yield futs[fut], res
         finally:
             for f in futs:
                 f.cancel()
@@ -84,10 +114,22 @@ def _ray_results(
         if address or os.environ.get("RAY_ADDRESS"):
             ray.init(address=address, log_to_driver=False)
         else:
-            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+            num_cpus = max(1, min(workers, len(tasks)))
+            ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False)
     remote = ray.remote(num_cpus=1)(_run_task)
-    pending = {remote.remote(t): t for t in tasks}
+    pilots, rest = _pilots(tasks)
+    pending: dict[Any, _Task] = {}
     try:
+        for t in pilots:  # one at a time: see the module
+            ref = remote.remote(t)
+            pending[ref] = t
+            try:
+                res = ray.get(ref)
+            except Exception as exc:
+                res = _died(exc)
+            del pending[ref]
+            yield t, res
+        pending.update({remote.remote(t): t for t in rest})
         while pending:
             done, _ = ray.wait(list(pending), num_returns=1)
             for ref in done:
@@ -95,11 +137,7 @@ def _ray_results(
                 try:
                     res = ray.get(ref)
                 except Exception as exc:  # the worker died
-                    res = {
-                        "ok": False,
-                        "error": f"{type(exc).__name__}: {exc}",
-                        "traceback": (traceback.format_exc()),
-                    }
+                    res = _died(exc)
                 yield task, res
     finally:
         for ref in pending:

@@ -110,7 +110,9 @@ def run_evaluation(
     out : path
         Output folder; it must not exist or be empty unless ``resume`` or ``force``.
     workers : int, optional
-        Parallel episodes (default ``os.cpu_count()``); 1 runs them in this process.
+        Parallel episodes (default ``os.cpu_count()``), never more than the episodes to run; 1
+        runs them in this process. Each policy's first episode runs alone, before the others,
+        so that numba compiles the kernels once and the other workers load them from its cache.
     backend : {"process", "ray"}
         Local processes (:class:`concurrent.futures.ProcessPoolExecutor`) or Ray tasks.
     ray_address : str, optional
