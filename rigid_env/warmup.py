@@ -1,12 +1,13 @@
 """Compile (or load from numba's cache) every kernel of the envs and planners: ``rigid-env warmup``.
 
-The kernels are ``@numba.njit(cache=True)``: the first process that calls one compiles it
-(about half a minute for all of them on a 2-core machine) and writes the machine code to
-numba's cache (``__pycache__`` beside the package, or the user's cache directory where that is
-not writable; ``NUMBA_CACHE_DIR`` overrides both); every later process loads it in well under a
-second. :func:`warm_up` runs each code path once on a tiny scenario, so that a user (or the
-evaluation harness, before it starts its workers) pays the compile once, up front, rather than
-in the middle of a timed run or in every worker at once.
+The kernels are cached: the first process that calls one compiles it (about a minute of CPU
+for all of them) and writes the machine code to the kernel cache
+(:func:`rigid_env.core.kernels.kernel_cache_dir`: beside the package, else the user's cache
+directory; under ``NUMBA_CACHE_DIR`` when set); every later process loads it in well under a
+second. :func:`warm_up` runs each code path once on a tiny scenario, so that a user (or an
+image build, which then ships a warm, read-only cache) pays the compile once, up front, rather
+than in the middle of a timed run. (The evaluation harness needs no warm-up: it runs each
+policy's first episode alone before starting the other workers.)
 """
 
 from __future__ import annotations
