@@ -171,6 +171,30 @@ def test_prune_removes_only_its_own_old_folders(tmp_path: Path) -> None:
     assert kept == sorted(ages)[: _cache.KEEP - 1]  # the current one and the 3 most recent
 
 
+@pytest.mark.parametrize("home", [None, "", "relative/home"])
+def test_no_home_folder_means_no_user_cache(
+    monkeypatch: pytest.MonkeyPatch, home: str | None
+) -> None:
+    """No HOME (unset without a passwd entry, empty, relative): only the folder beside the
+    package, never ``/.cache`` nor the current folder; an absolute XDG_CACHE_HOME still works."""
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", "relative/xdg")  # ignored, as the XDG spec says
+    if home is None:
+        monkeypatch.delenv("HOME")
+
+        def no_home(cls: type[Path]) -> Path:
+            raise RuntimeError("Could not determine home directory.")
+
+        monkeypatch.setattr(Path, "home", classmethod(no_home))
+    else:
+        monkeypatch.setenv("HOME", home)
+    beside = _cache._HERE / "__pycache__" / "rigid-env"
+    assert _cache._parents() == ([beside], [beside])
+    monkeypatch.setenv("XDG_CACHE_HOME", "/xdg")
+    user = Path("/xdg/rigid-env/numba")
+    assert _cache._parents() == ([beside, user], [beside, user])
+
+
 def test_read_only_install_uses_its_warm_cache(
     warm: Warm, tmp_path: Path, read_only: list[Path]
 ) -> None:

@@ -37,6 +37,7 @@ This relies on numba's cache classes (``numba.core.caching``: the locator, ``Cac
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import hashlib
 import inspect
@@ -106,9 +107,17 @@ def _parents() -> tuple[list[Path], list[Path]]:
     if os.environ.get("NUMBA_CACHE_DIR"):
         user = Path(os.environ["NUMBA_CACHE_DIR"]) / "rigid-env"
         return [user, beside], [user]
-    try:
-        home = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
-    except (RuntimeError, KeyError):  # no home directory
+    xdg = os.environ.get("XDG_CACHE_HOME", "")
+    if os.path.isabs(xdg):  # a relative one is ignored, as the XDG spec says
+        home = Path(xdg)
+    elif os.environ.get("HOME") == "":  # set empty: no home (Python would say "/")
+        return [beside], [beside]
+    else:
+        try:
+            home = Path.home() / ".cache"
+        except (RuntimeError, KeyError):  # no HOME and no passwd entry
+            return [beside], [beside]
+    if not home.is_absolute():  # a relative HOME: not the current folder
         return [beside], [beside]
     user = home / "rigid-env" / "numba"
     return [beside, user], [beside, user]
@@ -188,10 +197,8 @@ def choose_folder() -> Path | None:
         folder = parent / tag
         if _is_ours(folder):
             if _writable(folder):  # a read-only (warm) folder is used as it is
-                try:
+                with contextlib.suppress(OSError):
                     os.utime(folder / MARKER)  # used now: kept by _prune
-                except OSError:
-                    pass
                 _prune(parent, folder)
             return folder
     for parent in make:
