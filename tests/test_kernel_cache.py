@@ -47,6 +47,7 @@ def _copy_package(dst: Path) -> Path:
     dst.mkdir(parents=True)
     skip = shutil.ignore_patterns("__pycache__", "*.pyc")
     for pkg in (rigid_env, baselines):
+        assert pkg.__file__ is not None
         shutil.copytree(Path(pkg.__file__).parent, dst / pkg.__name__, ignore=skip)
     return dst
 
