@@ -55,7 +55,7 @@ from rigid_env.core.config import (
     check_observation,
     estimator_for,
 )
-from rigid_env.fileio import FolderLock, atomic_write
+from rigid_env.fileio import TOOL_KEY, FolderLock, atomic_write, check_owner
 
 __all__ = [
     "TrainConfig",
@@ -445,6 +445,7 @@ def train(
         cfg = dataclasses.replace(cfg, out=f"out/train-{stamp}")
     assert cfg.out is not None
     out = Path(cfg.out)
+    check_owner(out, "rigid-env train")  # an evaluation's or a suite's folder: never replaced
     if resume and not (out / "config.json").is_file():
         raise FileNotFoundError(
             f"nothing to resume: no config.json in {out} (not a rigid-env train folder)"
@@ -552,6 +553,7 @@ def _train_locked(
         out.mkdir(parents=True, exist_ok=True)
     assert estimator is not None and reward is not None
     config_doc = {
+        TOOL_KEY: "rigid-env train",
         "train": _to_json(cfg),
         "scenario": _to_json(scenario),
         "estimator": _to_json(estimator),

@@ -98,22 +98,27 @@ def _suite(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
         REFERENCE_POLICIES,
         SuiteConfig,
         leaderboard_tables,
+        resume_config,
         run_suite,
     )
 
-    config = SuiteConfig(
-        scenarios=tuple(ns.scenario) if ns.scenario else SuiteConfig().scenarios,
-        policies=REFERENCE_POLICIES + tuple(ns.policy or ()),
-        models=ns.models,
-        episodes=ns.episodes,
-        base_seed=ns.seed,
-    )
+    given: dict[str, Any] = {
+        "scenarios": tuple(ns.scenario) if ns.scenario else None,
+        "policies": REFERENCE_POLICIES + tuple(ns.policy) if ns.policy else None,
+        "models": ns.models,
+        "episodes": ns.episodes,
+        "base_seed": ns.seed,
+    }
+    given = {k: v for k, v in given.items() if v is not None}
+    # resume: the stored options; a given one that differs is refused
+    config = resume_config(ns.out, **given) if ns.resume else SuiteConfig(**given)
     command = ["rigid-env", *(argv if argv is not None else sys.argv[1:])]
     board = run_suite(
         config,
         ns.out,
         workers=ns.workers,
         backend=ns.backend,
+        ray_address=ns.ray_address,
         resume=ns.resume,
         force=ns.force,
         progress=not ns.no_progress,
@@ -121,6 +126,17 @@ def _suite(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
     )
     print(leaderboard_tables(board))
     print(f"wrote {ns.out}")
+    failed = board.get("failed_episodes") or []
+    if failed:
+        print(
+            f"rigid-env: {len(failed)} episode(s) failed: "
+            + ", ".join(f"{f['scenario']} {f['policy']} seed {f['seed']}" for f in failed[:20])
+            + (" ..." if len(failed) > 20 else "")
+            + f" (tracebacks in {ns.out}/<scenario>/evaluate.log; those policies' numbers use "
+            "their complete episodes; once the cause is fixed, rerun with --resume)",
+            file=sys.stderr,
+        )
+        return EXIT_EPISODE_FAILED
     return EXIT_OK
 
 
@@ -201,6 +217,30 @@ def _estimator_from_options(ns: argparse.Namespace, scenario: ScenarioConfig) ->
     return estimator_for(scenario, given_options(EstimatorConfig, ns, prefix="estimator_"))
 
 
+def _resumed_experiment(ns: argparse.Namespace, out: Path, given: dict[str, Any]) -> Any:
+    """``evaluate --resume`` with options: the stored experiment with the given ones on top.
+
+    Stored dotted-path factories are rebuilt only when ``--policy`` names them again.
+    """
+    import dataclasses
+
+    from rigid_env.evaluation.orchestrate import refuse_stored_factories
+    from rigid_env.evaluation.store import stored_run
+
+    stored = stored_run(out)[0]
+    if "policies" not in given:
+        refuse_stored_factories(stored, out)
+    assert stored.estimator is not None
+    return dataclasses.replace(
+        stored,
+        scenario=dataclasses.replace(stored.scenario, **given_options(ScenarioConfig, ns)),
+        estimator=dataclasses.replace(
+            stored.estimator, **given_options(EstimatorConfig, ns, prefix="estimator_")
+        ),
+        **given,
+    )
+
+
 def _evaluate(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
     import dataclasses
     import datetime
@@ -223,22 +263,27 @@ def _evaluate(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
     given = {k: v for k, v in experiment_opts.items() if v is not None}
     if given.get("timing_horizon_epochs") == 0:
         given["timing_horizon_epochs"] = None  # 0: the scenario's horizon
+    if "policies" in given:
+        given["policies"] = tuple(PolicySpec.parse(p) for p in given["policies"])
+    if "report_times_s" in given:
+        given["report_times_s"] = tuple(given["report_times_s"])
+    out = ns.out
+    if out is None:
+        stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+        out = f"out/evaluate-{stamp}"
     config: EvaluationConfig | None = None
-    if given or scenario_given or estimator_given or not ns.resume:
-        if "policies" in given:
-            given["policies"] = tuple(PolicySpec.parse(p) for p in given["policies"])
-        if "report_times_s" in given:
-            given["report_times_s"] = tuple(given["report_times_s"])
+    if ns.resume:
+        if given or scenario_given or estimator_given:
+            # the stored options, with the ones given on top: run_evaluation refuses the
+            # resume (naming the options) if any of them changes the stored experiment
+            config = _resumed_experiment(ns, Path(out), given)
+    else:
         scenario = dataclass_from_options(ScenarioConfig, ns)
         config = EvaluationConfig(
             scenario=scenario,
             estimator=_estimator_from_options(ns, scenario),
             **given,
         )
-    out = ns.out
-    if out is None:
-        stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
-        out = f"out/evaluate-{stamp}"
     command = ["rigid-env", *(argv if argv is not None else sys.argv[1:])]
     res = run_evaluation(
         config,
@@ -451,12 +496,29 @@ def build_parser() -> argparse.ArgumentParser:
         help="folder of trained models MODELS/<scenario>/<run>/model.zip, run as ppo-<run> "
         "(security: loading a model file from someone else can run code; see README)",
     )
-    su.add_argument("--episodes", type=int, default=250, help="episodes per policy (default 250)")
-    su.add_argument("--seed", type=int, default=0, help="base seed of the episodes (default 0)")
-    su.add_argument("--workers", type=int, help="parallel episodes (default: os.cpu_count())")
+    su.add_argument(
+        "--episodes", type=int, help="episodes per policy (default 250; at most 1,000,000)"
+    )
+    su.add_argument("--seed", type=int, help="base seed of the episodes (default 0)")
+    su.add_argument(
+        "--workers",
+        type=int,
+        help="parallel episodes (default: os.cpu_count(); at most 4 per core)",
+    )
     su.add_argument("--backend", choices=["process", "ray"], default="process")
-    su.add_argument("--resume", action="store_true", help="continue the suite in --out")
-    su.add_argument("--force", action="store_true", help="replace the suite in --out")
+    su.add_argument(
+        "--ray-address", help="Ray cluster address (default: $RAY_ADDRESS, else a local Ray)"
+    )
+    su.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the suite in --out with its stored options (a different one is refused)",
+    )
+    su.add_argument(
+        "--force",
+        action="store_true",
+        help="replace the suite in --out (only a folder that rigid-env suite wrote)",
+    )
     su.add_argument("--no-progress", action="store_true", help="no progress bar")
     su.set_defaults(func=_suite)
 
@@ -509,7 +571,12 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="SPEC",
         help="[LABEL=]NAME[:KEY=VALUE,...], repeatable (default: the paper's five; see below)",
     )
-    e.add_argument("--episodes", type=int, help="Monte Carlo episodes per policy (default: 250)")
+    e.add_argument(
+        "--episodes",
+        type=int,
+        help="Monte Carlo episodes per policy (default: 250; at most 1,000,000, and "
+        "episodes * policies * (horizon + 1) at most 10,000,000)",
+    )
     e.add_argument("--seed", type=int, help="base seed of the episode seeds (default: 0)")
     e.add_argument(
         "--timing-episodes",
@@ -535,7 +602,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     e.add_argument("--out", help="output folder (default: a new out/evaluate-<date>-<time>)")
     e.add_argument(
-        "--workers", type=int, help="parallel episodes (default: os.cpu_count(); 1: in-process)"
+        "--workers",
+        type=int,
+        help="parallel episodes (default: os.cpu_count(); 1: in-process; at most 4 per core)",
     )
     e.add_argument(
         "--backend",
@@ -546,8 +615,17 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument(
         "--ray-address", help="Ray cluster address (default: $RAY_ADDRESS, else a local Ray)"
     )
-    e.add_argument("--resume", action="store_true", help="continue the interrupted run in --out")
-    e.add_argument("--force", action="store_true", help="replace an earlier evaluation in --out")
+    e.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the interrupted run in --out with its stored options (a different one "
+        "is refused; a stored dotted-path --policy runs only when given again)",
+    )
+    e.add_argument(
+        "--force",
+        action="store_true",
+        help="replace an earlier evaluation in --out (never a train run's or a suite's folder)",
+    )
     e.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_dataclass_options(e, ScenarioConfig, title="scenario")
     add_dataclass_options(e, EstimatorConfig, prefix="estimator_", title="estimator")

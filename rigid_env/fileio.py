@@ -1,19 +1,39 @@
-"""Crash-safe file writes and a folder lock, shared by ``evaluate`` and ``train``.
+"""Crash-safe file writes, a folder lock and the folder's owner, shared by the commands.
 
 :func:`atomic_write` writes to a temporary name in the same folder, fsyncs it and renames it
 over the target, so that the target is always either its old content or the new, complete one
 (a ``kill -9`` or a full disk leaves at worst a ``.tmp-*`` file, never a truncated target).
 :class:`FolderLock` keeps a second run out of a folder that a first run is writing to.
+:func:`folder_owner` tells which command wrote a folder (the ``"tool"`` entry of its
+``config.json`` or ``suite.json``), so that ``--force`` replaces only a folder of its own
+command (:func:`check_owner`).
 """
 
 from __future__ import annotations
 
+import contextlib
+import json
 import os
 import tempfile
 from pathlib import Path
 from types import TracebackType
 
-__all__ = ["FolderBusyError", "FolderLock", "atomic_write", "fsync_dir"]
+__all__ = [
+    "TOOL_KEY",
+    "FolderBusyError",
+    "FolderLock",
+    "atomic_write",
+    "check_owner",
+    "folder_owner",
+    "fsync_dir",
+]
+
+TOOL_KEY = "tool"
+"""The entry of ``config.json`` / ``suite.json`` naming the command that wrote the folder:
+``"rigid-env evaluate"``, ``"rigid-env train"`` or ``"rigid-env suite"``."""
+
+LOCK_NAMES = (".evaluate.lock", ".train.lock", ".suite.lock")
+"""The commands' lock files: they alone do not make a folder non-empty."""
 
 
 def fsync_dir(path: Path) -> None:
@@ -87,24 +107,37 @@ class FolderLock:
         self.path = self.folder / name
         self.what = what
         self._fd: int | None = None
+        self._made_folder = self._made_file = False
 
     def __enter__(self) -> FolderLock:
         try:
             import fcntl
         except ImportError:  # pragma: no cover - Windows
             return self
+        self._made_folder = not self.folder.exists()
         self.folder.mkdir(parents=True, exist_ok=True)
-        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
+        for _ in range(10):
+            self._made_file = not self.path.exists()
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                os.close(fd)
+                raise FolderBusyError(
+                    f"{str(self.folder)!r} is in use by another {self.what} (it holds the lock "
+                    f"{self.path.name}); wait for that run to end or choose another --out"
+                ) from None
+            # a refused run removes the lock file it made (__exit__): if that happened between
+            # our open and flock, we hold a lock on a removed file; open the new one
+            try:
+                same = os.stat(self.path).st_ino == os.fstat(fd).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:
+                self._fd = fd
+                return self
             os.close(fd)
-            raise FolderBusyError(
-                f"{str(self.folder)!r} is in use by another {self.what} (it holds the lock "
-                f"{self.path.name}); wait for that run to end or choose another --out"
-            ) from None
-        self._fd = fd
-        return self
+        raise FolderBusyError(f"{str(self.folder)!r}: cannot take the lock {self.path.name}")
 
     def __exit__(
         self,
@@ -112,6 +145,90 @@ class FolderLock:
         exc: BaseException | None,
         tb: TracebackType | None,
     ) -> None:
-        if self._fd is not None:
-            os.close(self._fd)  # closing the descriptor releases the flock
-            self._fd = None
+        if self._fd is None:
+            return
+        if exc_type is not None:
+            # a refused or failed start leaves nothing behind: the lock file it made, and the
+            # folder it made if nothing else is in it (so that the corrected rerun can start)
+            if self._made_file:
+                self.path.unlink(missing_ok=True)
+            if self._made_folder:
+                with contextlib.suppress(OSError):  # not empty: the run wrote files, keep them
+                    self.folder.rmdir()
+        os.close(self._fd)  # closing the descriptor releases the flock
+        self._fd = None
+
+
+def _tool_of(path: Path) -> str:
+    """The command that wrote ``path`` (a ``config.json`` or ``suite.json``), or ``"other"``.
+
+    Folders written before the ``"tool"`` entry existed are told by their sections: an
+    evaluation's ``config.json`` holds ``"experiment"``, a training run's ``"train"``; a
+    ``suite.json`` holds ``"scenarios"``.
+    """
+    try:
+        doc = json.loads(path.read_bytes())
+    except (OSError, ValueError, UnicodeDecodeError):
+        return "other"
+    if not isinstance(doc, dict):
+        return "other"
+    tool = doc.get(TOOL_KEY)
+    if isinstance(tool, str) and tool.startswith("rigid-env "):
+        return tool
+    if path.name == "suite.json":
+        return "rigid-env suite" if "scenarios" in doc else "other"
+    if "experiment" in doc:
+        return "rigid-env evaluate"
+    if "train" in doc:
+        return "rigid-env train"
+    return "other"
+
+
+def folder_owner(folder: str | Path) -> str | None:
+    """Which command wrote ``folder``.
+
+    Returns
+    -------
+    str or None
+        ``"rigid-env evaluate"``, ``"rigid-env train"`` or ``"rigid-env suite"``; ``"other"``
+        when it holds a ``config.json`` / ``suite.json`` that none of them wrote; ``"files"``
+        when it holds other files only; None when it is missing or empty (lock files aside).
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        return None
+    if (folder / "suite.json").exists():
+        return _tool_of(folder / "suite.json")
+    if (folder / "config.json").exists():
+        return _tool_of(folder / "config.json")
+    if any(p.name not in LOCK_NAMES for p in folder.iterdir()):
+        return "files"
+    return None
+
+
+def check_owner(folder: str | Path, tool: str, *, foreign_files: bool = True) -> None:
+    """Refuse ``folder`` when another command (or no rigid-env command) wrote its config.
+
+    ``tool`` is the command that is about to write, e.g. ``"rigid-env evaluate"``;
+    ``foreign_files=False`` also refuses a folder of other files (a command that would
+    overwrite a file of the user's, such as the suite's ``README.md``).
+
+    Raises
+    ------
+    FileExistsError
+        One line naming the folder and the command that wrote it.
+    """
+    owner = folder_owner(folder)
+    if owner in (None, tool) or (owner == "files" and foreign_files):
+        return
+    if owner == "files":
+        what = "files that rigid-env did not write"
+    elif owner == "other":
+        name = "suite.json" if (Path(folder) / "suite.json").exists() else "config.json"
+        what = f"a {name} that rigid-env did not write"
+    else:
+        what = f"the output of {owner}"
+    raise FileExistsError(
+        f"output folder {str(folder)!r} holds {what}; {tool} does not write into it (not "
+        "even with --force, which replaces only its own runs): choose another --out"
+    )

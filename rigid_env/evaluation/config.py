@@ -23,7 +23,25 @@ from rigid_env.core.config import (
 )
 from rigid_env.evaluation.policies import PAPER_POLICIES, PolicySpec
 
-__all__ = ["EvaluationConfig", "Phase", "episode_seed"]
+__all__ = [
+    "MAX_BOOTSTRAP_DRAWS",
+    "MAX_EPISODES",
+    "MAX_RECORD_ROWS",
+    "EvaluationConfig",
+    "Phase",
+    "episode_seed",
+]
+
+MAX_EPISODES = 10**6
+"""Most Monte Carlo episodes per policy (the paper's experiment runs 250)."""
+MAX_RECORD_ROWS = 10**7
+"""Most per-epoch records of an experiment, ``episodes * policies * (horizon_epochs + 1)``
+(the paper's: 250 * 5 * 121 = 151,250). The report holds every record in memory (about
+0.5 kB each as Python lists: 10**7 is some 5 GB), and at a few ms per epoch it is days of
+CPU time; a larger study runs as several experiments (other ``base_seed``)."""
+MAX_BOOTSTRAP_DRAWS = 10**8
+"""Most ``bootstrap_samples * episodes``: each interval draws an index array of that size
+(8 bytes an entry: 800 MB)."""
 
 Phase = Literal["mc", "timing"]
 """The two phases of an experiment: Monte Carlo accuracy episodes and literal-solver timing."""
@@ -87,8 +105,19 @@ class EvaluationConfig:
                 raise ValueError(f"{name} must be an integer >= 0, got {v!r}")
         if self.episodes < 1:
             raise ValueError(f"episodes must be >= 1, got {self.episodes!r}")
-        if self.bootstrap_samples < 1:
-            raise ValueError(f"bootstrap_samples must be >= 1, got {self.bootstrap_samples!r}")
+        if self.episodes > MAX_EPISODES:
+            raise ValueError(
+                f"episodes must be <= {MAX_EPISODES:,} (MAX_EPISODES), got {self.episodes!r}: "
+                "run a larger study as several experiments (another base_seed)"
+            )
+        bs = self.bootstrap_samples
+        if isinstance(bs, bool) or not isinstance(bs, int) or bs < 1:
+            raise ValueError(f"bootstrap_samples must be an integer >= 1, got {bs!r}")
+        if bs * self.episodes > MAX_BOOTSTRAP_DRAWS:
+            raise ValueError(
+                f"bootstrap_samples * episodes must be <= {MAX_BOOTSTRAP_DRAWS:,} (an index "
+                f"array of that size per interval), got {bs} * {self.episodes}"
+            )
         times = tuple(float(t) for t in self.report_times_s)
         if any(not math.isfinite(t) or t < 0 for t in times):
             raise ValueError(f"report_times_s must be finite and >= 0, got {times!r}")
@@ -99,6 +128,14 @@ class EvaluationConfig:
         est = estimator_for(self.scenario, self.estimator)
         object.__setattr__(self, "estimator", est)
         check_compatible(self.scenario, est)
+        rows = self.episodes * len(pols) * (self.scenario.horizon_epochs + 1)
+        if rows > MAX_RECORD_ROWS:
+            raise ValueError(
+                f"episodes * policies * (horizon_epochs + 1) must be <= {MAX_RECORD_ROWS:,} "
+                f"(the report holds every per-epoch record in memory, ~0.5 kB each), got "
+                f"{self.episodes} * {len(pols)} * {self.scenario.horizon_epochs + 1} = "
+                f"{rows:,}: run fewer episodes per experiment"
+            )
 
     def phase_scenario(self, phase: str) -> ScenarioConfig:
         """The scenario of a phase: the timing phase may use a shorter horizon."""

@@ -32,6 +32,7 @@ from tqdm import tqdm
 from rigid_env.evaluation import store
 from rigid_env.evaluation.config import EvaluationConfig, Phase
 from rigid_env.evaluation.executors import Backend, _local_results, _ray_results
+from rigid_env.evaluation.policies import dotted_factories
 from rigid_env.evaluation.report import _finish
 from rigid_env.evaluation.runner import Failure, _tasks
 from rigid_env.evaluation.store import (
@@ -42,9 +43,9 @@ from rigid_env.evaluation.store import (
     _read_episode,
     _remove_partial_writes,
 )
-from rigid_env.fileio import FolderLock
+from rigid_env.fileio import TOOL_KEY, FolderLock
 
-__all__ = ["EvaluationResult", "run_evaluation"]
+__all__ = ["EvaluationResult", "check_workers", "run_evaluation"]
 
 
 @dataclass
@@ -154,11 +155,7 @@ def run_evaluation(
     """
     err = stream if stream is not None else sys.stderr
     out = Path(out)
-    if backend not in ("process", "ray"):
-        raise ValueError(f"backend must be 'process' or 'ray', got {backend!r}")
-    n_workers = int(workers) if workers is not None else (os.cpu_count() or 1)
-    if n_workers < 1:
-        raise ValueError(f"workers must be >= 1, got {workers!r}")
+    n_workers = check_workers(workers, backend, ray_address)
     if resume and force:
         raise ValueError("--resume and --force exclude each other")
     _check_out(out, resume=resume)  # before the lock creates the folder
@@ -179,7 +176,47 @@ def run_evaluation(
         )
 
 
-def _check_policies(config: EvaluationConfig) -> None:
+WORKERS_PER_CORE = 4
+"""Most local workers per CPU core (``os.cpu_count()``): more only add memory and start-up
+time (each worker holds a Python process, numpy and the compiled kernels, some 150 MB)."""
+MAX_CLUSTER_WORKERS = 4096
+"""Most parallel tasks on a Ray cluster (``ray_address``), whose cores are not this machine's."""
+
+
+def check_workers(workers: int | None, backend: str, ray_address: str | None = None) -> int:
+    """The number of workers, or ``ValueError`` naming the option and its bound.
+
+    The default is ``os.cpu_count()``. Each phase starts at most as many workers as it has
+    episodes left to run (a resumed run with 3 episodes left and ``workers=8`` starts 3).
+    """
+    if backend not in ("process", "ray"):
+        raise ValueError(f"backend must be 'process' or 'ray', got {backend!r}")
+    cores = os.cpu_count() or 1
+    if workers is None:
+        return cores
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"--workers must be an integer >= 1, got {workers!r}")
+    cluster = backend == "ray" and bool(ray_address or os.environ.get("RAY_ADDRESS"))
+    cap = MAX_CLUSTER_WORKERS if cluster else WORKERS_PER_CORE * cores
+    if workers > cap:
+        where = "on a Ray cluster" if cluster else f"{WORKERS_PER_CORE} per core, {cores} cores"
+        raise ValueError(f"--workers must be <= {cap} ({where}), got {workers}")
+    return workers
+
+
+def refuse_stored_factories(config: EvaluationConfig, out: Path) -> None:
+    """Refuse to rebuild dotted-path factories named only by a stored ``config.json``."""
+    dotted = dotted_factories(config.policies)
+    if dotted:
+        specs = " ".join(f"--policy {s.label}={s.canonical()}" for s in dotted)
+        raise ValueError(
+            f"--resume: {out / 'config.json'} names the factories "
+            f"{[s.name for s in dotted]}, which run code: they run only when given on the "
+            f"command line again (resume with {specs} if you trust them)"
+        )
+
+
+def check_policies(config: EvaluationConfig) -> None:
     """Build every policy once, and ask it whether it can run the scenario, before any work."""
     for spec in config.policies:
         for literal, phase in ((False, "mc"), (True, "timing")):
@@ -222,11 +259,13 @@ def _run_locked(
                 f"--resume: the options differ from the run stored in {str(out)!r} in "
                 f"{', '.join(diff)}; resume without them or use a new --out"
             )
+        if config is None:
+            refuse_stored_factories(old, out)
         config = old
         _remove_partial_writes(out)
     if config is None:
         config = EvaluationConfig()
-    _check_policies(config)  # fail before any work on a bad name, option or scenario
+    check_policies(config)  # fail before any work on a bad name, option or scenario
     run_info = {
         "command": list(command) if command is not None else list(sys.argv),
         "started_utc": _now(),
@@ -239,6 +278,7 @@ def _run_locked(
     }
     exact_mc = [p.label for p in config.policies if dict(p.options).get("solver") == "exact"]
     doc = {
+        TOOL_KEY: store.TOOL,
         "experiment": config.to_json(),
         "seeds": config.seeds(),
         "runs": [*(stored or {}).get("runs", []), run_info],
@@ -269,10 +309,11 @@ def _run_locked(
         if not todo:
             continue
         if ph == "mc":
+            n = min(n_workers, len(todo))  # never more workers than episodes left
             if backend == "ray":
-                results = _ray_results(todo, n_workers, ray_address)
+                results = _ray_results(todo, n, ray_address)
             else:
-                results = _local_results(todo, n_workers)
+                results = _local_results(todo, n)
         else:  # one at a time, undisturbed, for the decision wall times
             results = _local_results(todo, 1)
         desc = "episodes" if ph == "mc" else "timing (literal solvers)"

@@ -10,11 +10,12 @@ from __future__ import annotations
 
 import importlib
 import json
+import os
 import re
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["PAPER_POLICIES", "PolicySpec"]
+__all__ = ["PAPER_POLICIES", "PolicySpec", "dotted_factories"]
 
 PAPER_POLICIES: tuple[str, ...] = (
     "fim",
@@ -81,8 +82,10 @@ class PolicySpec:
         label, eq, name = head.partition("=")
         if not eq:
             label, name = "", head
-        if name.strip() == "ppo" and opts and "=" not in opts:
-            opts = "path=" + opts  # ppo:<model.zip> is short for ppo:path=<model.zip>
+        if name.strip() == "ppo" and opts and ("=" not in opts or os.path.isfile(opts)):
+            # ppo:<model.zip> is short for ppo:path=<model.zip>; an existing file is a path
+            # whatever it holds (run folders named lr=3e-4, a,b or v1:final)
+            return cls(name="ppo", options=(("path", opts),), label=label.strip())
         options: list[tuple[str, Any]] = []
         for item in filter(None, (s.strip() for s in opts.split(","))):
             key, eq, value = item.partition("=")
@@ -121,6 +124,11 @@ class PolicySpec:
 
         return make_policy(self.name, **opts)
 
+    @property
+    def dotted(self) -> bool:
+        """Whether the name is a dotted path: :meth:`make` imports and calls that factory."""
+        return "." in self.name
+
     def to_json(self) -> dict[str, Any]:
         return {
             "label": self.label,
@@ -132,3 +140,13 @@ class PolicySpec:
     @classmethod
     def from_json(cls, d: dict[str, Any]) -> PolicySpec:
         return cls(name=d["name"], options=tuple(d["options"].items()), label=d["label"])
+
+
+def dotted_factories(specs: Any) -> list[PolicySpec]:
+    """The specs whose :meth:`PolicySpec.make` would import and call a dotted-path factory.
+
+    A stored ``config.json`` or ``suite.json`` is data, not code: ``--resume`` rebuilds these
+    only when the user names them again on the command line (a shared folder whose file
+    names ``os.system`` must not run a command).
+    """
+    return [s for s in specs if s.dotted]

@@ -25,7 +25,7 @@ from typing import Any
 
 from rigid_env.evaluation.config import EvaluationConfig
 from rigid_env.evaluation.runner import _Task
-from rigid_env.fileio import atomic_write
+from rigid_env.fileio import atomic_write, check_owner
 
 __all__ = ["CSV_FLOAT_FORMAT", "read_csv"]
 
@@ -43,6 +43,9 @@ episode files and the figures)."""
 _OUR_FIGURES = ("success_rate.png", "rmse.png", "search_time.png", "decision_time.png")
 _EPISODE_FILE_RE = re.compile(r"^(e\d{6}\.json(\.corrupt)?|\.tmp-.*)$")
 _LOCK_NAME = ".evaluate.lock"
+TOOL = "rigid-env evaluate"
+"""The ``"tool"`` entry of an evaluation's ``config.json`` (see
+:func:`rigid_env.fileio.check_owner`)."""
 
 
 def _slug(index: int, label: str) -> str:
@@ -143,6 +146,9 @@ def _check_out(out: Path, *, resume: bool) -> None:
     """Refuse, before anything is created, an ``out`` that cannot be used."""
     if out.exists() and not out.is_dir():
         raise FileExistsError(f"output path {str(out)!r} exists and is not a folder")
+    # a train run's or a suite's folder, or a config.json of someone else's: never ours to
+    # replace or resume (--force would delete the run's config.json)
+    check_owner(out, TOOL)
     if resume and not (out / "config.json").is_file():
         what = "does not exist" if not out.exists() else "has no config.json of an earlier run"
         raise ValueError(
@@ -151,20 +157,29 @@ def _check_out(out: Path, *, resume: bool) -> None:
         )
 
 
+def stored_run(out: Path) -> tuple[EvaluationConfig, dict[str, Any]]:
+    """The experiment stored in ``out/config.json`` and the whole document (for ``--resume``).
+
+    It only reads: no stored policy is built here (dotted-path factories are refused by
+    :func:`~rigid_env.evaluation.run_evaluation` unless the caller gives them again).
+    """
+    _check_out(out, resume=True)
+    cfg_path = out / "config.json"
+    try:
+        stored = json.loads(cfg_path.read_text())
+        return EvaluationConfig.from_json(stored["experiment"]), dict(stored)
+    except (ValueError, KeyError, TypeError, AttributeError) as exc:
+        raise ValueError(
+            f"--resume: {cfg_path} is not the config.json of an evaluation "
+            f"({type(exc).__name__}: {exc}); use --force to start over in {str(out)!r}"
+        ) from exc
+
+
 def _prepare_out(out: Path, *, resume: bool, force: bool) -> dict[str, Any] | None:
     """Check and prepare the output folder; return the stored config when resuming."""
     _check_out(out, resume=resume)
-    cfg_path = out / "config.json"
     if resume:
-        try:
-            stored = json.loads(cfg_path.read_text())
-            EvaluationConfig.from_json(stored["experiment"])
-        except (ValueError, KeyError, TypeError) as exc:
-            raise ValueError(
-                f"--resume: {cfg_path} is not the config.json of an evaluation "
-                f"({type(exc).__name__}: {exc}); use --force to start over in {str(out)!r}"
-            ) from exc
-        return dict(stored)
+        return stored_run(out)[1]
     if out.exists() and any(p.name != _LOCK_NAME for p in out.iterdir()):
         if not force:
             raise FileExistsError(

@@ -29,24 +29,25 @@ import json
 import math
 import sys
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, TextIO
 
 import numpy as np
 
 from rigid_env.envs.scenarios import SCENARIOS, scenario_slug
-from rigid_env.evaluation.config import EvaluationConfig
+from rigid_env.evaluation.config import MAX_EPISODES, EvaluationConfig
 from rigid_env.evaluation.metrics import censored_quantile, first_time_at_least
-from rigid_env.evaluation.orchestrate import run_evaluation
+from rigid_env.evaluation.orchestrate import check_policies, check_workers, run_evaluation
 from rigid_env.evaluation.policies import PolicySpec
-from rigid_env.fileio import FolderLock, atomic_write
+from rigid_env.fileio import TOOL_KEY, FolderLock, atomic_write, check_owner
 
 __all__ = [
     "REFERENCE_POLICIES",
     "SuiteConfig",
     "best_learned_vs_planner",
     "build_leaderboard",
+    "resume_config",
     "run_suite",
 ]
 
@@ -63,6 +64,13 @@ REFERENCE_POLICIES: tuple[str, ...] = (
 reference solver: the same decisions as the literal randomized SVD (tests/test_baselines.py)."""
 
 _LOCK_NAME = ".suite.lock"
+TOOL = "rigid-env suite"
+"""The ``"tool"`` entry of ``suite.json`` (:func:`rigid_env.fileio.check_owner`)."""
+MIN_DEFINED_RESAMPLES = 0.95
+"""The score and its interval are shown only together: when the score is defined on the
+episodes (random slower than the oracle) and on at least this fraction of the bootstrap
+resamples (else a 95 % percentile interval cannot be told; with few episodes random and the
+oracle often tie)."""
 
 
 @dataclass(frozen=True)
@@ -85,6 +93,9 @@ class SuiteConfig:
     """further policies per scenario id (``--policy`` forms)"""
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "scenarios", tuple(self.scenarios))
+        object.__setattr__(self, "policies", tuple(self.policies))
+        object.__setattr__(self, "extra", {k: tuple(v) for k, v in self.extra.items()})
         unknown = [s for s in self.scenarios if s not in SCENARIOS]
         if unknown:
             raise ValueError(f"scenarios must be ids of rigid_env.SCENARIOS, got {unknown}")
@@ -96,12 +107,12 @@ class SuiteConfig:
                     f"policies must include {must!r} (the normalised score needs it), got "
                     f"{list(self.policies)}"
                 )
-        if (
-            isinstance(self.episodes, bool)
-            or not isinstance(self.episodes, int)
-            or (self.episodes < 1)
-        ):
-            raise ValueError(f"episodes must be an integer >= 1, got {self.episodes!r}")
+        for name, lo, hi in (("episodes", 1, MAX_EPISODES), ("bootstrap_samples", 1, None)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < lo:
+                raise ValueError(f"{name} must be an integer >= {lo}, got {v!r}")
+            if hi is not None and v > hi:
+                raise ValueError(f"{name} must be <= {hi:,}, got {v!r}")
 
     def scenario_policies(self, scenario_id: str) -> tuple[PolicySpec, ...]:
         """The policies of one scenario: the references, its extra ones, its trained models."""
@@ -110,16 +121,108 @@ class SuiteConfig:
         if self.models is not None:
             folder = Path(self.models) / scenario_slug(scenario_id)
             for model in sorted(folder.glob("*/model.zip")):
-                specs.append(PolicySpec.parse(f"ppo-{model.parent.name}=ppo:{model}"))
+                # built, not parsed: a run folder may be named lr=3e-4, a,b or v1:final
+                specs.append(
+                    PolicySpec(
+                        name="ppo",
+                        options=(("path", str(model)),),
+                        label=f"ppo-{model.parent.name}",
+                    )
+                )
         return tuple(specs)
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "scenarios": list(self.scenarios),
+            "policies": list(self.policies),
+            "models": self.models,
+            "episodes": self.episodes,
+            "base_seed": self.base_seed,
+            "bootstrap_samples": self.bootstrap_samples,
+            "extra": {k: list(v) for k, v in self.extra.items()},
+        }
+
+    @classmethod
+    def from_json(cls, d: dict[str, Any]) -> SuiteConfig:
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise ValueError(f"unknown entries {unknown}")
+        return cls(**d)
+
+
+def _read_suite(out: Path) -> SuiteConfig:
+    """The suite stored in ``out/suite.json`` (``ValueError`` naming the file if unreadable)."""
+    path = out / "suite.json"
+    try:
+        doc = json.loads(path.read_bytes())
+        cfg = {k: v for k, v in doc.items() if k not in (TOOL_KEY, "command")}
+        return SuiteConfig.from_json(cfg)
+    except (ValueError, TypeError, AttributeError, UnicodeDecodeError) as exc:
+        raise ValueError(
+            f"--resume: {path} is not the suite.json of a suite ({type(exc).__name__}: {exc}); "
+            f"use --force to start over in {str(out)!r}"
+        ) from exc
+
+
+def resume_config(out: str | Path, **given: Any) -> SuiteConfig:
+    """``suite --resume``: the stored suite, refused when ``given`` changes one of its options.
+
+    ``given`` holds only the options the user gave (``SuiteConfig`` fields). Stored dotted-path
+    factories run only when ``policies`` names them again.
+    """
+    out = Path(out)
+    _check_resumable(out)
+    stored = _read_suite(out)
+    changed = [k for k, v in given.items() if getattr(stored, k) != v]
+    if changed:
+        flags = ", ".join("--" + ("policy" if k == "policies" else k) for k in changed)
+        raise ValueError(
+            f"--resume: {flags} differ from the suite stored in {str(out)!r} "
+            f"({', '.join(f'{k}={getattr(stored, k)!r}' for k in changed)}); resume without "
+            "them, or use a new --out"
+        )
+    if "policies" not in given:
+        _refuse_stored_factories(stored, out)
+    return stored
+
+
+def _refuse_stored_factories(config: SuiteConfig, out: Path) -> None:
+    texts = [*config.policies, *(p for v in config.extra.values() for p in v)]
+    dotted = [t for t in texts if PolicySpec.parse(t).dotted]
+    if dotted:
+        raise ValueError(
+            f"--resume: {out / 'suite.json'} names the factories {dotted}, which run code: "
+            "they run only when given on the command line again (resume with "
+            + " ".join(f"--policy {t}" for t in dotted)
+            + " if you trust them)"
+        )
+
+
+def _check_resumable(out: Path) -> None:
+    if not (out / "suite.json").is_file():
+        what = "does not exist" if not out.exists() else "has no suite.json of an earlier suite"
+        raise ValueError(
+            f"--resume: nothing to resume in {str(out)!r}: it {what} (check --out, or drop "
+            "--resume to start a new suite)"
+        )
+
+
+def _check_models(config: SuiteConfig) -> None:
+    if config.models is not None and not Path(config.models).is_dir():
+        what = "is not a folder" if Path(config.models).exists() else "does not exist"
+        raise FileNotFoundError(
+            f"--models {config.models!r} {what} (a folder of <scenario>/<run>/model.zip)"
+        )
 
 
 def run_suite(
-    config: SuiteConfig,
+    config: SuiteConfig | None,
     out: str | Path,
     *,
     workers: int | None = None,
     backend: str = "process",
+    ray_address: str | None = None,
     resume: bool = False,
     force: bool = False,
     progress: bool = True,
@@ -129,44 +232,87 @@ def run_suite(
     """Evaluate every policy on every scenario into ``out``, then write the leaderboard.
 
     ``resume`` continues each scenario's evaluation from its episode files (a scenario not yet
-    started starts); ``force`` replaces earlier evaluations (only their own files). Returns the
-    leaderboard (as written to ``leaderboard.json``).
+    started starts) with the stored options (``config`` None: as stored; else it must equal
+    the stored one); ``force`` replaces an earlier suite (only its own files). Every option,
+    policy and model is checked before a file is written, so a refused start leaves nothing
+    behind. Returns the leaderboard (as written to ``leaderboard.json``); its
+    ``failed_episodes`` lists the episodes that did not run (their policies' numbers use
+    their complete episodes only).
+
+    Raises
+    ------
+    ValueError
+        A bad option or policy; ``resume`` with nothing to resume or with other options.
+    FileExistsError
+        ``out`` holds a suite and neither ``resume`` nor ``force`` is set, or it holds files
+        that the suite did not write (a train run, an evaluation, the user's own files).
+    FileNotFoundError
+        ``config.models`` is not a folder.
     """
     out = Path(out)
     err = stream if stream is not None else sys.stderr
     if resume and force:
         raise ValueError("--resume and --force exclude each other")
-    if not resume and not force and out.exists() and (out / "suite.json").exists():
+    n_workers = check_workers(workers, backend, ray_address)
+    if out.exists() and not out.is_dir():
+        raise FileExistsError(f"output path {str(out)!r} exists and is not a folder")
+    # only a suite's own folder: it writes README.md, a name that users' folders hold too
+    check_owner(out, TOOL, foreign_files=False)
+    if resume:
+        _check_resumable(out)
+    elif not force and (out / "suite.json").exists():
         raise FileExistsError(
             f"{out} holds a suite run: continue it with --resume or replace it with --force"
         )
-    out.mkdir(parents=True, exist_ok=True)
     with FolderLock(out, _LOCK_NAME, what="rigid-env suite"):
-        meta = {
-            "scenarios": list(config.scenarios),
-            "policies": list(config.policies),
-            "models": config.models,
-            "episodes": config.episodes,
-            "base_seed": config.base_seed,
-            "command": list(command) if command is not None else None,
-        }
-        _write_json(out / "suite.json", meta)
+        if resume:
+            stored = _read_suite(out)
+            if config is None:
+                _refuse_stored_factories(stored, out)
+                config = stored
+            elif config != stored:
+                diff = [
+                    f.name
+                    for f in fields(SuiteConfig)
+                    if getattr(config, f.name) != getattr(stored, f.name)
+                ]
+                raise ValueError(
+                    f"--resume: the options differ from the suite stored in {str(out)!r} in "
+                    f"{', '.join(diff)}; resume without them or use a new --out"
+                )
+        if config is None:
+            config = SuiteConfig()
+        _check_models(config)
+        plans = []
         for sid in config.scenarios:
-            sub = out / scenario_slug(sid)
             cfg = EvaluationConfig(
                 policies=config.scenario_policies(sid),
                 episodes=config.episodes,
                 base_seed=config.base_seed,
                 timing_episodes=0,
                 scenario=SCENARIOS[sid].config(),
+                bootstrap_samples=config.bootstrap_samples,
             )
+            try:
+                check_policies(cfg)  # a bad --policy or model: refused before any file
+            except ValueError as exc:
+                raise ValueError(f"{sid}: {exc}") from exc
+            plans.append((sid, out / scenario_slug(sid), cfg))
+        meta = {
+            TOOL_KEY: TOOL,
+            **config.to_json(),
+            "command": list(command) if command is not None else None,
+        }
+        _write_json(out / "suite.json", meta)
+        for sid, sub, cfg in plans:
             started = (sub / "config.json").exists()
             print(f"suite: {sid} -> {sub}", file=err)
             run_evaluation(
                 cfg,
                 sub,
-                workers=workers,
+                workers=n_workers,
                 backend=backend,  # type: ignore[arg-type]
+                ray_address=ray_address,
                 resume=resume and started,
                 force=force or (resume and not started and sub.exists()),
                 progress=progress,
@@ -179,26 +325,37 @@ def run_suite(
 
 # --------------------------------------------------------------------------- the leaderboard
 
+_Episode = tuple[int, int]
+"""An episode of a scenario: its index and its seed (the same for every policy)."""
 
-def _success_curves(records: Path) -> tuple[dict[str, np.ndarray], float]:
-    """Per policy, ``success`` as an (episodes, epochs) bool array; and the epoch length [s]."""
-    rows: dict[str, dict[int, list[tuple[int, int]]]] = {}
+
+def _success_curves(records: Path) -> tuple[dict[str, dict[_Episode, np.ndarray]], float]:
+    """Per policy and episode, ``success`` per epoch (a bool array); and the epoch length [s]."""
+    rows: dict[str, dict[_Episode, list[tuple[int, int]]]] = {}
     epoch_s = 1.0
     with gzip.open(records, "rt", newline="") as f:
         reader = csv.DictReader(f)
         for r in reader:
-            ep, t = int(r["episode"]), int(r["epoch"])
-            rows.setdefault(r["policy"], {}).setdefault(ep, []).append((t, int(r["success"])))
+            key = (int(r["episode"]), int(r["seed"]))
+            t = int(r["epoch"])
+            rows.setdefault(r["policy"], {}).setdefault(key, []).append((t, int(r["success"])))
             if t == 1:
                 epoch_s = float(r["time_s"])
-    out = {}
+    out: dict[str, dict[_Episode, np.ndarray]] = {}
     for pol, eps in rows.items():
-        mat = []
-        for ep in sorted(eps):
-            trace = sorted(eps[ep])
-            mat.append([s for _, s in trace])
-        out[pol] = np.asarray(mat, dtype=bool)
+        out[pol] = {k: np.asarray([s for _, s in sorted(v)], dtype=bool) for k, v in eps.items()}
     return out, epoch_s
+
+
+def _expected_episodes(
+    folder: Path, traces: dict[str, dict[_Episode, np.ndarray]]
+) -> list[_Episode]:
+    """Every episode of the scenario's experiment (its ``config.json`` seeds), in order."""
+    try:
+        seeds = json.loads((folder / "config.json").read_bytes())["seeds"]
+        return [(e, int(s)) for e, s in enumerate(seeds)]
+    except (OSError, ValueError, KeyError, TypeError):  # no config.json: what the records hold
+        return sorted({k for eps in traces.values() for k in eps})
 
 
 def _t80(ok: np.ndarray, epoch_s: float, cap: float) -> float:
@@ -211,56 +368,142 @@ def _score(t: float, t_random: float, t_oracle: float) -> float:
     return (t_random - t) / span if span > 0 else math.nan
 
 
+class _PairedBootstrap:
+    """T80s of every policy on the same episodes and on the same resamples of them.
+
+    Episodes are matched by (index, seed), never by position: a policy whose episodes failed
+    is compared on the episodes it completed, and the other policies keep all of theirs. One
+    set of resamples per set of episodes (the first set asked for draws first: with no
+    failure, that is every episode, and the draws are those of a run without this class).
+    """
+
+    def __init__(
+        self,
+        traces: dict[str, dict[_Episode, np.ndarray]],
+        epoch_s: float,
+        cap: float,
+        samples: int,
+        rng: np.random.Generator,
+    ) -> None:
+        self.traces, self.epoch_s, self.cap = traces, epoch_s, cap
+        self.samples, self.rng = samples, rng
+        self._cache: dict[tuple[_Episode, ...], dict[str, np.ndarray]] = {}
+
+    def _matrix(self, policy: str, keys: tuple[_Episode, ...]) -> np.ndarray:
+        return np.stack([self.traces[policy][k] for k in keys])
+
+    def point(self, policy: str, keys: tuple[_Episode, ...]) -> float:
+        return _t80(self._matrix(policy, keys), self.epoch_s, self.cap)
+
+    def resamples(self, keys: tuple[_Episode, ...]) -> dict[str, np.ndarray]:
+        """Per policy that ran all of ``keys``, its T80 on each resample of them."""
+        if keys not in self._cache:
+            n = len(keys)
+            idx = self.rng.integers(0, n, size=(self.samples, n))
+            self._cache[keys] = {
+                p: np.array([_t80(ok[i], self.epoch_s, self.cap) for i in idx])
+                for p in self.traces
+                if all(k in self.traces[p] for k in keys)
+                for ok in [self._matrix(p, keys)]
+            }
+        return self._cache[keys]
+
+
 def _scenario_board(folder: Path, samples: int, seed: int = 0) -> dict[str, Any]:
     summary = json.loads((folder / "summary.json").read_text())
-    curves, epoch_s = _success_curves(folder / "records.csv.gz")
+    traces, epoch_s = _success_curves(folder / "records.csv.gz")
+    expected = _expected_episodes(folder, traces)
     horizon = float(summary["horizon_s"])
     cap = horizon + epoch_s  # T80 beyond the horizon, for the score
-    t = {p: _t80(ok, epoch_s, cap) for p, ok in curves.items()}
-    rng = np.random.default_rng(seed)
-    n = min(ok.shape[0] for ok in curves.values())
-    idx = rng.integers(0, n, size=(samples, n))
-    # every policy's T80 on each resample of the same episodes (the score's and the paired
-    # comparison's bootstrap)
-    boot_t80 = {p: np.array([_t80(ok[i], epoch_s, cap) for i in idx]) for p, ok in curves.items()}
-    boot = {
-        p: [_score(*v) for v in zip(b, boot_t80["random"], boot_t80["oracle"], strict=True)]
-        for p, b in boot_t80.items()
-    }
+    labels = list(summary["policies"])
+    have = {p: [k for k in expected if k in traces.get(p, {})] for p in labels}
+    anchors = set(have.get("random", [])) & set(have.get("oracle", []))
+    # each policy's score pairs it with random and the oracle on the episodes all three ran
+    paired = {p: tuple(k for k in have[p] if k in anchors) for p in labels}
+    boot = _PairedBootstrap(traces, epoch_s, cap, samples, np.random.default_rng(seed))
+    for keys in sorted(set(paired.values()), key=lambda k: (-len(k), k)):
+        if keys:
+            boot.resamples(keys)  # draw in a fixed order: the largest set first
+    t = {p: boot.point(p, tuple(have[p])) for p in labels if have[p]}
     board: dict[str, Any] = {}
+    failed: list[dict[str, Any]] = []
     for label, s in summary["policies"].items():
-        scores = np.asarray(boot.get(label, [math.nan]), dtype=np.float64)
-        finite = scores[np.isfinite(scores)]
-        at60 = (s.get("success_rate_at") or {}).get("60")
-        board[label] = {
-            "t80_s": s["t80_s"],
-            "t80_ci_s": s["t80_ci_s"],
-            "success_rate_60s": None if at60 is None else at60["rate"],
-            "success_rate_60s_ci": None if at60 is None else at60["ci"],
-            "final_rmse_m": s["final_rmse_m"],
-            "final_rmse_ci_m": s["final_rmse_ci_m"],
-            "mean_decision_time_s": s["mean_decision_time_s"],
-            "mean_decision_time_ci_s": s["mean_decision_time_ci_s"],
-            "score": _finite(_score(t[label], t["random"], t["oracle"])) if label in t else None,
-            "score_ci": (
-                [
+        keys = paired[label]
+        score: float | None = None
+        score_ci: list[float | None] = [None, None]
+        note: str | None = None
+        if keys:
+            b = boot.resamples(keys)
+            point = _score(*(boot.point(p, keys) for p in (label, "random", "oracle")))
+            scores = np.array(
+                [_score(*v) for v in zip(b[label], b["random"], b["oracle"], strict=True)]
+            )
+            finite = scores[np.isfinite(scores)]
+            if not math.isfinite(point):
+                note = f"undefined: random is not slower than the oracle on {len(keys)} episodes"
+            elif finite.size < MIN_DEFINED_RESAMPLES * scores.size:
+                note = (
+                    f"undefined: random is not slower than the oracle in "
+                    f"{scores.size - finite.size} of {scores.size} resamples (too few episodes)"
+                )
+            else:
+                score = float(point)
+                score_ci = [
                     _finite(censored_quantile(finite, 0.025)),
                     _finite(censored_quantile(finite, 0.975)),
                 ]
-                if finite.size
-                else [None, None]
-            ),
+        else:
+            note = "undefined: no episode that this policy, random and the oracle all ran"
+        missing = [k for k in expected if k not in set(have[label])]
+        failed += [{"policy": label, "episode": e, "seed": sd} for e, sd in missing]
+        at60 = (s.get("success_rate_at") or {}).get("60")
+        board[label] = {
+            "episodes": len(have[label]),
+            "failed_seeds": [sd for _, sd in missing],
+            "t80_s": s.get("t80_s"),
+            "t80_ci_s": s.get("t80_ci_s"),
+            "success_rate_60s": None if at60 is None else at60["rate"],
+            "success_rate_60s_ci": None if at60 is None else at60["ci"],
+            "final_rmse_m": s.get("final_rmse_m"),
+            "final_rmse_ci_m": s.get("final_rmse_ci_m"),
+            "mean_decision_time_s": s.get("mean_decision_time_s"),
+            "mean_decision_time_ci_s": s.get("mean_decision_time_ci_s"),
+            "score": score,
+            "score_ci": score_ci,
+            **({"score_note": note} if note else {}),
         }
     learned = {label for label, s in summary["policies"].items() if s.get("name") == "ppo"}
     at60 = {label: (row["success_rate_60s"] or 0.0) for label, row in board.items()}
+    pick = _pick_best(t, learned, at60)
+    versus = None
+    if pick is not None:
+        lp, pp = pick
+        common = tuple(k for k in have[lp] if k in set(have[pp]))
+        versus = best_learned_vs_planner(t, boot.resamples(common), learned, at60)
     return {
         "horizon_s": horizon,
         "episodes": summary["episodes_per_policy"],
-        "t80_oracle_s": t["oracle"],
-        "t80_random_s": t["random"],
+        "t80_oracle_s": t.get("oracle"),
+        "t80_random_s": t.get("random"),
         "policies": board,
-        "best_learned_vs_planner": best_learned_vs_planner(t, boot_t80, learned, at60),
+        "failed_episodes": failed,
+        "best_learned_vs_planner": versus,
     }
+
+
+def _pick_best(
+    t80: dict[str, float], learned: set[str], success_60s: dict[str, float]
+) -> tuple[str, str] | None:
+    """The best learned policy and the best planner (see :func:`best_learned_vs_planner`)."""
+    planners = [p for p in t80 if p not in learned and p != "oracle"]
+    runs = [p for p in t80 if p in learned]
+    if not planners or not runs:
+        return None
+
+    def best(labels: list[str]) -> str:
+        return min(labels, key=lambda p: (t80[p], -success_60s.get(p, 0.0), p))
+
+    return best(runs), best(planners)
 
 
 def best_learned_vs_planner(
@@ -285,15 +528,11 @@ def best_learned_vs_planner(
     >>> r["difference_s"], r["difference_ci_s"]
     (9.0, [8.05, 9.95])
     """
-    planners = [p for p in t80 if p not in learned and p != "oracle"]
-    runs = [p for p in t80 if p in learned]
-    if not planners or not runs:
+    pick = _pick_best(t80, learned, success_60s)
+    if pick is None:
         return None
-
-    def best(labels: list[str]) -> str:
-        return min(labels, key=lambda p: (t80[p], -success_60s.get(p, 0.0), p))
-
-    lp, pp = best(runs), best(planners)
+    lp, pp = pick
+    runs = [p for p in t80 if p in learned]
     diff = np.asarray(boot_t80[pp], dtype=np.float64) - np.asarray(boot_t80[lp], dtype=np.float64)
     return {
         "learned": lp,
@@ -318,14 +557,16 @@ def build_leaderboard(
     board: dict[str, Any] = {
         "score": "(T80_random - T80) / (T80_random - T80_oracle): 1 = the oracle, 0 = random",
         "intervals": "95 %: Wilson (rates), percentile bootstrap over episodes (the rest; the "
-        "score's pairs the episodes of the policy, random and the oracle)",
+        "score's pairs the episodes of the policy, random and the oracle, matched by seed)",
         "scenarios": {},
+        "failed_episodes": [],
     }
     for sid in scenarios:
         entry = _scenario_board(out / scenario_slug(sid), samples)
         entry["title"] = SCENARIOS[sid].title
         entry["tests"] = SCENARIOS[sid].tests
         board["scenarios"][sid] = entry
+        board["failed_episodes"] += [{"scenario": sid, **f} for f in entry["failed_episodes"]]
     _write_json(out / "leaderboard.json", board)
     atomic_write(out / "README.md", _markdown(board, out).encode())
     _plot(board, out / "scores.png")
@@ -365,6 +606,8 @@ def leaderboard_tables(board: dict[str, Any]) -> str:
         )
         for label, p in pols:
             name = f"{label} (cheating reference)" if label == "oracle" else label
+            if p.get("failed_seeds"):
+                name += f" ({len(p['failed_seeds'])} episodes failed)"
             lines.append(
                 "| "
                 + " | ".join(
@@ -379,11 +622,21 @@ def leaderboard_tables(board: dict[str, Any]) -> str:
                             digits=3,
                             scale=1e3,
                         ),
-                        _fmt_ci(p["score"], p["score_ci"], digits=2),
+                        "-" if p["score"] is None else _fmt_ci(p["score"], p["score_ci"], 2),
                     ]
                 )
                 + " |"
             )
+        failed = sc.get("failed_episodes") or []
+        if failed:
+            lines += [
+                "",
+                f"{len(failed)} episodes failed (their policies' numbers use their complete "
+                "episodes, paired by seed): "
+                + ", ".join(f"{f['policy']} seed {f['seed']}" for f in failed[:20])
+                + (" ..." if len(failed) > 20 else "")
+                + ".",
+            ]
         cmp = sc.get("best_learned_vs_planner")
         if cmp is not None:
             lo, hi = cmp["difference_ci_s"]
