@@ -706,7 +706,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_USAGE
     except OSError as exc:  # read-only or full disk, a missing file: not "an episode failed"
         hint = ""
-        missing = isinstance(exc, FileNotFoundError)
+        missing = isinstance(exc, (FileNotFoundError, ConnectionError))  # nothing written
         if ns.func in (_evaluate, _train, _suite) and getattr(ns, "out", None) and not missing:
             hint = f" (once fixed, continue with --resume --out {ns.out})"
         print(f"rigid-env: error: {exc}{hint}", file=sys.stderr)

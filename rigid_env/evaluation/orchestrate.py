@@ -31,7 +31,7 @@ from tqdm import tqdm
 
 from rigid_env.evaluation import store
 from rigid_env.evaluation.config import EvaluationConfig, Phase
-from rigid_env.evaluation.executors import Backend, _local_results, _ray_results
+from rigid_env.evaluation.executors import Backend, _local_results, _ray_results, check_ray
 from rigid_env.evaluation.policies import dotted_factories
 from rigid_env.evaluation.report import _finish
 from rigid_env.evaluation.runner import Failure, _tasks
@@ -186,11 +186,16 @@ MAX_CLUSTER_WORKERS = 4096
 def check_workers(workers: int | None, backend: str, ray_address: str | None = None) -> int:
     """The number of workers, or ``ValueError`` naming the option and its bound.
 
+    With ``backend="ray"`` it also checks Ray (:func:`~rigid_env.evaluation.executors.
+    check_ray`: installed, and a cluster's address that answers; else ``ConnectionError``).
+
     The default is ``os.cpu_count()``. Each phase starts at most as many workers as it has
     episodes left to run (a resumed run with 3 episodes left and ``workers=8`` starts 3).
     """
     if backend not in ("process", "ray"):
         raise ValueError(f"backend must be 'process' or 'ray', got {backend!r}")
+    if backend == "ray":
+        check_ray(ray_address)  # Ray installed, and something listens at its address
     cores = os.cpu_count() or 1
     if workers is None:
         return cores
