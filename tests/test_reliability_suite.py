@@ -108,13 +108,14 @@ def test_cli_suite_with_failed_episodes_exits_1_naming_the_seeds(
 
 
 # ------------------------------------------------------------------ row 21: the score
-def _synthetic_scenario(folder: Path, traces: dict[str, list[list[int]]]) -> None:
-    """A scenario folder with the given success traces (one list per episode) per policy."""
+def _synthetic_scenario(folder: Path, traces: dict[str, Any]) -> None:
+    """A scenario folder with the given success traces per policy: a list (one per episode) or
+    a dict {episode: trace} (the missing episodes failed); episode e has the seed 100 + e."""
     from rigid_env.evaluation.store import _write_csv
 
     rows = []
     for pol, eps in traces.items():
-        for e, trace in enumerate(eps):
+        for e, trace in eps.items() if isinstance(eps, dict) else enumerate(eps):
             for t, ok in enumerate(trace):
                 r = dict.fromkeys(COLUMNS, None)
                 r.update(policy=pol, episode=e, seed=100 + e, epoch=t, time_s=float(t), success=ok)
@@ -125,7 +126,7 @@ def _synthetic_scenario(folder: Path, traces: dict[str, list[list[int]]]) -> Non
         ["t80_s", "t80_ci_s", "final_rmse_m", "final_rmse_ci_m", "mean_decision_time_s"]
     )
     pols = {p: {"name": p, **none, "mean_decision_time_ci_s": None} for p in traces}
-    summary = {"horizon_s": 3.0, "episodes_per_policy": 4, "policies": pols}
+    summary = {"horizon_s": 3.0, "episodes_per_policy": 8, "policies": pols}
     (folder / "summary.json").write_text(json.dumps(summary))
 
 
@@ -148,6 +149,31 @@ def test_score_shows_its_interval_only_with_its_point(tmp_path: Path) -> None:
     board = _scenario_board(tmp_path / "clear", samples=200)
     assert board["policies"]["x"]["score"] == 1.0
     assert board["policies"]["x"]["score_ci"] == [1.0, 1.0]
+
+
+def test_bootstrap_pairs_by_seed_when_a_policy_failed_episodes(tmp_path: Path) -> None:
+    o, r = [0, 1, 1, 1], [0, 0, 0, 1]
+    m = [0, 0, 1, 1]
+    mixed = [o, o, o, o, m, m, o, m]  # its first 4 episodes are not like its last 4
+    base = {"oracle": [o] * 8, "random": [r] * 8, "straight": mixed}
+    kept = (3, 5, 6, 7)
+    _synthetic_scenario(tmp_path / "clean", base)
+    _synthetic_scenario(tmp_path / "failing", {**base, "bad": {e: [0, 0, 0, 1] for e in kept}})
+    clean = _scenario_board(tmp_path / "clean", samples=300)["policies"]
+    board = _scenario_board(tmp_path / "failing", samples=300)
+    row = board["policies"]["straight"]
+    assert row["score"] is not None and row["score_ci"][0] < row["score_ci"][1]
+    # straight keeps all 8 episodes: the numbers of the run without the failing policy
+    assert (row["score"], row["score_ci"]) == (
+        clean["straight"]["score"],
+        clean["straight"]["score_ci"],
+    )
+    # the failing policy's score pairs its 4 episodes with those of random and the oracle:
+    # it reaches 80 % at 3 s like random, the oracle at 1 s: a score of 0
+    bad = board["policies"]["bad"]
+    assert bad["failed_seeds"] == [100, 101, 102, 104] and bad["episodes"] == 4
+    assert bad["score"] == pytest.approx((3.0 - 3.0) / (3.0 - 1.0))
+    assert [f["episode"] for f in board["failed_episodes"]] == [0, 1, 2, 4]
 
 
 # ------------------------------------------------------------------ row 4: --force across tools
