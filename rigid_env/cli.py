@@ -31,7 +31,7 @@ __all__ = ["EXIT_CODES", "main"]
 EXIT_OK, EXIT_EPISODE_FAILED, EXIT_USAGE, EXIT_IO, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 EXIT_CODES: dict[int, str] = {
     EXIT_OK: "success",
-    EXIT_EPISODE_FAILED: "evaluate: some episode failed (its seed in the message)",
+    EXIT_EPISODE_FAILED: "evaluate or suite: some episode failed (its seed in the message)",
     EXIT_USAGE: "bad input: an option or config value, a taken or locked --out, nothing to resume",
     EXIT_IO: "I/O error or missing file: read-only or full disk, a missing model or folder",
     EXIT_INTERRUPTED: "interrupted (Ctrl-C); --resume continues",

@@ -163,8 +163,9 @@ def test_resume_after_kill_gives_the_same_records(tmp_path: Path, helpers: str) 
     proc.wait()
     assert 3 <= len(done) < 12, "the run was not killed mid-way"
     assert not (out / "records.csv.gz").exists()
-    # resuming without repeating the options uses the stored ones
-    assert main(["evaluate", "--resume", "--no-progress", "--workers", "1", "--out", str(out)]) == 0
+    # resuming uses the stored options; a dotted-path factory runs only when given again
+    again = ["--policy", f"{helpers}.Slow", "--policy", "fim", "--no-progress", "--workers", "1"]
+    assert main(["evaluate", "--resume", *again, "--out", str(out)]) == 0
     assert _records(out) == _records(ref)
     assert len(json.loads((out / "config.json").read_text())["runs"]) == 2
 
@@ -310,8 +311,10 @@ def test_second_run_into_a_busy_out_is_refused(
     finally:
         proc.kill()
         proc.wait()
-    # the lock ends with its process: the folder can be resumed at once
-    assert main(["evaluate", "--resume", "--no-progress", "--workers", "1", "--out", str(out)]) == 0
+    # the lock ends with its process: the folder can be resumed at once (its factory given
+    # again: a stored one alone is not run)
+    again = ["--policy", f"{helpers}.Slow", "--no-progress", "--workers", "1"]
+    assert main(["evaluate", "--resume", *again, "--out", str(out)]) == 0
 
 
 def _children(pid: int) -> set[int]:

@@ -213,11 +213,14 @@ def refuse_stored_factories(config: EvaluationConfig, out: Path) -> None:
     """Refuse to rebuild dotted-path factories named only by a stored ``config.json``."""
     dotted = dotted_factories(config.policies)
     if dotted:
-        specs = " ".join(f"--policy {s.label}={s.canonical()}" for s in dotted)
+        specs = " ".join(
+            "--policy " + (s.label if s.label == s.canonical() else f"{s.label}={s.canonical()}")
+            for s in config.policies
+        )
         raise ValueError(
             f"--resume: {out / 'config.json'} names the factories "
             f"{[s.name for s in dotted]}, which run code: they run only when given on the "
-            f"command line again (resume with {specs} if you trust them)"
+            f"command line again (if you trust them, resume with every policy: {specs})"
         )
 
 
