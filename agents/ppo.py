@@ -55,7 +55,7 @@ from rigid_env.core.config import (
     check_observation,
     estimator_for,
 )
-from rigid_env.fileio import TOOL_KEY, FolderLock, atomic_write, check_owner
+from rigid_env.fileio import TOOL_KEY, FolderLock, atomic_write, check_owner, folder_owner
 
 __all__ = [
     "TrainConfig",
@@ -289,6 +289,10 @@ def load_run_config(
     path = Path(folder) / "config.json"
     if not path.is_file():
         raise FileNotFoundError(f"no config.json in {folder} (not a rigid-env train folder)")
+    owner = folder_owner(folder)  # an evaluation's or a suite's config: a one-line refusal
+    if owner != "rigid-env train":
+        by = "not by rigid-env" if owner == "other" else f"by {owner}"
+        raise ValueError(f"{path} is not the config.json of a rigid-env train run (written {by})")
     d = json.loads(path.read_text())
 
     def tup(v: Any) -> Any:

@@ -220,9 +220,10 @@ def test_train_force_refuses_an_evaluation_folder(
     before = _tree(folder)
     args = ["train", "--out", str(folder), "--timesteps", "64", "--n-steps", "32"]
     args += ["--batch-size", "32", "--n-envs", "1", "--no-progress"]
-    assert main([*args, "--force"]) == 2
-    err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and str(folder) in err and "rigid-env evaluate" in err
+    for argv in ([*args, "--force"], ["train", "--out", str(folder), "--resume"]):
+        assert main(argv) == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and str(folder) in err and "rigid-env evaluate" in err
     assert _tree(folder) == before
 
 
@@ -385,7 +386,7 @@ def test_workers_never_exceed_the_episodes_left(
     seen: list[int] = []
     real = orch._local_results
 
-    def spy(tasks, workers):  # type: ignore[no-untyped-def]
+    def spy(tasks, workers):
         seen.append(workers)
         return real(tasks, 1)
 
