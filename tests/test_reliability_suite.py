@@ -302,8 +302,9 @@ def test_suite_refused_start_leaves_nothing_and_resume_keeps_the_stored_options(
     # changed options: refused, naming them; nothing rewritten
     for flags, name in (
         (["--episodes", "3"], "--episodes"),
-        (["--scenario", "rigid_env/RSSSearchHarsh-v0"], "--scenarios"),
-        (["--seed", "1"], "--base_seed"),
+        (["--scenario", "rigid_env/RSSSearchHarsh-v0"], "--scenario"),
+        (["--seed", "1"], "--seed"),
+        (["--policy", "fim2=fim"], "--policy"),
     ):
         assert main(["suite", "--resume", "--out", str(out), *flags, *FAST]) == 2
         assert name in capsys.readouterr().err
@@ -465,3 +466,21 @@ def test_local_ray_ends_with_a_killed_driver(tmp_path: Path) -> None:
         with contextlib.suppress(OSError):
             os.kill(pid, signal.SIGKILL)
     assert not left, f"Ray processes outlived the killed driver by 20 s: {left}"
+
+
+def test_a_refused_start_removes_the_lock_and_the_folder_it_made(tmp_path: Path) -> None:
+    from rigid_env.fileio import FolderLock
+
+    new = tmp_path / "new"
+    with pytest.raises(ValueError), FolderLock(new, ".evaluate.lock"):
+        raise ValueError("refused")
+    assert not new.exists()
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "notes.txt").write_text("mine")
+    with pytest.raises(ValueError), FolderLock(mine, ".evaluate.lock"):
+        raise ValueError("refused")
+    assert sorted(p.name for p in mine.iterdir()) == ["notes.txt"]
+    with FolderLock(new, ".evaluate.lock"):  # a run that ends normally keeps its folder
+        pass
+    assert new.is_dir()

@@ -176,7 +176,8 @@ def resume_config(out: str | Path, **given: Any) -> SuiteConfig:
     stored = _read_suite(out)
     changed = [k for k, v in given.items() if getattr(stored, k) != v]
     if changed:
-        flags = ", ".join("--" + ("policy" if k == "policies" else k) for k in changed)
+        flag = {"scenarios": "--scenario", "policies": "--policy", "base_seed": "--seed"}
+        flags = ", ".join(flag.get(k, "--" + k) for k in changed)
         raise ValueError(
             f"--resume: {flags} differ from the suite stored in {str(out)!r} "
             f"({', '.join(f'{k}={getattr(stored, k)!r}' for k in changed)}); resume without "
