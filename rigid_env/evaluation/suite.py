@@ -16,9 +16,17 @@ found under ``<models>/<scenario>/<run>/model.zip`` (as ``ppo-<run>``).
 
 Score intervals: a paired percentile bootstrap over episodes (the episodes are common random
 numbers: episode ``e`` has the same target and noise for every policy), resampling the same
-episodes for the policy, random and the oracle. For the score, a T80 that is not reached within
-the horizon counts as the horizon plus one epoch (the score stays finite and ordered); the
-tables print such a T80 as ``> horizon``.
+episodes for the policy, random and the oracle, matched by episode and seed. A policy whose
+episodes failed is scored on those it completed and listed in ``failed_episodes`` (the CLI
+exits 1); the others keep all theirs. For the score, a T80 that is not reached within the
+horizon counts as the horizon plus one epoch (the score stays finite and ordered); the tables
+print such a T80 as ``> horizon``. The score and its interval are given together or not at all
+(:data:`MIN_DEFINED_RESAMPLES`).
+
+The folder: ``suite.json`` (the options, ``"tool": "rigid-env suite"``) marks it; the suite
+writes only into an empty folder or its own (:func:`rigid_env.fileio.check_owner`), checks
+every option, policy and model before it writes a file, and ``--resume`` continues with the
+stored options (:func:`resume_config`).
 """
 
 from __future__ import annotations
