@@ -64,7 +64,7 @@ from rigid_env.core.config import (
     check_observation,
     estimator_for,
 )
-from rigid_env.fileio import FolderLock, atomic_write
+from rigid_env.fileio import TOOL_KEY, FolderLock, atomic_write, check_owner, folder_owner
 
 __all__ = [
     "TrainConfig",
@@ -321,6 +321,10 @@ def load_run_config(
     path = Path(folder) / "config.json"
     if not path.is_file():
         raise FileNotFoundError(f"no config.json in {folder} (not a rigid-env train folder)")
+    owner = folder_owner(folder)  # an evaluation's or a suite's config: a one-line refusal
+    if owner != "rigid-env train":
+        by = "not by rigid-env" if owner == "other" else f"by {owner}"
+        raise ValueError(f"{path} is not the config.json of a rigid-env train run (written {by})")
     d = json.loads(path.read_text())
 
     def tup(v: Any) -> Any:
@@ -489,6 +493,7 @@ def train(
         cfg = dataclasses.replace(cfg, out=f"out/train-{stamp}")
     assert cfg.out is not None
     out = Path(cfg.out)
+    check_owner(out, "rigid-env train")  # an evaluation's or a suite's folder: never replaced
     if resume and not (out / "config.json").is_file():
         raise FileNotFoundError(
             f"nothing to resume: no config.json in {out} (not a rigid-env train folder)"
@@ -602,6 +607,7 @@ def _train_locked(
         scale = _sb3_per_env_step(cfg, scenario, unit)
     assert estimator is not None and reward is not None
     config_doc = {
+        TOOL_KEY: "rigid-env train",
         "train": _to_json(cfg),
         "scenario": _to_json(scenario),
         "estimator": _to_json(estimator),
