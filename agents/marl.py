@@ -61,7 +61,7 @@ from rigid_env.core.config import (
     check_observation,
     estimator_for,
 )
-from rigid_env.fileio import FolderLock, atomic_write
+from rigid_env.fileio import TOOL_KEY, FolderLock, atomic_write, check_owner
 
 __all__ = [
     "MARL_ALGOS",
@@ -434,6 +434,7 @@ def train_marl(
         raise FileNotFoundError(
             f"nothing to resume: no config.json in {out} (not a rigid-env train folder)"
         )
+    check_owner(out, TOOL)  # an evaluation's or a suite's folder: never replaced
     with FolderLock(out, ".train.lock", what="rigid-env train"):
         return _train_locked(
             cfg, scenario, estimator, reward, resume=resume, force=force, progress=progress,
@@ -541,7 +542,7 @@ def _train_locked(
         cfg, scenario, estimator, reward, resume=resume, force=force, out=out
     )
     doc: dict[str, Any] = {
-        "tool": TOOL,
+        TOOL_KEY: TOOL,
         "train": dataclasses.asdict(cfg),
         "scenario": dataclasses.asdict(scenario),
         "estimator": dataclasses.asdict(estimator),

@@ -87,13 +87,18 @@ def test_an_existing_run_is_kept_unless_forced(tmp_path: Path) -> None:
         train_marl(_cfg(out, timesteps=32), TEAM, progress=False)
     train_marl(_cfg(out, timesteps=32, seed=1), TEAM, force=True, progress=False)
     assert load_marl_run_config(out)[0].seed == 1
-    # --force replaces only a MARL run: a folder another tool wrote is refused
+    # --force replaces only a MARL run: a folder another tool wrote is refused, so is an SB3 run
     other = tmp_path / "other"
     other.mkdir()
     (other / "config.json").write_text(json.dumps({"policies": []}))
-    with pytest.raises(FileExistsError, match="other than a MAPPO/IPPO run"):
+    with pytest.raises(FileExistsError, match="did not write"):
         train_marl(_cfg(other), TEAM, force=True, progress=False)
     assert json.loads((other / "config.json").read_text()) == {"policies": []}
+    sb3 = {"tool": "rigid-env train", "train": {"mode": "central"}}
+    (other / "config.json").write_text(json.dumps(sb3))
+    with pytest.raises(FileExistsError, match="other than a MAPPO/IPPO run"):
+        train_marl(_cfg(other), TEAM, force=True, progress=False)
+    assert json.loads((other / "config.json").read_text()) == sb3
 
 
 class _Boom:
