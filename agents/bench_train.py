@@ -8,21 +8,37 @@ at the same size (``n_envs * n_steps`` transitions) and the same update (minibat
 the cases differ only in how the transitions are collected. Writes ``train.json`` and
 ``train.png``: env steps/s of ``model.learn`` (collection and updates; SubprocVecEnv's worker
 start-up excluded), and the goal ratio best batched / best SubprocVecEnv.
+
+The team entries (:data:`TEAM_CASES`, on ``rigid_env/RSSSearchTeam-v0``, 4 UAVs) train one
+multi-agent learner each for the same env steps, and report env steps/s (an env step is one
+epoch of the whole team: ``I`` agent samples): ``sb3-shared-pettingzoo`` (SB3 shared PPO on
+:class:`agents.sb3_adapters.ParallelEnvVecEnv` copies of the PettingZoo env: the path before
+the batched one) and ``sb3-shared-batched`` (the same PPO on
+:class:`agents.sb3_adapters.SharedBatchedVecEnv`: one batched simulation call per step), with
+the shared run's hyper-parameters of ``results/suite/make.sh`` (2,048 env steps = 8,192
+samples per rollout, minibatch 256, 10 epochs) in every entry. Each entry also reports its
+VecEnv alone (``vecenv_env_steps_per_s``: random actions, no learner), which separates the
+collection from PPO's update. A learner is one function in :data:`TEAM_RUNNERS` (name ->
+``(n_envs, timesteps, scenario, reward, folder) -> row``).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import platform
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from rigid_env.fileio import atomic_write
 
-__all__ = ["DEFAULT_CASES", "run_train_bench"]
+if TYPE_CHECKING:
+    from rigid_env.core.config import ScenarioConfig
+
+__all__ = ["DEFAULT_CASES", "TEAM_CASES", "TEAM_RUNNERS", "TEAM_SCENARIO", "run_train_bench"]
 
 ROLLOUT = 2048
 """Transitions per rollout in every case (``n_envs * n_steps``)."""
@@ -39,7 +55,124 @@ DEFAULT_CASES: tuple[tuple[str, int], ...] = (
 """``(vec, n_envs)`` of the default run; ``n_steps = ROLLOUT // n_envs``."""
 
 
-def _case(vec: str, n_envs: int, timesteps: int, reward: str, folder: Path) -> dict[str, Any]:
+TEAM_SCENARIO = "rigid_env/RSSSearchTeam-v0"
+"""The team entries' scenario (unless the bench is given one)."""
+TEAM_ROLLOUT = 2048
+"""Env steps per rollout of the team entries (``n_envs * n_steps``; ``x I`` agent samples)."""
+TEAM_CASES: tuple[tuple[str, int], ...] = (
+    ("sb3-shared-pettingzoo", 16),
+    ("sb3-shared-batched", 16),
+    ("sb3-shared-batched", 64),
+    ("sb3-shared-batched", 256),
+)
+"""``(entry, n_envs)`` of the default run's team entries (``n_steps = TEAM_ROLLOUT // n_envs``;
+16 is ``results/suite/make.sh``'s)."""
+
+
+def _vecenv_rate(venv: Any, env_steps: int, num_agents: int) -> float:
+    """Env steps/s of an SB3 VecEnv alone under uniform random actions (``num_agents`` slots
+    per env step), over at least one whole episode of every env."""
+    import time
+
+    import numpy as np
+
+    rng = np.random.default_rng(0)
+    n = venv.action_space.n
+    venv.seed(0)
+    venv.reset()
+    venv.step(rng.integers(0, n, size=venv.num_envs))  # warm-up
+    calls = max(-(-env_steps * num_agents // venv.num_envs), 201)
+    acts = rng.integers(0, n, size=(calls, venv.num_envs))
+    t0 = time.perf_counter()
+    for a in acts:
+        venv.step(a)
+    return calls * venv.num_envs / num_agents / (time.perf_counter() - t0)
+
+
+def _sb3_shared(vec: str) -> Callable[..., dict[str, Any]]:
+    """The runner of SB3 shared PPO with ``vec`` ("batched" or "pettingzoo")."""
+
+    def run(
+        n_envs: int, timesteps: int, scenario: ScenarioConfig, reward: str, folder: Path
+    ) -> dict[str, Any]:
+        from agents.ppo import TrainConfig, make_vec_env, train
+        from rigid_env.core.config import RewardConfig, estimator_for
+
+        n_steps = max(TEAM_ROLLOUT // n_envs, 2)
+        cfg = TrainConfig(
+            mode="shared",
+            vec=vec,  # type: ignore[arg-type]
+            n_envs=n_envs,
+            n_steps=n_steps,
+            timesteps=timesteps,
+            checkpoint_every=0,
+            seed=0,
+            out=str(folder / f"shared-{vec}-{n_envs}-{reward}"),
+        )
+        rew = RewardConfig(kind=reward)  # type: ignore[arg-type]
+        res = train(cfg, scenario, reward=rew, progress=False)
+        venv = make_vec_env(cfg, scenario, estimator_for(scenario), rew)
+        alone = _vecenv_rate(venv, min(timesteps, 8192), scenario.num_uavs)
+        venv.close()
+        return {
+            "n_steps": n_steps,
+            "batch_size": cfg.batch_size,
+            "n_epochs": cfg.n_epochs,
+            "env_steps": res.env_steps,
+            "sb3_timesteps": res.num_timesteps,
+            "wall_s": res.wall_time_s,
+            "env_steps_per_s": res.env_steps_per_s,
+            "vecenv_env_steps_per_s": alone,
+        }
+
+    return run
+
+
+TEAM_RUNNERS: dict[str, Callable[..., dict[str, Any]]] = {
+    "sb3-shared-pettingzoo": _sb3_shared("pettingzoo"),
+    "sb3-shared-batched": _sb3_shared("batched"),
+}
+"""The team entries: name -> ``(n_envs, timesteps, scenario, reward, folder) -> row`` (the
+row holds at least ``env_steps_per_s``)."""
+
+
+def _team_goal(rows: list[dict[str, Any]]) -> dict[str, Any] | None:
+    """SB3 shared PPO on the batched kernel against the PettingZoo path, same everything."""
+    old = {r["n_envs"]: r for r in rows if r["entry"] == "sb3-shared-pettingzoo"}
+    new = [r for r in rows if r["entry"] == "sb3-shared-batched"]
+    same = [r for r in new if r["n_envs"] in old]
+    if not old or not new:
+        return None
+    ref = old[same[0]["n_envs"]] if same else max(old.values(), key=lambda r: r["n_envs"])
+    best = max(new, key=lambda r: r["env_steps_per_s"])
+    out: dict[str, Any] = {
+        "measure": "SB3 shared PPO env steps/s (model.learn wall time), batched kernel / "
+        "PettingZoo copies, the same PPO hyper-parameters (rollout, minibatch, epochs)",
+        "pettingzoo_n_envs": ref["n_envs"],
+        "pettingzoo_steps_per_s": ref["env_steps_per_s"],
+        "best_batched_n_envs": best["n_envs"],
+        "best_batched_steps_per_s": best["env_steps_per_s"],
+        "batched_over_pettingzoo": best["env_steps_per_s"] / ref["env_steps_per_s"],
+        "vecenv_alone_batched_over_pettingzoo": max(r["vecenv_env_steps_per_s"] for r in new)
+        / ref["vecenv_env_steps_per_s"],
+        "target": 3.0,
+    }
+    if same:
+        out["batched_over_pettingzoo_same_n_envs"] = (
+            same[0]["env_steps_per_s"] / ref["env_steps_per_s"]
+        )
+    out["met"] = bool(out["batched_over_pettingzoo"] >= 3.0)
+    return out
+
+
+def _case(
+    vec: str,
+    n_envs: int,
+    timesteps: int,
+    reward: str,
+    folder: Path,
+    scenario: ScenarioConfig | None = None,
+) -> dict[str, Any]:
     from agents.ppo import TrainConfig, train
     from rigid_env.core.config import RewardConfig
 
@@ -54,7 +187,8 @@ def _case(vec: str, n_envs: int, timesteps: int, reward: str, folder: Path) -> d
         seed=0,
         out=str(folder / f"{vec}-{n_envs}-{reward}"),
     )
-    res = train(cfg, reward=RewardConfig(kind=reward), progress=False)  # type: ignore[arg-type]
+    rew = RewardConfig(kind=reward)  # type: ignore[arg-type]
+    res = train(cfg, scenario, reward=rew, progress=False)
     return {
         "vec": vec,
         "n_envs": n_envs,
@@ -72,10 +206,30 @@ def run_train_bench(
     timesteps: int = 16_384,
     cases: Sequence[tuple[str, int]] = DEFAULT_CASES,
     rewards: Sequence[str] = ("rigidity",),
+    team_cases: Sequence[tuple[str, int]] = TEAM_CASES,
+    team_timesteps: int = 16_384,
+    scenario: ScenarioConfig | None = None,
 ) -> dict[str, Any]:
-    """Run every case, write ``train.json`` and ``train.png`` into ``out``; return the figures."""
+    """Run every case, write ``train.json`` and ``train.png`` into ``out``; return the figures.
+
+    ``timesteps``: env steps per central case; ``team_timesteps``: env steps per team entry
+    (``team_cases``, each ``(name in TEAM_RUNNERS, n_envs)``; empty: none). ``scenario``:
+    every case's (default: the paper's for the central cases, :data:`TEAM_SCENARIO`'s for the
+    team entries); the team entries need one with several UAVs to mean anything.
+    """
     if timesteps < ROLLOUT:
         raise ValueError(f"timesteps must be >= {ROLLOUT} (one rollout), got {timesteps}")
+    if team_cases and team_timesteps < TEAM_ROLLOUT:
+        raise ValueError(
+            f"team_timesteps must be >= {TEAM_ROLLOUT} (one rollout), got {team_timesteps}"
+        )
+    for name, n in team_cases:
+        if name not in TEAM_RUNNERS:
+            raise ValueError(
+                f"team_cases: entry must be one of {sorted(TEAM_RUNNERS)}, got {name!r}"
+            )
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            raise ValueError(f"team_cases: n_envs must be an integer >= 1, got {n!r}")
     for vec, n in cases:
         if vec not in ("dummy", "subproc", "batched"):
             raise ValueError(f"cases: vec must be dummy, subproc or batched, got {vec!r}")
@@ -87,13 +241,29 @@ def run_train_bench(
     out.mkdir(parents=True, exist_ok=True)
     rows = []
     from rigid_env.bench.planners import blas_threads
+    from rigid_env.envs.scenarios import SCENARIOS
 
+    team_scenario = scenario if scenario is not None else SCENARIOS[TEAM_SCENARIO].config()
+    team_reward = rewards[0] if rewards else "rigidity"
+    team: list[dict[str, Any]] = []
     with tempfile.TemporaryDirectory() as tmp, blas_threads(1):
         for reward in rewards:
             for vec, n in cases:
-                rows.append(_case(vec, n, timesteps, reward, Path(tmp)))
+                rows.append(_case(vec, n, timesteps, reward, Path(tmp), scenario))
                 r = rows[-1]
                 print(f"{reward:9s} {vec:8s} n_envs={n:5d}  {r['env_steps_per_s']:9.1f} steps/s")
+        for name, n in team_cases:
+            row = {"entry": name, "n_envs": n, "reward": team_reward}
+            row.update(TEAM_RUNNERS[name](n, team_timesteps, team_scenario, team_reward, Path(tmp)))
+            team.append(row)
+            print(
+                f"team {name:22s} n_envs={n:5d}  {row['env_steps_per_s']:9.1f} env steps/s"
+                + (
+                    f" (VecEnv alone {row['vecenv_env_steps_per_s']:.0f})"
+                    if "vecenv_env_steps_per_s" in row
+                    else ""
+                )
+            )
     res: dict[str, Any] = {
         "what": "PPO training env steps/s (model.learn wall time), central mode, paper defaults",
         "rollout_transitions": ROLLOUT,
@@ -101,6 +271,14 @@ def run_train_bench(
         "n_epochs": 10,
         "timesteps_per_case": timesteps,
         "cases": rows,
+        "scenario": None if scenario is None else dataclasses.asdict(scenario),
+        "team": {
+            "scenario": dataclasses.asdict(team_scenario),
+            "scenario_id": TEAM_SCENARIO if scenario is None else None,
+            "rollout_env_steps": TEAM_ROLLOUT,
+            "timesteps_per_entry": team_timesteps,
+            "entries": team,
+        },
         "machine": {
             "platform": platform.platform(),
             "processor": platform.processor(),
@@ -127,6 +305,9 @@ def run_train_bench(
                 "target": 3.0,
                 "met": ratio >= 3.0,
             }
+    goal = _team_goal(team)
+    if goal is not None:
+        res["goal_sb3_shared"] = goal
     atomic_write(out / "train.json", (json.dumps(res, indent=2) + "\n").encode())
     _plot(out / "train.png", rows, rewards)
     return res

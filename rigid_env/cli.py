@@ -52,7 +52,7 @@ def _demo(ns: argparse.Namespace) -> int:
     from rigid_env.envs.gym_env import RSSLocalizationEnv
     from rigid_env.envs.render import Renderer
 
-    scenario = dataclass_from_options(ScenarioConfig, ns)
+    scenario = scenario_from_options(ns)
     env = RSSLocalizationEnv(scenario)
     policy = make_policy(ns.policy)
     out = Path(ns.out)
@@ -132,14 +132,26 @@ def _warmup(ns: argparse.Namespace) -> int:
 
 
 def _bench(ns: argparse.Namespace) -> int:
+    import dataclasses
+
     out = Path(ns.out)
     res: dict[str, Any]
+    # the scenario only when asked for: each benchmark's own default otherwise (the paper's;
+    # the team entries of bench train: rigid_env/RSSSearchTeam-v0)
+    asked = hasattr(ns, "scenario") or any(
+        hasattr(ns, f.name) for f in dataclasses.fields(ScenarioConfig)
+    )
+    scenario = scenario_from_options(ns) if asked else None
     if ns.what == "env":
         from rigid_env.bench.env import run_env_bench
 
         steps = {} if ns.steps is None else {"steps": ns.steps}
         res = run_env_bench(
-            out, accuracy_episodes=ns.accuracy_episodes, startup=ns.startup, **steps
+            out,
+            accuracy_episodes=ns.accuracy_episodes,
+            startup=ns.startup,
+            scenario=scenario,
+            **steps,
         )
         keys = [
             "gym_raw_steps_per_s",
@@ -152,17 +164,18 @@ def _bench(ns: argparse.Namespace) -> int:
     elif ns.what == "train":
         from agents.bench_train import run_train_bench
 
-        res = run_train_bench(out, **({} if ns.steps is None else {"timesteps": ns.steps}))
+        steps = {} if ns.steps is None else {"timesteps": ns.steps, "team_timesteps": ns.steps}
+        res = run_train_bench(out, scenario=scenario, **steps)
         keys = [k for k in res if k.startswith("goal")]
     elif ns.what == "vector":
         from rigid_env.bench.vector import run_vector_bench
 
-        res = run_vector_bench(out)
+        res = run_vector_bench(out, scenario=scenario)
         keys = ["goal"] if "goal" in res else []
     else:
         from rigid_env.bench.planners import run_planner_bench
 
-        res = run_planner_bench(out, quick=ns.quick)
+        res = run_planner_bench(out, quick=ns.quick, scenario=scenario)
         keys = [k for k in res if k.startswith("goal")]
     for k in keys:
         v = res[k]
@@ -195,6 +208,41 @@ one run per --out at a time: a second one is refused while the first holds out/.
 )
 
 
+def add_scenario_options(parser: argparse.ArgumentParser) -> None:
+    """``--scenario ID`` and one option per :class:`ScenarioConfig` field (which override the
+    scenario's values); :func:`scenario_from_options` resolves them."""
+    group = parser.add_argument_group("scenario")
+    group.add_argument(
+        "--scenario",
+        metavar="ID",
+        default=argparse.SUPPRESS,
+        help="a registered scenario (rigid_env.SCENARIOS: "
+        + ", ".join(sorted(SCENARIOS))
+        + "); the scenario options below override its fields (default: the paper's scenario, "
+        "ScenarioConfig())",
+    )
+    add_dataclass_options(parser, ScenarioConfig, title="scenario fields")
+
+
+def scenario_from_options(ns: argparse.Namespace) -> ScenarioConfig:
+    """The scenario of the options of :func:`add_scenario_options`: ``--scenario``'s config
+    (or the default one), each ScenarioConfig option given replacing that field.
+
+    An unknown id is a ``ValueError`` listing the registered ones (``main``: one line, exit 2).
+    """
+    import dataclasses
+
+    base = ScenarioConfig()
+    if hasattr(ns, "scenario"):
+        if ns.scenario not in SCENARIOS:
+            raise ValueError(
+                f"unknown --scenario {ns.scenario!r}; registered: {', '.join(sorted(SCENARIOS))}"
+            )
+        base = SCENARIOS[ns.scenario].config()
+    given = given_options(ScenarioConfig, ns)
+    return dataclasses.replace(base, **given) if given else base
+
+
 def _estimator_from_options(ns: argparse.Namespace, scenario: ScenarioConfig) -> EstimatorConfig:
     """The ``--estimator-*`` options given, the region (if not given) the scenario's own
     (:func:`~rigid_env.core.config.estimator_for`)."""
@@ -207,7 +255,9 @@ def _evaluate(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
 
     from rigid_env.evaluation import EvaluationConfig, PolicySpec, run_evaluation
 
-    scenario_given = any(hasattr(ns, f.name) for f in dataclasses.fields(ScenarioConfig))
+    scenario_given = hasattr(ns, "scenario") or any(
+        hasattr(ns, f.name) for f in dataclasses.fields(ScenarioConfig)
+    )
     estimator_given = any(
         hasattr(ns, "estimator_" + f.name) for f in dataclasses.fields(EstimatorConfig)
     )
@@ -229,7 +279,7 @@ def _evaluate(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
             given["policies"] = tuple(PolicySpec.parse(p) for p in given["policies"])
         if "report_times_s" in given:
             given["report_times_s"] = tuple(given["report_times_s"])
-        scenario = dataclass_from_options(ScenarioConfig, ns)
+        scenario = scenario_from_options(ns)
         config = EvaluationConfig(
             scenario=scenario,
             estimator=_estimator_from_options(ns, scenario),
@@ -371,7 +421,7 @@ def _train(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
         scenario = estimator = reward = None
     else:
         cfg = dataclass_from_options(TrainConfig, ns)
-        scenario = dataclass_from_options(ScenarioConfig, ns)
+        scenario = scenario_from_options(ns)
         estimator = _estimator_from_options(ns, scenario)
         reward = dataclass_from_options(RewardConfig, ns, prefix="reward_")
     try:
@@ -423,7 +473,7 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--no-gif", dest="gif", action="store_false", help="skip the GIF")
     d.add_argument("--frame-every", type=int, default=5, help="epochs between GIF frames")
     d.add_argument("--likelihood", action="store_true", help="draw the likelihood surface")
-    add_dataclass_options(d, ScenarioConfig, title="scenario")
+    add_scenario_options(d)
     d.set_defaults(func=_demo)
 
     su = sub.add_parser(
@@ -481,7 +531,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument(
         "--steps",
         type=int,
-        help="env steps per measurement (env, default 20000); timesteps per case (train, "
+        help="env steps per measurement (env, default 20000); env steps per case (train, "
         "default 16384)",
     )
     b.add_argument(
@@ -494,6 +544,7 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_false",
         help="skip timing a new process's first step with a cold and a warm numba cache (env)",
     )
+    add_scenario_options(b)
     b.set_defaults(func=_bench)
 
     e = sub.add_parser(
@@ -551,7 +602,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--resume", action="store_true", help="continue the interrupted run in --out")
     e.add_argument("--force", action="store_true", help="replace an earlier evaluation in --out")
     e.add_argument("--no-progress", action="store_true", help="no progress bar")
-    add_dataclass_options(e, ScenarioConfig, title="scenario")
+    add_scenario_options(e)
     add_dataclass_options(e, EstimatorConfig, prefix="estimator_", title="estimator")
     e.set_defaults(func=_evaluate)
 
@@ -588,7 +639,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=argparse.SUPPRESS,
         help="the same as --n-envs (Gymnasium's name)",
     )
-    add_dataclass_options(t, ScenarioConfig, title="scenario")
+    add_scenario_options(t)
     add_dataclass_options(t, EstimatorConfig, prefix="estimator_", title="estimator")
     add_dataclass_options(t, RewardConfig, prefix="reward_", title="reward")
     t.set_defaults(func=_train)

@@ -8,6 +8,7 @@ default grid-plus-refinement estimator against a 1 m reference grid on the same 
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import platform
@@ -154,8 +155,12 @@ def run_env_bench(
     seed: int = 0,
     accuracy_scenario: ScenarioConfig | None = None,
     startup: bool = False,
+    scenario: ScenarioConfig | None = None,
 ) -> dict[str, Any]:
     """Run the benchmark and write ``out_dir / "env.json"``; returns the figures.
+
+    ``scenario``: the scenario of our envs' throughput and (unless ``accuracy_scenario`` is
+    given) of the estimator check; default the paper's.
 
     ``startup``: also time a fresh process's first ``gym.make`` + ``reset`` + ``step``, with an
     empty numba cache (every kernel compiled) and then with that cache warm
@@ -171,7 +176,9 @@ def run_env_bench(
     from rigid_env.bench.planners import blas_threads
 
     with blas_threads(1) as blas:
-        results = _measure(steps, accuracy_episodes, seed, accuracy_scenario, startup)
+        if accuracy_scenario is None:
+            accuracy_scenario = scenario
+        results = _measure(steps, accuracy_episodes, seed, accuracy_scenario, startup, scenario)
     results["machine"]["blas_threads"] = blas
     atomic_write(out_dir / "env.json", (json.dumps(results, indent=2) + "\n").encode())
     return results
@@ -183,6 +190,7 @@ def _measure(
     seed: int,
     accuracy_scenario: ScenarioConfig | None,
     startup: bool,
+    scenario: ScenarioConfig | None = None,
 ) -> dict[str, Any]:
     results: dict[str, Any] = {
         "command": f"rigid-env bench env --steps {steps} --accuracy-episodes {accuracy_episodes}",
@@ -194,6 +202,7 @@ def _measure(
             "numpy": np.__version__,
         },
         "steps": steps,
+        "scenario": None if scenario is None else dataclasses.asdict(scenario),
     }
     from rigid_env.bench.vector import mpe_simple_spread_rate
 
@@ -203,11 +212,13 @@ def _measure(
     from rigid_env.envs.gym_env import RSSLocalizationEnv
     from rigid_env.envs.pettingzoo_env import parallel_env
 
-    results["gym_raw_steps_per_s"] = _steps_per_s(RSSLocalizationEnv(), steps, seed)
+    results["gym_raw_steps_per_s"] = _steps_per_s(RSSLocalizationEnv(scenario), steps, seed)
     results["gym_make_steps_per_s"] = _steps_per_s(
-        gym.make("rigid_env/RSSLocalization-v0"), steps, seed
+        gym.make("rigid_env/RSSLocalization-v0", config=scenario), steps, seed
     )
-    results["parallel_env_steps_per_s"] = _steps_per_s(parallel_env(), steps, seed, parallel=True)
+    results["parallel_env_steps_per_s"] = _steps_per_s(
+        parallel_env(config=scenario), steps, seed, parallel=True
+    )
     results["cartpole_v1_steps_per_s_after"] = _steps_per_s(cart, steps, seed)
     results["mpe_simple_spread_steps_per_s_after"] = mpe_simple_spread_rate(steps)
     results["ratio_gym_raw_to_cartpole"] = (

@@ -27,6 +27,7 @@ one thread for the run (on small machines its threading makes matrices of a few 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import json
 import math
 import os
@@ -283,6 +284,7 @@ def run_planner_bench(
     repeats: int | None = None,
     threads: int | None = 1,
     fast_rounds: int | None = None,
+    scenario: ScenarioConfig | None = None,
 ) -> dict[str, Any]:
     """Time every planner's decision against the number of measurements; write json + png.
 
@@ -311,6 +313,9 @@ def run_planner_bench(
     threads : int, optional
         BLAS threads during the timing (:func:`blas_threads`); default 1 (one core). None
         leaves the process setting.
+    scenario : ScenarioConfig, optional
+        The scenario of the synthetic episode (its UAVs, base, channel); default the paper's.
+        The sizes must be multiples of its number of UAVs.
 
     Returns
     -------
@@ -332,8 +337,13 @@ def run_planner_bench(
         fast = list(fast_sizes or (10, 20, 40, 60, 100, 200, 400, 700, 1000))
         reps = repeats or 3
         rounds = fast_rounds or 30
-    cfg = ScenarioConfig()
+    cfg = scenario if scenario is not None else ScenarioConfig()
     I = cfg.num_uavs
+    if I != 2:  # the default sizes, rounded up to whole epochs of this team
+        if slow_sizes is None:
+            slow = sorted({-(-n // I) * I for n in slow})
+        if fast_sizes is None:
+            fast = sorted({-(-n // I) * I for n in fast})
     for n in (*slow, *fast):
         if n % I or n < I:
             raise ValueError(f"sizes must be positive multiples of num_uavs={I}, got {n}")
@@ -464,7 +474,8 @@ def run_planner_bench(
         slopes[key] = _fit_slope(tail, [res[n] for n in tail])
     report: dict[str, Any] = {
         "description": (
-            "Mean and median wall time of one planning decision (2 UAVs x 41 candidates, "
+            f"Mean and median wall time of one planning decision ({I} UAVs x "
+            f"{cfg.num_headings} candidates, "
             "estimator excluded) against the number of measurements, synthetic random-walk "
             "episode; the compiled solvers decide each size's states fast_rounds times over "
             "and their goals are judged on the median."
@@ -478,6 +489,7 @@ def run_planner_bench(
         "repeated_solvers": list(REPEATED_SOLVERS),
         "num_uavs": I,
         "num_headings": cfg.num_headings,
+        "scenario": None if scenario is None else dataclasses.asdict(scenario),
         "solvers": {k: {"policy": v[0], "options": v[1]} for k, v in solvers.items()},
         "mean_decision_time_s": {k: {str(n): t for n, t in v.items()} for k, v in means.items()},
         "median_decision_time_s": {

@@ -11,6 +11,7 @@ and, from the same run when installed (the optional ``bench`` extra), PettingZoo
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 import json
 import os
@@ -24,6 +25,7 @@ import numba
 import numpy as np
 
 from rigid_env.bench.planners import blas_threads
+from rigid_env.core.config import ScenarioConfig
 from rigid_env.core.kernels import numba_threads_available
 from rigid_env.fileio import atomic_write
 
@@ -44,24 +46,25 @@ def _rate(
     return calls * num_envs / (time.perf_counter() - t0)
 
 
-def _episode_calls() -> int:
+def _episode_calls(scenario: ScenarioConfig | None = None) -> int:
     """Step calls that take every sub-env through one whole episode and its autoreset.
 
     The cost of an epoch grows with the episode (more measurements for the estimator's
     refinement, a larger rigidity framework until pruning caps it), so a rate taken over the
     first few epochs after a reset overstates the throughput several times.
     """
-    from rigid_env.core.config import ScenarioConfig
-
-    return ScenarioConfig().horizon_epochs + 1
+    return (scenario if scenario is not None else ScenarioConfig()).horizon_epochs + 1
 
 
-def _batched(n: int, kind: str, min_env_steps: int, threads: int) -> float:
+def _batched(
+    n: int, kind: str, min_env_steps: int, threads: int, scenario: ScenarioConfig | None = None
+) -> float:
     from rigid_env.core.config import RewardConfig
     from rigid_env.envs.vector_env import RSSLocalizationVectorEnv
 
     env = RSSLocalizationVectorEnv(
         num_envs=n,
+        config=scenario,
         reward=RewardConfig(kind=kind),  # type: ignore[arg-type]
         num_threads=threads,
     )
@@ -72,23 +75,23 @@ def _batched(n: int, kind: str, min_env_steps: int, threads: int) -> float:
         lambda: env.step(rng.integers(0, nvec, size=(n, len(nvec)))),
         n,
         min_env_steps,
-        min_calls=_episode_calls(),
+        min_calls=_episode_calls(scenario),
     )
 
 
-def _sync(n: int, min_env_steps: int) -> float:
+def _sync(n: int, min_env_steps: int, scenario: ScenarioConfig | None = None) -> float:
     import gymnasium as gym
 
     import rigid_env
 
-    envs = gym.make_vec(rigid_env.ENV_ID, num_envs=n, vectorization_mode="sync")
+    envs = gym.make_vec(rigid_env.ENV_ID, num_envs=n, vectorization_mode="sync", config=scenario)
     envs.reset(seed=0)
     envs.action_space.seed(0)
     return _rate(
         lambda: envs.step(envs.action_space.sample()),
         n,
         min_env_steps,
-        min_calls=_episode_calls(),
+        min_calls=_episode_calls(scenario),
     )
 
 
@@ -154,7 +157,13 @@ def _vmas_rates(sizes: Sequence[int], min_env_steps: int, threads: Sequence[int]
     return {str(t): [_vmas(n, min_env_steps, t) for n in sizes] for t in threads}
 
 
-def step_breakdown(num_envs: int, *, warm_calls: int = 100, calls: int = 20) -> dict[str, Any]:
+def step_breakdown(
+    num_envs: int,
+    *,
+    warm_calls: int = 100,
+    calls: int = 20,
+    scenario: ScenarioConfig | None = None,
+) -> dict[str, Any]:
     """Where one step call of the batched env (rigidity reward) spends its time.
 
     The env is stepped ``warm_calls`` times (to mid-episode, where the estimator's refinement
@@ -167,7 +176,7 @@ def step_breakdown(num_envs: int, *, warm_calls: int = 100, calls: int = 20) -> 
     """
     from rigid_env.envs.vector_env import RSSLocalizationVectorEnv
 
-    env = RSSLocalizationVectorEnv(num_envs=num_envs)
+    env = RSSLocalizationVectorEnv(num_envs=num_envs, config=scenario)
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     nvec = env.single_action_space.nvec  # type: ignore[attr-defined]
@@ -226,11 +235,12 @@ def run_vector_bench(
     sync_max: int = 64,
     min_env_steps: int = 4096,
     threads: Sequence[int] | None = None,
+    scenario: ScenarioConfig | None = None,
 ) -> dict[str, Any]:
     """Measure, write ``out_dir / "vector.json"`` and ``vector.png``; return the figures.
 
     ``threads``: the kernel (and VMAS torch) thread counts to measure, default 1 and every
-    count up to the cores numba sees (2 here).
+    count up to the cores numba sees (2 here). ``scenario``: our envs' (default: the paper's).
     """
     if not sizes or any(int(n) < 1 for n in sizes):
         raise ValueError(f"sizes must be integers >= 1, got {tuple(sizes)!r}")
@@ -243,7 +253,7 @@ def run_vector_bench(
     out_dir.mkdir(parents=True, exist_ok=True)
     sizes = [int(n) for n in sizes]
     with blas_threads(1) as blas:
-        res = _measure(sizes, sync_max, min_env_steps, threads, top)
+        res = _measure(sizes, sync_max, min_env_steps, threads, top, scenario)
     res["machine"]["blas_threads"] = blas
     atomic_write(out_dir / "vector.json", (json.dumps(res, indent=2) + "\n").encode())
     _plot(res, out_dir / "vector.png")
@@ -251,7 +261,12 @@ def run_vector_bench(
 
 
 def _measure(
-    sizes: list[int], sync_max: int, min_env_steps: int, threads: tuple[int, ...], top: int
+    sizes: list[int],
+    sync_max: int,
+    min_env_steps: int,
+    threads: tuple[int, ...],
+    top: int,
+    scenario: ScenarioConfig | None = None,
 ) -> dict[str, Any]:
     res: dict[str, Any] = {
         "command": "rigid-env bench vector",
@@ -264,22 +279,26 @@ def _measure(
         "num_envs": sizes,
         "threads": list(threads),
         "min_env_steps": min_env_steps,
+        "scenario": None if scenario is None else dataclasses.asdict(scenario),
         "rigid_env_calls_per_rate": (
-            f"at least {_episode_calls()} (a whole episode of every sub-env and its autoreset)"
+            f"at least {_episode_calls(scenario)} (a whole episode of every sub-env and its "
+            "autoreset)"
         ),
     }
     for kind in ("rigidity", "sparse"):
-        per = {str(t): [_batched(n, kind, min_env_steps, t) for n in sizes] for t in threads}
+        per = {
+            str(t): [_batched(n, kind, min_env_steps, t, scenario) for n in sizes] for t in threads
+        }
         res[f"batched_{kind}_by_threads"] = per
         res[f"batched_{kind}"] = _best(per)
     res["sync_num_envs"] = [n for n in sizes if n <= sync_max]
-    res["sync"] = [_sync(n, min_env_steps) for n in res["sync_num_envs"]]
+    res["sync"] = [_sync(n, min_env_steps, scenario) for n in res["sync_num_envs"]]
     res["mpe_simple_spread_single"] = mpe_simple_spread_rate(min_env_steps)
     vm = _vmas_rates(sizes, min_env_steps, threads)
     res["vmas_simple_spread_by_threads"] = vm
     res["vmas_simple_spread"] = vm if "error" in vm else _best(vm)
     goal_n = 1024
-    res["step_breakdown"] = step_breakdown(min(goal_n, max(sizes)))
+    res["step_breakdown"] = step_breakdown(min(goal_n, max(sizes)), scenario=scenario)
     if goal_n in sizes:
         i = sizes.index(goal_n)
         ours = res["batched_rigidity"][i]
