@@ -18,9 +18,10 @@ OUT=results/suite
 MODELS=$OUT/models
 STEPS=${STEPS:-1000000}
 stage=${1:-all}
-# the estimator's grid searches the target region (the default for a uniform target, docs/method.md
-# section 2; given explicitly so that each run's recorded command says it)
-UNIFORM=(--target-sampling uniform --estimator-region-m [-250,250,-250,250])
+# each run's scenario is a registered one (--scenario, rigid_env.SCENARIOS): its config, and the
+# estimator's grid over its target region (the default for a uniform target, docs/method.md
+# section 2); the runs below were trained with the same configs spelt out field by field
+SEARCH=rigid_env/RSSSearch-v0
 # the "-3m" run (one seed, in the ablation): FIM shaping with a wider network and three times
 # the steps
 LONG=(--net-arch [128,128] --steps 3000000)
@@ -30,52 +31,53 @@ LONG=(--net-arch [128,128] --steps 3000000)
 ABLATION=$OUT/ablation
 LIKELIHOOD=(--observation likelihood)
 JOBS=${JOBS:-2} # runs training at a time
-# folder (under results/suite)/name mode reward seed [options], the leaderboard's runs first:
+# folder (under results/suite)/name scenario mode reward seed [options], the leaderboard's runs
+# first:
 # the search task's reward ablation (3 seeds each; "error": the privileged error potential,
 # docs/method.md section 6) and one sparse-reward model per other scenario; then the ablation's:
 # the PPO tuning ablation (discount 0.995, no entropy bonus, 5x the error shaping, the 3M-step
 # wider network; one seed each) and the observation ablation.
 RUNS=(
-  "models/RSSSearch-v0/central-sparse-s0 central sparse 0 ${UNIFORM[*]}"
-  "models/RSSSearchHarsh-v0/central-sparse-s0 central sparse 0 ${UNIFORM[*]} --shadowing-std-db 8 --steps 500000"
-  "models/RSSSearchSeparated-v0/central-sparse-s0 central sparse 0 ${UNIFORM[*]} --start-positions-m [[-125,-125],[125,-125]] --steps 500000"
-  "models/RSSSearch-v0/central-rigidity-s0 central rigidity 0 ${UNIFORM[*]}"
-  "models/RSSSearch-v0/central-fim-s0 central fim 0 ${UNIFORM[*]}"
-  "models/RSSSearch-v0/central-error-s0 central error 0 ${UNIFORM[*]}"
-  "models/RSSSearch-v0/central-sparse-s1 central sparse 1 ${UNIFORM[*]}"
-  "models/RSSSearch-v0/central-rigidity-s1 central rigidity 1 ${UNIFORM[*]}"
-  "models/RSSSearch-v0/central-fim-s1 central fim 1 ${UNIFORM[*]}"
-  "models/RSSSearch-v0/central-error-s1 central error 1 ${UNIFORM[*]}"
-  "models/RSSSearch-v0/central-sparse-s2 central sparse 2 ${UNIFORM[*]}"
-  "models/RSSSearch-v0/central-rigidity-s2 central rigidity 2 ${UNIFORM[*]}"
-  "models/RSSSearch-v0/central-fim-s2 central fim 2 ${UNIFORM[*]}"
-  "models/RSSSearch-v0/central-error-s2 central error 2 ${UNIFORM[*]}"
-  "models/RSSSearchTeam-v0/shared-sparse-s0 shared sparse 0 ${UNIFORM[*]} --num-uavs 4 --target-region-m [-400,400,-400,400] --estimator-region-m [-400,400,-400,400] --steps 500000"
-  "models/RSSSearch-v0/central-sparse-term-s0 central sparse 0 ${UNIFORM[*]} --terminate-on-success true --steps 500000"
-  "models/RSSSearch-v0/central-rigidity-term-s0 central rigidity 0 ${UNIFORM[*]} --terminate-on-success true --steps 500000"
-  "ablation/models/central-fim-g995-s0 central fim 0 ${UNIFORM[*]} --reward-gamma 0.995"
-  "ablation/models/central-fim-ent0-s0 central fim 0 ${UNIFORM[*]} --ent-coef 0.0"
-  "ablation/models/central-error-w5-s0 central error 0 ${UNIFORM[*]} --reward-w-shaping 5"
-  "ablation/models/central-fim-likelihood-s0 central fim 0 ${UNIFORM[*]} ${LIKELIHOOD[*]}"
-  "ablation/models/central-fim-likelihood-s1 central fim 1 ${UNIFORM[*]} ${LIKELIHOOD[*]}"
-  "ablation/models/central-fim-likelihood-s2 central fim 2 ${UNIFORM[*]} ${LIKELIHOOD[*]}"
-  "ablation/models/central-fim-3m-s0 central fim 0 ${UNIFORM[*]} ${LONG[*]}"
+  "models/RSSSearch-v0/central-sparse-s0 $SEARCH central sparse 0"
+  "models/RSSSearchHarsh-v0/central-sparse-s0 rigid_env/RSSSearchHarsh-v0 central sparse 0 --steps 500000"
+  "models/RSSSearchSeparated-v0/central-sparse-s0 rigid_env/RSSSearchSeparated-v0 central sparse 0 --steps 500000"
+  "models/RSSSearch-v0/central-rigidity-s0 $SEARCH central rigidity 0"
+  "models/RSSSearch-v0/central-fim-s0 $SEARCH central fim 0"
+  "models/RSSSearch-v0/central-error-s0 $SEARCH central error 0"
+  "models/RSSSearch-v0/central-sparse-s1 $SEARCH central sparse 1"
+  "models/RSSSearch-v0/central-rigidity-s1 $SEARCH central rigidity 1"
+  "models/RSSSearch-v0/central-fim-s1 $SEARCH central fim 1"
+  "models/RSSSearch-v0/central-error-s1 $SEARCH central error 1"
+  "models/RSSSearch-v0/central-sparse-s2 $SEARCH central sparse 2"
+  "models/RSSSearch-v0/central-rigidity-s2 $SEARCH central rigidity 2"
+  "models/RSSSearch-v0/central-fim-s2 $SEARCH central fim 2"
+  "models/RSSSearch-v0/central-error-s2 $SEARCH central error 2"
+  "models/RSSSearchTeam-v0/shared-sparse-s0 rigid_env/RSSSearchTeam-v0 shared sparse 0 --steps 500000"
+  "models/RSSSearch-v0/central-sparse-term-s0 $SEARCH central sparse 0 --terminate-on-success true --steps 500000"
+  "models/RSSSearch-v0/central-rigidity-term-s0 $SEARCH central rigidity 0 --terminate-on-success true --steps 500000"
+  "ablation/models/central-fim-g995-s0 $SEARCH central fim 0 --reward-gamma 0.995"
+  "ablation/models/central-fim-ent0-s0 $SEARCH central fim 0 --ent-coef 0.0"
+  "ablation/models/central-error-w5-s0 $SEARCH central error 0 --reward-w-shaping 5"
+  "ablation/models/central-fim-likelihood-s0 $SEARCH central fim 0 ${LIKELIHOOD[*]}"
+  "ablation/models/central-fim-likelihood-s1 $SEARCH central fim 1 ${LIKELIHOOD[*]}"
+  "ablation/models/central-fim-likelihood-s2 $SEARCH central fim 2 ${LIKELIHOOD[*]}"
+  "ablation/models/central-fim-3m-s0 $SEARCH central fim 0 ${LONG[*]}"
 )
 train_one() {
-  local name=$1 mode=$2 reward=$3 seed=$4 dir=$OUT/$1
-  shift 4
+  local name=$1 scenario=$2 mode=$3 reward=$4 seed=$5 dir=$OUT/$1
+  shift 5
   if [[ -f $dir/model.zip ]]; then echo "done: $name"; return; fi
   mkdir -p "$(dirname "$dir")"
   local steps=$STEPS args=()
   while [[ $# -gt 0 ]]; do # --steps N: this run's env steps (default STEPS)
     if [[ $1 == --steps ]]; then steps=$2; shift 2; else args+=("$1"); shift; fi
   done
-  # the shared mode counts one timestep per UAV and epoch: the same env steps as the others
-  [[ $mode == shared ]] && steps=$((steps * 4))
+  # --timesteps counts env steps in both modes (the shared run's SB3 counts 4 per env step;
+  # its model here was trained, by the earlier CLI, with --timesteps 2000000 in SB3's count)
   if [[ -f $dir/config.json ]]; then
     rigid-env train --out "$dir" --resume --timesteps "$steps" --no-progress
   else
-    rigid-env train --mode "$mode" --reward "$reward" --seed "$seed" --timesteps "$steps" \
+    rigid-env train --scenario "$scenario" --mode "$mode" --reward "$reward" --seed "$seed" --timesteps "$steps" \
       --n-envs 16 --n-steps 128 --checkpoint-every 200000 --terminate-on-success false \
       --out "$dir" --no-progress "${args[@]}"
   fi > "$dir.log" 2>&1 || { echo "failed: $name (see $dir.log)"; return 1; }
@@ -104,7 +106,7 @@ if [[ $stage == ablation || $stage == all ]]; then
     for run in central-fim-g995-s0 central-fim-ent0-s0 central-error-w5-s0 central-fim-3m-s0; do
       pol+=(--policy "${run#central-}=ppo:$ABLATION/models/$run/model.zip")
     done
-    rigid-env evaluate "${pol[@]}" "${UNIFORM[@]}" --episodes 250 --timing-episodes 0 \
+    rigid-env evaluate "${pol[@]}" --scenario $SEARCH --episodes 250 --timing-episodes 0 \
       --workers 2 --no-progress --force --out "$ABLATION"
   fi
 fi
@@ -120,7 +122,7 @@ if [[ $stage == heldout || $stage == all ]]; then
     for run in central-rigidity-s1 central-fim-s0 central-sparse-term-s0; do
       pol+=(--policy "ppo-$run=ppo:$MODELS/RSSSearch-v0/$run/model.zip")
     done
-    rigid-env evaluate "${pol[@]}" "${UNIFORM[@]}" --seed 1 --episodes 250 --timing-episodes 0 \
+    rigid-env evaluate "${pol[@]}" --scenario $SEARCH --seed 1 --episodes 250 --timing-episodes 0 \
       --workers 2 --no-progress --force --out "$HELDOUT"
   fi
 fi
