@@ -53,9 +53,11 @@ def observation_from_state(
     central : ndarray of shape (D,), float32
         The Gymnasium env's observation, ``D = 6 I + 7`` (``+ G^2`` with the likelihood image;
         layout: :mod:`rigid_env.core.observation`).
-    per_agent : ndarray of shape (I, D), float32
+    per_agent : ndarray of shape (I, D'), float32
         Row ``i`` is the PettingZoo observation of ``uav_i``: its own block first, then the
-        other UAVs in cyclic order ``i + 1, ..., i - 1``, then the global block (and image).
+        other UAVs in cyclic order ``i + 1, ..., i - 1``, then the global block (and image),
+        then its identity when ``observation.agent_id`` asks for one (``D' = D + I`` one-hot,
+        ``D + 1`` index, else ``D``).
 
     Raises
     ------

@@ -89,7 +89,7 @@ class TrainConfig:
 
     mode: Mode = "central"
     """"central": one policy steers every UAV (Gymnasium env); "shared": one policy shared by
-    every UAV, each on its own observation (PettingZoo env)"""
+    every UAV, each on its own per-agent observation (the PettingZoo env's; see vec)"""
     timesteps: int = 1_000_000
     """total env steps of the run (epochs of one episode; shared mode: SB3 counts I timesteps,
     one per UAV, per env step, and is asked for timesteps * I)"""
