@@ -309,17 +309,33 @@ def run_train_bench(
     if goal is not None:
         res["goal_sb3_shared"] = goal
     atomic_write(out / "train.json", (json.dumps(res, indent=2) + "\n").encode())
-    _plot(out / "train.png", rows, rewards)
+    _plot(out / "train.png", rows, rewards, team)
     return res
 
 
-def _plot(path: Path, rows: list[dict[str, Any]], rewards: Sequence[str]) -> None:
+def _plot(
+    path: Path,
+    rows: list[dict[str, Any]],
+    rewards: Sequence[str],
+    team: Sequence[dict[str, Any]] = (),
+) -> None:
     import matplotlib
 
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(7.0, 4.5), dpi=120, layout="constrained")
+    panels = int(bool(rows)) + int(bool(team))
+    fig, axes = plt.subplots(
+        1, max(panels, 1), figsize=(7.0 * max(panels, 1), 4.5), dpi=120, layout="constrained"
+    )
+    axes = list(axes) if panels > 1 else [axes]
+    if team:
+        _plot_team(axes[-1], team)
+    if not rows:
+        fig.savefig(path)
+        plt.close(fig)
+        return
+    ax = axes[0]
     markers = {"dummy": "s", "subproc": "^", "batched": "o"}
     styles = ("-", "--", ":")
     for i, reward in enumerate(rewards):
@@ -347,3 +363,18 @@ def _plot(path: Path, rows: list[dict[str, Any]], rewards: Sequence[str]) -> Non
     ax.legend(fontsize=8)
     fig.savefig(path)
     plt.close(fig)
+
+
+def _plot_team(ax: Any, team: Sequence[dict[str, Any]]) -> None:
+    """Bars of the team entries: training env steps/s, and the VecEnv alone where measured."""
+    labels = [f"{r['entry']}\nn_envs={r['n_envs']}" for r in team]
+    xs = range(len(team))
+    ax.bar([x - 0.2 for x in xs], [r["env_steps_per_s"] for r in team], 0.4, label="training")
+    alone = [r.get("vecenv_env_steps_per_s", float("nan")) for r in team]
+    ax.bar([x + 0.2 for x in xs], alone, 0.4, label="VecEnv alone (random actions)")
+    ax.set_xticks(list(xs), labels, fontsize=7)
+    ax.set_yscale("log")
+    ax.set_ylabel("env steps/s (team epochs)")
+    ax.set_title("Team of 4: multi-agent training throughput")
+    ax.grid(True, axis="y", alpha=0.3)
+    ax.legend(fontsize=8)

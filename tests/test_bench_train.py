@@ -9,7 +9,7 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
-from agents.bench_train import ROLLOUT, run_train_bench
+from agents.bench_train import ROLLOUT, TEAM_ROLLOUT, TEAM_RUNNERS, run_train_bench
 from agents.ppo import TrainConfig, make_vec_env
 from rigid_env.core.config import EstimatorConfig, RewardConfig, ScenarioConfig
 
@@ -31,7 +31,38 @@ def test_bench_writes_every_case_and_the_goal_ratio(tmp_path: Path) -> None:
     assert (tmp_path / "train.png").stat().st_size > 10_000
 
 
+@pytest.mark.slow
+def test_bench_team_entries_and_their_goal(tmp_path: Path) -> None:
+    """The two SB3 shared entries on the team of 4: the same env steps and PPO settings, the
+    goal ratio of the batched kernel over the PettingZoo copies, the VecEnv-alone rates."""
+    team = [("sb3-shared-pettingzoo", 2), ("sb3-shared-batched", 2)]
+    res = run_train_bench(tmp_path, cases=[], team_cases=team, team_timesteps=TEAM_ROLLOUT)
+    doc = json.loads((tmp_path / "train.json").read_text())
+    assert doc == json.loads(json.dumps(res))
+    rows = doc["team"]["entries"]
+    assert [(r["entry"], r["n_envs"]) for r in rows] == team
+    assert doc["team"]["scenario"]["num_uavs"] == 4
+    for r in rows:
+        assert r["env_steps"] == TEAM_ROLLOUT and r["sb3_timesteps"] == 4 * TEAM_ROLLOUT
+        assert r["n_envs"] * r["n_steps"] == TEAM_ROLLOUT
+        assert (r["batch_size"], r["n_epochs"]) == (256, 10)
+        assert r["env_steps_per_s"] > 0 and r["vecenv_env_steps_per_s"] > r["env_steps_per_s"]
+    goal = doc["goal_sb3_shared"]
+    assert goal["batched_over_pettingzoo"] == pytest.approx(
+        rows[1]["env_steps_per_s"] / rows[0]["env_steps_per_s"]
+    )
+    assert goal["met"] == (goal["batched_over_pettingzoo"] >= 3.0)
+    assert (tmp_path / "train.png").stat().st_size > 10_000
+
+
 def test_bench_rejects_bad_cases(tmp_path: Path) -> None:
+    assert set(TEAM_RUNNERS) >= {"sb3-shared-batched", "sb3-shared-pettingzoo"}
+    with pytest.raises(ValueError, match="entry must be one of"):
+        run_train_bench(tmp_path, cases=[], team_cases=[("mappo-typo", 2)])
+    with pytest.raises(ValueError, match="n_envs"):
+        run_train_bench(tmp_path, cases=[], team_cases=[("sb3-shared-batched", 0)])
+    with pytest.raises(ValueError, match="team_timesteps"):
+        run_train_bench(tmp_path, cases=[], team_timesteps=TEAM_ROLLOUT - 1)
     with pytest.raises(ValueError, match="timesteps"):
         run_train_bench(tmp_path, timesteps=ROLLOUT - 1)
     with pytest.raises(ValueError, match="vec"):
