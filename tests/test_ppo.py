@@ -401,3 +401,24 @@ def test_train_option_checks_for_the_shared_paths() -> None:
         TrainConfig(vec="pettingzoo")
     with pytest.raises(ValueError, match="agent_id must be one of"):
         TrainConfig(mode="shared", agent_id="id")  # type: ignore[arg-type]
+
+
+def test_shared_batched_and_pettingzoo_paths_train_the_same_model(tmp_path: Path) -> None:
+    """The batched VecEnv and the PettingZoo copies give the same slots, so PPO with one seed
+    learns the same weights on either (bit for bit), episode statistics included."""
+    runs = {
+        vec: train(
+            _tiny(
+                tmp_path / vec, mode="shared", n_envs=3, timesteps=128, agent_id="onehot", vec=vec
+            ),
+            SCENARIO,
+            progress=False,
+        )
+        for vec in ("batched", "pettingzoo")
+    }
+    pa, pb = (_params(r.model) for r in runs.values())
+    for k in pa:
+        torch.testing.assert_close(pa[k], pb[k], rtol=0, atol=0)
+    ca, cb = (read_curves(tmp_path / vec / "curves.csv") for vec in runs)
+    np.testing.assert_array_equal(ca["return"], cb["return"])
+    assert runs["batched"].num_timesteps == runs["pettingzoo"].num_timesteps == 3 * 64 * 2
