@@ -15,7 +15,12 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from rigid_env.cliargs import add_dataclass_options, dataclass_from_options, given_options
+from rigid_env.cliargs import (
+    _parser_for,
+    add_dataclass_options,
+    dataclass_from_options,
+    given_options,
+)
 from rigid_env.core.config import (
     REWARD_KINDS,
     EstimatorConfig,
@@ -388,6 +393,10 @@ def _missing_rl_packages() -> list[str]:
 def _train(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
     import dataclasses
 
+    if getattr(ns, "algo", "ppo") != "ppo":
+        return _train_marl(ns, argv)
+    if hasattr(ns, "critic_arch"):
+        raise ValueError("--critic-arch is an option of --algo mappo|ippo (PPO's net_arch is both)")
     missing = _missing_rl_packages()
     if missing:
         print(
@@ -452,6 +461,83 @@ def _train(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
     return EXIT_OK
 
 
+def _train_marl(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
+    """``rigid-env train --algo mappo|ippo``: :func:`agents.marl.train_marl`."""
+    import dataclasses
+    import importlib.util
+
+    missing = [m for m in ("torch", "torchrl", "tensordict") if importlib.util.find_spec(m) is None]
+    if missing:
+        print(
+            f"rigid-env: error: --algo {ns.algo} needs the marl extra ({', '.join(missing)} not "
+            'installed); install it with: pip install "rigid-env[marl]"',
+            file=sys.stderr,
+        )
+        return EXIT_USAGE
+    from agents.marl import MarlConfig, load_marl_run_config, train_marl
+    from agents.ppo import TrainConfig
+
+    marl_fields = {f.name for f in dataclasses.fields(MarlConfig)}
+    ppo_only = sorted(k for k in given_options(TrainConfig, ns) if k not in marl_fields)
+    if ppo_only:
+        flags = ", ".join("--" + k.replace("_", "-") for k in ppo_only)
+        raise ValueError(f"{flags}: option(s) of --algo ppo, not of --algo {ns.algo}")
+    command = ["rigid-env", *(argv if argv is not None else sys.argv[1:])]
+    if ns.resume:
+        if not hasattr(ns, "out"):
+            raise ValueError("--resume needs --out, the folder of the run to continue")
+        allowed = {"out", "timesteps", "func", "command", "algo", *_TRAIN_RUN_OPTIONS}
+        extra = sorted(k for k in vars(ns) if k not in allowed)
+        if extra:
+            flags = ", ".join("--" + k.replace("_", "-") for k in extra)
+            raise ValueError(
+                f"with --resume the saved config.json is used; only --timesteps may change, "
+                f"got {flags}"
+            )
+        try:
+            saved = load_marl_run_config(ns.out)[0]
+        except FileNotFoundError as exc:
+            print(f"rigid-env: error: {exc}", file=sys.stderr)
+            return EXIT_USAGE
+        if saved.algo != ns.algo:
+            raise ValueError(f"the run in {ns.out} is --algo {saved.algo}, not {ns.algo}")
+        cfg = dataclasses.replace(
+            saved, out=ns.out, timesteps=getattr(ns, "timesteps", saved.timesteps)
+        )
+        scenario = estimator = reward = None
+    else:
+        cfg = dataclass_from_options(MarlConfig, ns)
+        scenario = scenario_from_options(ns)
+        estimator = _estimator_from_options(ns, scenario)
+        reward = dataclass_from_options(RewardConfig, ns, prefix="reward_")
+    try:
+        res = train_marl(
+            cfg,
+            scenario,
+            estimator,
+            reward,
+            resume=ns.resume,
+            force=ns.force,
+            progress=not ns.no_progress,
+            command=command,
+        )
+    except FileNotFoundError as exc:
+        print(f"rigid-env: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    print(f"algo              {cfg.algo}")
+    print(f"env steps         {res.env_steps_total}")
+    if res.env_steps:
+        print(f"env steps/s       {res.env_steps_per_s:.1f}")
+    else:
+        print("env steps/s       - (the run had already reached its timesteps)")
+    if res.model_path is None:
+        print(f"interrupted; continue with: rigid-env train --algo {cfg.algo} --out {res.out} "
+              "--resume")  # fmt: skip
+        return EXIT_INTERRUPTED
+    print(f"wrote             {res.model_path}")
+    return EXIT_OK
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="rigid-env",
@@ -505,7 +591,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     su.add_argument("--episodes", type=int, default=250, help="episodes per policy (default 250)")
     su.add_argument("--seed", type=int, default=0, help="base seed of the episodes (default 0)")
-    su.add_argument("--workers", type=int, help="parallel episodes (default: os.cpu_count())")
+    su.add_argument(
+        "--workers",
+        type=int,
+        help="parallel episodes (default: os.cpu_count(); never more than a scenario's episodes)",
+    )
     su.add_argument("--backend", choices=["process", "ray"], default="process")
     su.add_argument("--resume", action="store_true", help="continue the suite in --out")
     su.add_argument("--force", action="store_true", help="replace the suite in --out")
@@ -588,7 +678,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     e.add_argument("--out", help="output folder (default: a new out/evaluate-<date>-<time>)")
     e.add_argument(
-        "--workers", type=int, help="parallel episodes (default: os.cpu_count(); 1: in-process)"
+        "--workers",
+        type=int,
+        help="parallel episodes (default: os.cpu_count(); never more than the episodes to run; "
+        "1: in-process); each policy's first episode runs alone first, to compile the kernels once",
     )
     e.add_argument(
         "--backend",
@@ -622,6 +715,22 @@ def build_parser() -> argparse.ArgumentParser:
         choices=list(REWARD_KINDS),
         default=argparse.SUPPRESS,
         help="the reward's kind (short for --reward-kind; default: 'rigidity')",
+    )
+    t.add_argument(
+        "--algo",
+        choices=("ppo", "mappo", "ippo"),
+        default="ppo",
+        help="ppo: stable-baselines3 PPO (--mode central|shared); mappo, ippo: TorchRL's PPO "
+        "loss on the batched multi-agent env, one actor shared by the UAVs (extra marl; "
+        "timesteps are env steps; agents.marl.MarlConfig's defaults: 1024 envs, 32-step "
+        "rollouts, minibatches of 8192, 4 epochs, --agent-id onehot)",
+    )
+    t.add_argument(
+        "--critic-arch",
+        type=_parser_for(tuple[int, ...], "critic-arch")[0],
+        metavar="JSON",
+        default=argparse.SUPPRESS,
+        help="--algo mappo|ippo: hidden layers of the critic, e.g. '[64, 64]' (the default)",
     )
     t.add_argument("--resume", action="store_true", help="continue the run in --out")
     t.add_argument(

@@ -121,3 +121,27 @@ def test_bench_passes_the_resolved_scenario(what: str, monkeypatch: pytest.Monke
     assert main(["bench", what, "--out", "unused", "--scenario", TEAM, "--num-uavs", "3"]) == 0
     assert main(["bench", what, "--out", "unused"]) == 0
     assert seen == [dataclasses.replace(SCENARIOS[TEAM].config(), num_uavs=3), None]
+
+
+@pytest.mark.parametrize("algo", ["mappo", "ippo"])
+def test_train_marl_gets_the_resolved_scenario(algo: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """--algo mappo|ippo resolves --scenario as --algo ppo does."""
+    pytest.importorskip("torchrl")
+    import types
+
+    import agents.marl
+
+    seen: list[Any] = []
+
+    def fake(cfg: Any, scenario: Any, estimator: Any, reward: Any, **kw: Any) -> Any:
+        seen.append((scenario, estimator))
+        return types.SimpleNamespace(
+            env_steps_total=0, env_steps=0, env_steps_per_s=0.0, model_path="m", out="o"
+        )
+
+    monkeypatch.setattr(agents.marl, "train_marl", fake)
+    args = ["train", "--algo", algo, "--scenario", TEAM, "--shadowing-std-db", "6"]
+    assert main([*args, "--out", "unused", "--no-progress"]) == 0
+    ((scenario, estimator),) = seen
+    assert scenario == dataclasses.replace(SCENARIOS[TEAM].config(), shadowing_std_db=6.0)
+    assert estimator.region_m == (-400.0, 400.0, -400.0, 400.0)
