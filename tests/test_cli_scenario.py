@@ -71,6 +71,10 @@ def test_evaluate_records_the_resolved_scenario(tmp_path: Path) -> None:
     assert doc["experiment"]["scenario"] == json.loads(json.dumps(dataclasses.asdict(want)))
     # the estimator's region: the scenario's own (its target region)
     assert doc["experiment"]["estimator"]["region_m"] == [-400.0, 400.0, -400.0, 400.0]
+    # --resume with --scenario: the same resolved scenario continues, another one is refused
+    again = ["evaluate", "--resume", "--workers", "1", "--no-progress", "--out", str(out)]
+    assert main([*again, "--scenario", TEAM, "--horizon-epochs", "4"]) == 0
+    assert main([*again, "--scenario", TEAM]) == 2  # horizon 200, not the stored 4
 
 
 def test_demo_runs_the_resolved_scenario(

@@ -10,11 +10,12 @@ from __future__ import annotations
 
 import importlib
 import json
+import os
 import re
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["LEARNED_POLICIES", "PAPER_POLICIES", "PolicySpec"]
+__all__ = ["LEARNED_POLICIES", "PAPER_POLICIES", "PolicySpec", "dotted_factories"]
 
 LEARNED_POLICIES: tuple[str, ...] = ("ppo", "marl")
 """The names of trained models: ``ppo:<model.zip>`` (SB3) and ``marl:<run folder>`` (MAPPO,
@@ -85,8 +86,11 @@ class PolicySpec:
         label, eq, name = head.partition("=")
         if not eq:
             label, name = "", head
-        if name.strip() in LEARNED_POLICIES and opts and "=" not in opts:
-            opts = "path=" + opts  # ppo:<model.zip> is short for ppo:path=<model.zip>
+        if name.strip() in LEARNED_POLICIES and opts and ("=" not in opts or os.path.exists(opts)):
+            # ppo:<model.zip> is short for ppo:path=<model.zip> (marl:<run folder> likewise); an
+            # existing file or folder is a path whatever it holds (run folders named lr=3e-4,
+            # a,b or v1:final)
+            return cls(name=name.strip(), options=(("path", opts),), label=label.strip())
         options: list[tuple[str, Any]] = []
         for item in filter(None, (s.strip() for s in opts.split(","))):
             key, eq, value = item.partition("=")
@@ -127,6 +131,11 @@ class PolicySpec:
 
         return make_policy(self.name, **opts)
 
+    @property
+    def dotted(self) -> bool:
+        """Whether the name is a dotted path: :meth:`make` imports and calls that factory."""
+        return "." in self.name
+
     def to_json(self) -> dict[str, Any]:
         return {
             "label": self.label,
@@ -138,3 +147,13 @@ class PolicySpec:
     @classmethod
     def from_json(cls, d: dict[str, Any]) -> PolicySpec:
         return cls(name=d["name"], options=tuple(d["options"].items()), label=d["label"])
+
+
+def dotted_factories(specs: Any) -> list[PolicySpec]:
+    """The specs whose :meth:`PolicySpec.make` would import and call a dotted-path factory.
+
+    A stored ``config.json`` or ``suite.json`` is data, not code: ``--resume`` rebuilds these
+    only when the user names them again on the command line (a shared folder whose file
+    names ``os.system`` must not run a command).
+    """
+    return [s for s in specs if s.dotted]
