@@ -26,6 +26,7 @@ __all__ = [
     "CURVE_COLUMNS",
     "aggregate",
     "append_curve_row",
+    "check_same_configuration",
     "last_wall_time",
     "plot_curves",
     "read_curves",
@@ -76,8 +77,74 @@ def append_curve_row(path: str | Path, row: Mapping[str, Any]) -> None:
 
 
 def _rows(path: Path) -> list[dict[str, str]]:
-    with path.open(newline="") as f:
-        return list(csv.DictReader(f))
+    try:
+        with path.open(newline="", encoding="utf-8") as f:
+            return list(csv.DictReader(f))
+    except (UnicodeDecodeError, csv.Error) as exc:  # a binary file, NUL bytes
+        raise ValueError(
+            f"{path} is not a text CSV file (a curves.csv of rigid-env train): {exc}"
+        ) from None
+
+
+def _run_config(folder: Path) -> dict[str, Any] | None:
+    """A run folder's ``config.json`` as a dict (None when there is none); a file that does
+    not parse is a ``ValueError`` naming it."""
+    import json
+
+    path = folder / "config.json"
+    if not path.is_file():
+        return None
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"{path} is not a JSON run config (rigid-env train): {exc}") from None
+    if not isinstance(doc, dict):
+        raise ValueError(f"{path} is not a JSON run config (rigid-env train): not an object")
+    return doc
+
+
+CONFIG_SECTIONS = ("scenario", "estimator", "reward")
+"""The sections of ``config.json`` that the runs of one label must share: the task. The
+``train`` section may differ (the seed; the timesteps of a resumed run)."""
+
+
+def check_same_configuration(runs: Mapping[str, Sequence[str | Path]]) -> None:
+    """Raise ``ValueError`` when the runs of one label differ in the task they trained on.
+
+    The runs of a label are averaged as seeds of one configuration; runs of different
+    scenarios (or estimators, rewards, or modes) under one label would be averaged silently
+    into a curve of no configuration. Runs without a ``config.json`` are not compared.
+    """
+    for label, paths in runs.items():
+        first: tuple[Path, dict[str, Any]] | None = None
+        for p in paths:
+            folder = Path(p) if Path(p).is_dir() else Path(p).parent
+            doc = _run_config(folder)
+            if doc is None:
+                continue
+            task = {k: doc.get(k) for k in CONFIG_SECTIONS}
+            task["train.mode"] = (doc.get("train") or {}).get("mode")
+            if first is None:
+                first = (Path(p), task)
+                continue
+            diff = _differences(first[1], task)
+            if diff:
+                raise ValueError(
+                    f"the runs of label {label!r} differ in {', '.join(diff)} ({first[0]} vs "
+                    f"{p}); a label averages seeds of one configuration: give the runs "
+                    "different labels"
+                )
+
+
+def _differences(a: Mapping[str, Any], b: Mapping[str, Any], prefix: str = "") -> list[str]:
+    out: list[str] = []
+    for key in sorted(set(a) | set(b)):
+        x, y = a.get(key), b.get(key)
+        if isinstance(x, Mapping) and isinstance(y, Mapping):
+            out += _differences(x, y, f"{prefix}{key}.")
+        elif x != y:
+            out.append(prefix + key)
+    return out
 
 
 def last_wall_time(path: str | Path | None) -> float:
@@ -117,14 +184,16 @@ def timesteps_per_env_step(folder: str | Path) -> int:
 
     Read from the run's ``config.json``; 1 when there is none.
     """
-    import json
-
-    cfg = Path(folder) / "config.json"
-    if not cfg.is_file():
+    doc = _run_config(Path(folder))
+    if doc is None:
         return 1
-    doc = json.loads(cfg.read_text())
-    if doc.get("train", {}).get("mode") == "shared":
-        return int(doc["scenario"]["num_uavs"])
+    if (doc.get("train") or {}).get("mode") == "shared":
+        try:
+            return int(doc["scenario"]["num_uavs"])
+        except (KeyError, TypeError, ValueError):
+            raise ValueError(
+                f"{Path(folder) / 'config.json'} has no integer scenario.num_uavs"
+            ) from None
     return 1
 
 
@@ -144,9 +213,13 @@ def read_curves(path: str | Path) -> dict[str, FloatArray]:
         raise ValueError(f"{path} holds no rows")
     if set(rows[0]) != set(CURVE_COLUMNS):
         raise ValueError(f"{path} has the columns {list(rows[0])}, expected {list(CURVE_COLUMNS)}")
-    out = {
-        c: np.array([float(r[c]) if r[c] != "" else math.nan for r in rows]) for c in CURVE_COLUMNS
-    }
+    try:
+        out = {
+            c: np.array([float(r[c]) if r[c] != "" else math.nan for r in rows])
+            for c in CURVE_COLUMNS
+        }
+    except (TypeError, ValueError) as exc:  # a short row (None) or a cell that is no number
+        raise ValueError(f"{path} holds a row that does not parse: {exc}") from None
     out["env_steps"] = out["timesteps"] / timesteps_per_env_step(path.parent)
     return out
 
@@ -183,6 +256,7 @@ def aggregate(
 
 def summarize_curves(runs: Mapping[str, Sequence[str | Path]]) -> dict[str, Any]:
     """Per label: the runs, their final values (mean of the last 10 % of rollouts) and speed."""
+    check_same_configuration(runs)
     out: dict[str, Any] = {}
     for label, paths in runs.items():
         per_run: list[dict[str, Any]] = []
@@ -244,6 +318,7 @@ def plot_curves(
 
     if not runs:
         raise ValueError("plot_curves needs at least one label")
+    check_same_configuration(runs)
     fig, axes = plt.subplots(1, len(PANELS), figsize=(13.0, 4.0), dpi=120, layout="constrained")
     for i, (label, paths) in enumerate(runs.items()):
         if not paths:

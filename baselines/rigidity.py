@@ -32,6 +32,7 @@ path's (tested).
 from __future__ import annotations
 
 import dataclasses
+import numbers
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any, Literal
@@ -84,6 +85,14 @@ def _check_choice(name: str, value: object, options: tuple[str, ...]) -> None:
         raise ValueError(f"{name} must be one of {options}, got {value!r}")
 
 
+def _check_int(name: str, value: object, lo: int, optional: bool = False) -> int:
+    """``value`` as a Python int >= ``lo`` (any ``numbers.Integral``, numpy's too; not a bool)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < lo:
+        none = "None or " if optional else ""
+        raise ValueError(f"{name} must be {none}an integer >= {lo}, got {value!r}")
+    return int(value)
+
+
 @dataclass(frozen=True, kw_only=True)
 class RigidityConfig:
     """Options of :class:`RigidityPolicy` (every one selectable on its own)."""
@@ -114,31 +123,20 @@ class RigidityConfig:
     def __post_init__(self) -> None:
         _check_choice("solver", self.solver, ("svd", "randomized", "exact"))
         _check_choice("scoring", self.scoring, ("exact", "smooth"))
-        if self.prune_k is not None and (
-            isinstance(self.prune_k, bool) or not isinstance(self.prune_k, int) or self.prune_k < 1
-        ):
-            raise ValueError(f"prune_k must be None or an integer >= 1, got {self.prune_k!r}")
+        if self.prune_k is not None:
+            object.__setattr__(self, "prune_k", _check_int("prune_k", self.prune_k, 1, True))
         _check_choice("priority", self.priority, ("rss", "recent", "fisher"))
         _check_choice("edges", self.edges, ("complete", "sparse"))
         if not isinstance(self.unit_rows, bool):
             raise ValueError(f"unit_rows must be a bool, got {self.unit_rows!r}")
         _check_choice("search", self.search, ("sequential", "joint"))
-        if self.sketch_size is not None and (
-            isinstance(self.sketch_size, bool)
-            or not isinstance(self.sketch_size, int)
-            or self.sketch_size < 1
-        ):
-            raise ValueError(
-                f"sketch_size must be None or an integer >= 1, got {self.sketch_size!r}"
+        if self.sketch_size is not None:
+            object.__setattr__(
+                self, "sketch_size", _check_int("sketch_size", self.sketch_size, 1, True)
             )
-        if (
-            isinstance(self.power_iterations, bool)
-            or not isinstance(self.power_iterations, int)
-            or self.power_iterations < 0
-        ):
-            raise ValueError(
-                f"power_iterations must be an integer >= 0, got {self.power_iterations!r}"
-            )
+        object.__setattr__(
+            self, "power_iterations", _check_int("power_iterations", self.power_iterations, 0)
+        )
 
 
 PRESETS: dict[str, dict[str, Any]] = {

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields
 from typing import Any, Literal, NoReturn, TypeVar, get_args
@@ -51,12 +52,33 @@ def _fail(name: str, value: object, why: str) -> NoReturn:
     raise ValueError(f"{name} {why}, got {value!r}")
 
 
+# Bounds of the physical fields (docs/method.md section "Config bounds"): wide enough for any
+# physical search, narrow enough that no square, power or product of them under- or overflows
+# a float64 and that the arrays they size fit in memory. Coordinates: 1000 km around the origin.
+COORD_LIMIT_M = 1e6
+"""largest ``|x|`` or ``|y|`` of any position or region corner [m]"""
+MAX_GRID_CELLS = 4_000_000
+"""most cells of the estimator's likelihood grid (2000 x 2000; 32 MB per float64 grid)"""
+MAX_MEASUREMENTS = 10_000_000
+"""most RSS measurements of one episode, ``num_uavs * (horizon_epochs + 1)`` (~320 MB)"""
+
+
 def _finite(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
+    """``value`` as a Python float: any ``numbers.Real`` (numpy scalars too), not a bool."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
         _fail(name, value, "must be a real number")
-    if not math.isfinite(float(value)):
+    v = float(value)
+    if not math.isfinite(v):
         _fail(name, value, "must be finite")
-    return float(value)
+    return v
+
+
+def _in_range(name: str, value: Any, lo: float, hi: float, unit: str = "") -> float:
+    """A finite real in ``[lo, hi]`` (the message states the range and its unit)."""
+    v = _finite(name, value)
+    if not lo <= v <= hi:
+        _fail(name, value, f"must lie in [{lo!r}, {hi!r}]{' ' + unit if unit else ''}")
+    return v
 
 
 def _positive(name: str, value: object) -> float:
@@ -73,11 +95,20 @@ def _non_negative(name: str, value: object) -> float:
     return v
 
 
-def _int_at_least(name: str, value: Any, lo: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int):
+def _at_most(name: str, value: object, v: float, hi: float, why: str = "") -> float:
+    if v > hi:
+        _fail(name, value, f"must be at most {hi!r}{' (' + why + ')' if why else ''}")
+    return v
+
+
+def _int_at_least(name: str, value: Any, lo: int, hi: int | None = None, why: str = "") -> int:
+    """``value`` as a Python int: any ``numbers.Integral`` (numpy integers too), not a bool."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
         _fail(name, value, "must be an integer")
     if value < lo:
         _fail(name, value, f"must be >= {lo}")
+    if hi is not None and value > hi:
+        _fail(name, value, f"must lie in [{lo}, {hi}]{' (' + why + ')' if why else ''}")
     return int(value)
 
 
@@ -86,12 +117,16 @@ def _choice(name: str, value: object, options: Sequence[str]) -> None:
         _fail(name, value, f"must be one of {tuple(options)}")
 
 
+def _coord(name: str, value: Any) -> float:
+    return _in_range(name, value, -COORD_LIMIT_M, COORD_LIMIT_M, "m")
+
+
 def _point(name: str, value: Any) -> tuple[float, float]:
     try:
         x, y = value
     except (TypeError, ValueError):
         _fail(name, value, "must be a pair (x, y) in metres")
-    return (_finite(f"{name}[0]", x), _finite(f"{name}[1]", y))
+    return (_coord(f"{name}[0]", x), _coord(f"{name}[1]", y))
 
 
 def _region(name: str, value: Any) -> Region:
@@ -100,14 +135,33 @@ def _region(name: str, value: Any) -> Region:
     except (TypeError, ValueError):
         _fail(name, value, "must be (x_min, x_max, y_min, y_max) in metres")
     r = (
-        _finite(f"{name}[0]", x0),
-        _finite(f"{name}[1]", x1),
-        _finite(f"{name}[2]", y0),
-        _finite(f"{name}[3]", y1),
+        _coord(f"{name}[0]", x0),
+        _coord(f"{name}[1]", x1),
+        _coord(f"{name}[2]", y0),
+        _coord(f"{name}[3]", y1),
     )
     if not (r[0] < r[1] and r[2] < r[3]):
         _fail(name, value, "must have x_min < x_max and y_min < y_max")
     return r
+
+
+MAX_WEIGHT = 1e6
+"""largest reward weight (``w_shaping``, ``w_success``, ``w_time``)"""
+MAX_UAVS = 1000
+"""most UAVs of a scenario"""
+MAX_HEADINGS = 3601
+"""most candidate headings per UAV and epoch (0.1 deg over the full circle)"""
+MAX_HORIZON_EPOCHS = 1_000_000
+"""most epochs of an episode (also bounded by :data:`MAX_MEASUREMENTS`)"""
+
+_N = TypeVar("_N", int, float)
+
+
+def _store(cfg: object, name: str, value: _N) -> _N:
+    """Store a validated value on a frozen config (a Python int or float, also where a numpy
+    scalar was given: the configs serialise to JSON and compare by value)."""
+    object.__setattr__(cfg, name, value)
+    return value
 
 
 def _inside(region: Region, p: tuple[float, float]) -> bool:
@@ -119,11 +173,14 @@ class ScenarioConfig:
     """The search scenario: UAVs, target, radio channel, episode length (paper defaults)."""
 
     num_uavs: int = 2
-    """number of UAVs ``I``"""
+    """number of UAVs ``I``, in [1, 1000]"""
     start_positions_m: tuple[tuple[float, float], ...] | None = None
-    """start of each UAV [m]; None: the paper's single base, UAV i at (-125, -125 + 2.5 i)"""
+    """start of each UAV [m]; None: the paper's single base, UAV i at (-125, -125 + 2.5 i);
+    every coordinate of a position or region here and in :class:`EstimatorConfig` lies in
+    [-1e6, 1e6] m"""
     initial_heading_deg: float = 0.0
-    """heading of every UAV at reset [deg, 0 = east, counter-clockwise]; not given in the paper"""
+    """heading of every UAV at reset [deg, 0 = east, counter-clockwise], in [-360, 360]; not
+    given in the paper"""
     target_position_m: tuple[float, float] = (0.0, 0.0)
     """true target position [m] when ``target_sampling == "fixed"``"""
     target_sampling: Literal["fixed", "uniform"] = "fixed"
@@ -131,29 +188,33 @@ class ScenarioConfig:
     target_region_m: Region = (-250.0, 250.0, -250.0, 250.0)
     """region the target is drawn from when ``target_sampling == "uniform"`` [m]"""
     speed_mps: float = 5.0
-    """UAV ground speed [m/s]"""
+    """UAV ground speed [m/s], in [1e-3, 1e3]"""
     epoch_s: float = 1.0
-    """time between two RSS measurements (one decision per epoch) [s]"""
+    """time between two RSS measurements (one decision per epoch) [s], in [1e-3, 1e4]"""
     turn_limit_deg: float = 20.0
     """largest heading change per epoch [deg], in (0, 180]"""
     num_headings: int = 41
     """candidate headings per UAV and epoch, evenly spaced over +-turn limit (odd: the middle one
-    keeps the heading); 41 gives the paper's 1 deg grid"""
+    keeps the heading), at most 3601; 41 gives the paper's 1 deg grid"""
     tx_power_dbm: float = 3.0
-    """``P0``: RSS at the reference distance [dBm]"""
+    """``P0``: RSS at the reference distance [dBm], in [-300, 300]"""
     reference_distance_m: float = 1.0
-    """``s0``: reference distance of the path-loss model [m]; distances are clamped to >= s0"""
+    """``s0``: reference distance of the path-loss model [m], in [1e-3, 1e4] and below the
+    estimator grid's half-width; distances are clamped to >= s0"""
     path_loss_exponent: float = 2.0
-    """``beta``: path-loss exponent"""
+    """``beta``: path-loss exponent, in [0.1, 10]"""
     shadowing_std_db: float = 5.0
-    """``sigma``: standard deviation of the log-normal shadowing [dB] (0: noise-free)"""
+    """``sigma``: standard deviation of the log-normal shadowing [dB], in [0, 100] (0:
+    noise-free)"""
     success_radius_m: float = 50.0
-    """an estimate within this distance of the target is a success (FCC E911: 50 m)"""
+    """an estimate within this distance of the target is a success [m], in (0, 2e6] (FCC E911:
+    50 m)"""
     horizon_epochs: int = 200
-    """epochs per episode before truncation"""
+    """epochs per episode before truncation, in [1, 1e6], with ``num_uavs * (horizon_epochs +
+    1)`` at most 1e7 measurements"""
 
     def __post_init__(self) -> None:
-        n = _int_at_least("num_uavs", self.num_uavs, 1)
+        n = _store(self, "num_uavs", _int_at_least("num_uavs", self.num_uavs, 1, MAX_UAVS))
         if self.start_positions_m is not None:
             starts = self.start_positions_m
             if not isinstance(starts, Sequence) or len(starts) != n:
@@ -164,7 +225,11 @@ class ScenarioConfig:
                 )
             pts = tuple(_point(f"start_positions_m[{i}]", p) for i, p in enumerate(starts))
             object.__setattr__(self, "start_positions_m", pts)
-        _finite("initial_heading_deg", self.initial_heading_deg)
+        _store(
+            self,
+            "initial_heading_deg",
+            _in_range("initial_heading_deg", self.initial_heading_deg, -360.0, 360.0, "deg"),
+        )
         object.__setattr__(
             self, "target_position_m", _point("target_position_m", self.target_position_m)
         )
@@ -172,20 +237,47 @@ class ScenarioConfig:
         object.__setattr__(
             self, "target_region_m", _region("target_region_m", self.target_region_m)
         )
-        _positive("speed_mps", self.speed_mps)
-        _positive("epoch_s", self.epoch_s)
-        turn = _finite("turn_limit_deg", self.turn_limit_deg)
+        _store(self, "speed_mps", _in_range("speed_mps", self.speed_mps, 1e-3, 1e3, "m/s"))
+        _store(self, "epoch_s", _in_range("epoch_s", self.epoch_s, 1e-3, 1e4, "s"))
+        turn = _store(self, "turn_limit_deg", _finite("turn_limit_deg", self.turn_limit_deg))
         if not 0.0 < turn <= 180.0:
             _fail("turn_limit_deg", self.turn_limit_deg, "must lie in (0, 180]")
-        h = _int_at_least("num_headings", self.num_headings, 1)
+        h = _store(
+            self, "num_headings", _int_at_least("num_headings", self.num_headings, 1, MAX_HEADINGS)
+        )
         if h % 2 == 0:
             _fail("num_headings", h, "must be odd, so that the middle candidate keeps the heading")
-        _finite("tx_power_dbm", self.tx_power_dbm)
-        _positive("reference_distance_m", self.reference_distance_m)
-        _positive("path_loss_exponent", self.path_loss_exponent)
-        _non_negative("shadowing_std_db", self.shadowing_std_db)
-        _positive("success_radius_m", self.success_radius_m)
-        _int_at_least("horizon_epochs", self.horizon_epochs, 1)
+        _store(
+            self, "tx_power_dbm", _in_range("tx_power_dbm", self.tx_power_dbm, -300.0, 300.0, "dBm")
+        )
+        _store(
+            self,
+            "reference_distance_m",
+            _in_range("reference_distance_m", self.reference_distance_m, 1e-3, 1e4, "m"),
+        )
+        _store(
+            self,
+            "path_loss_exponent",
+            _in_range("path_loss_exponent", self.path_loss_exponent, 0.1, 10.0),
+        )
+        _store(
+            self,
+            "shadowing_std_db",
+            _in_range("shadowing_std_db", self.shadowing_std_db, 0.0, 100.0, "dB"),
+        )
+        r = _store(self, "success_radius_m", _positive("success_radius_m", self.success_radius_m))
+        _at_most("success_radius_m", self.success_radius_m, r, 2 * COORD_LIMIT_M, "m")
+        t = _store(
+            self,
+            "horizon_epochs",
+            _int_at_least("horizon_epochs", self.horizon_epochs, 1, MAX_HORIZON_EPOCHS),
+        )
+        if n * (t + 1) > MAX_MEASUREMENTS:
+            raise ValueError(
+                f"num_uavs * (horizon_epochs + 1) must be at most {MAX_MEASUREMENTS} "
+                f"measurements per episode (the episode's arrays must fit in memory), got "
+                f"num_uavs={n} and horizon_epochs={t}"
+            )
 
     def starts(self) -> tuple[tuple[float, float], ...]:
         """The start position of every UAV [m] (resolves the single-base default)."""
@@ -212,26 +304,43 @@ class EstimatorConfig:
     region_m: Region = (-500.0, 500.0, -500.0, 500.0)
     """search region of the likelihood grid [m]; it must contain every UAV start"""
     grid_spacing_m: float = 20.0
-    """spacing of the likelihood grid [m]; the local refinement removes its quantisation"""
+    """spacing of the likelihood grid [m], at most the region's width and giving at most 4e6
+    cells; the local refinement removes its quantisation"""
     refine: Literal["gauss_newton", "none"] = "gauss_newton"
     """local step from the best grid cell: damped Gauss-Newton, or none (the cell centre)"""
     refine_iterations: int = 8
-    """most Levenberg-Marquardt iterations per epoch; each episode stops once its step is below
+    """most Levenberg-Marquardt iterations per epoch, in [0, 1000]; each episode stops once its
+    step is below
     1 cm (warm-started from the previous estimate, one or two usually suffice)"""
     prior_std_m: float | None = None
     """std of the weak isotropic prior added to the Fisher information so that the covariance
-    stays finite with fewer than two independent bearings [m]; None: the region's half-diagonal"""
+    stays finite with fewer than two independent bearings [m], in [1e-3, 1e7]; None: the
+    region's half-diagonal"""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "region_m", _region("region_m", self.region_m))
-        s = _positive("grid_spacing_m", self.grid_spacing_m)
+        s = _store(self, "grid_spacing_m", _positive("grid_spacing_m", self.grid_spacing_m))
         r = self.region_m
         if s > min(r[1] - r[0], r[3] - r[2]):
             _fail("grid_spacing_m", self.grid_spacing_m, "must not exceed the region's width")
+        # the cell count as a float first: a tiny spacing would overflow math.floor
+        cells = ((r[1] - r[0]) / s + 1.0) * ((r[3] - r[2]) / s + 1.0)
+        if not cells <= MAX_GRID_CELLS:
+            lo = math.sqrt((r[1] - r[0]) * (r[3] - r[2]) / MAX_GRID_CELLS)
+            _fail(
+                "grid_spacing_m",
+                self.grid_spacing_m,
+                f"must lie in [{lo:.3g}, {min(r[1] - r[0], r[3] - r[2])!r}] m for region_m={r!r}"
+                f" (at most {MAX_GRID_CELLS} grid cells; it would make {cells:.3g})",
+            )
         _choice("refine", self.refine, ("gauss_newton", "none"))
-        _int_at_least("refine_iterations", self.refine_iterations, 0)
+        _store(
+            self,
+            "refine_iterations",
+            _int_at_least("refine_iterations", self.refine_iterations, 0, 1000),
+        )
         if self.prior_std_m is not None:
-            _positive("prior_std_m", self.prior_std_m)
+            _store(self, "prior_std_m", _in_range("prior_std_m", self.prior_std_m, 1e-3, 1e7, "m"))
 
     @property
     def grid_shape(self) -> tuple[int, int]:
@@ -272,7 +381,7 @@ class RewardConfig:
     """which shaping potential: rigidity value, none, log det of the Fisher information, or
     the estimate's error against the true target (privileged: computed by the simulator)"""
     w_shaping: float = 1.0
-    """weight of the potential-based shaping term"""
+    """weight of the potential-based shaping term, in [0, 1e6] (as the other weights)"""
     w_success: float = 1.0
     """reward for every epoch whose estimate is a success"""
     w_time: float = 0.01
@@ -281,7 +390,8 @@ class RewardConfig:
     """discount used inside the shaping term; match the learner's discount"""
     rigidity_scale: float = 100.0
     """``sigma_k`` is divided by this [m for raw rows]; of the order of ``sigma_k`` late in an
-    episode with the default pruning, so that ``Phi`` is of order 1"""
+    episode with the default pruning, so that ``Phi`` is of order 1; in [1e-6, 1e9], as the
+    other scales"""
     fim_scale: float = 10.0
     """``log det J`` is divided by this"""
     error_scale: float = 50.0
@@ -300,15 +410,19 @@ class RewardConfig:
     def __post_init__(self) -> None:
         _choice("kind", self.kind, REWARD_KINDS)
         for name in ("w_shaping", "w_success", "w_time"):
-            _non_negative(name, getattr(self, name))
-        g = _finite("gamma", self.gamma)
+            value = getattr(self, name)
+            _store(self, name, _at_most(name, value, _non_negative(name, value), MAX_WEIGHT))
+        g = _store(self, "gamma", _finite("gamma", self.gamma))
         if not 0.0 < g <= 1.0:
             _fail("gamma", self.gamma, "must lie in (0, 1]")
-        _positive("rigidity_scale", self.rigidity_scale)
-        _positive("fim_scale", self.fim_scale)
-        _positive("error_scale", self.error_scale)
+        for name in ("rigidity_scale", "fim_scale", "error_scale"):
+            _store(self, name, _in_range(name, getattr(self, name), 1e-6, 1e9))
         if self.rigidity_prune_k is not None:
-            _int_at_least("rigidity_prune_k", self.rigidity_prune_k, 1)
+            _store(
+                self,
+                "rigidity_prune_k",
+                _int_at_least("rigidity_prune_k", self.rigidity_prune_k, 1),
+            )
         _choice("rigidity_priority", self.rigidity_priority, ("rss", "recent", "fisher"))
         _choice("rigidity_edges", self.rigidity_edges, ("complete", "sparse"))
         if not isinstance(self.rigidity_unit_rows, bool):
@@ -338,7 +452,9 @@ class ObservationConfig:
 
     def __post_init__(self) -> None:
         _choice("observation", self.observation, ("vector", "likelihood"))
-        _int_at_least("likelihood_cells", self.likelihood_cells, 1)
+        _store(
+            self, "likelihood_cells", _int_at_least("likelihood_cells", self.likelihood_cells, 1)
+        )
 
     @property
     def image_cells(self) -> int:

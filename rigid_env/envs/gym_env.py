@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numbers
 from collections.abc import Mapping
 from typing import Any, SupportsFloat
 
@@ -72,6 +73,14 @@ def check_flag(name: str, value: Any) -> bool:
     if not isinstance(value, (bool, np.bool_)):
         raise TypeError(f"{name} must be a bool, got {value!r}")
     return bool(value)
+
+
+def check_seed(seed: Any) -> Any:
+    """A numpy integer seed as a Python int (Gymnasium's seeding takes only ``int``); any other
+    value unchanged, for Gymnasium's own check (None, a negative or a non-integer seed)."""
+    if isinstance(seed, numbers.Integral) and not isinstance(seed, (bool, np.bool_)):
+        return int(seed)
+    return seed
 
 
 class RSSLocalizationEnv(gym.Env[np.ndarray, np.ndarray]):
@@ -234,7 +243,7 @@ class RSSLocalizationEnv(gym.Env[np.ndarray, np.ndarray]):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
-        super().reset(seed=seed)
+        super().reset(seed=check_seed(seed))
         self.sim.reset([0], [self.np_random])
         obs = self.sim.central_observations()
         if self.render_mode == "human":

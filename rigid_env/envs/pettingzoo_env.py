@@ -47,13 +47,14 @@ from rigid_env.core.config import (
 from rigid_env.core.observation import obs_bounds
 from rigid_env.core.simulation import build_simulation
 from rigid_env.core.state import PlannerState
-from rigid_env.envs.gym_env import check_action, check_flag
+from rigid_env.envs.gym_env import check_action, check_flag, check_seed
 
 __all__ = ["RSSLocalizationParallelEnv", "env", "parallel_env", "raw_env"]
 
 
 def _agent_action(value: Any, agent: str, kinds: str) -> np.ndarray:
-    """One agent's action as an array whose dtype kind is in ``kinds``, else ``TypeError``.
+    """One agent's action as an array of one value whose dtype kind is in ``kinds``; else
+    ``TypeError`` (the type) or ``ValueError`` (not one value), naming the agent.
 
     Booleans, strings and other objects are refused rather than converted: ``True`` is not
     index 1 and ``"0.5"`` is not 0.5.
@@ -62,6 +63,12 @@ def _agent_action(value: Any, agent: str, kinds: str) -> np.ndarray:
     if v.dtype.kind not in kinds:
         want = "an integer candidate index" if kinds == "iu" else "a number (turn fraction)"
         raise TypeError(f"the action of {agent} must be {want}, got {value!r} (dtype {v.dtype})")
+    if v.size != 1:  # any one-value shape: (), (1,), (1, 1) as some libraries batch it
+        want = "candidate index (shape () or (1,))" if kinds == "iu" else "turn fraction"
+        raise ValueError(
+            f"the action of {agent} must be one {want}{'' if kinds == 'iu' else ' (shape (1,))'}"
+            f", got shape {v.shape}: {value!r}"
+        )
     return v
 
 
@@ -160,7 +167,7 @@ class RSSLocalizationParallelEnv(ParallelEnv[str, np.ndarray, Any]):
         self, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
         if seed is not None or self._np_random is None:
-            self._np_random, _ = seeding.np_random(seed)
+            self._np_random, _ = seeding.np_random(check_seed(seed))
         self.sim.reset([0], [self._np_random])
         self.agents = list(self.possible_agents)
         per = self.sim.agent_observations()
@@ -194,9 +201,7 @@ class RSSLocalizationParallelEnv(ParallelEnv[str, np.ndarray, Any]):
             )
         I, l = self.config.num_uavs, self.config.num_headings
         if self.continuous_actions:
-            joint = [_agent_action(actions[a], a, "fiu").reshape(-1) for a in self.agents]
-            if any(j.shape != (1,) for j in joint):
-                raise ValueError(f"each continuous action must have shape (1,), got {actions!r}")
+            joint = [_agent_action(actions[a], a, "fiu").reshape(1) for a in self.agents]
             a = check_action(np.concatenate(joint), num_uavs=I, num_headings=l, continuous=True)
             headings = self.sim.headings_from_turns(a[None])
         else:

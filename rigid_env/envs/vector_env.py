@@ -53,7 +53,7 @@ from rigid_env.core.kernels import check_num_threads, kernel_threads
 from rigid_env.core.observation import obs_bounds
 from rigid_env.core.simulation import build_simulation
 from rigid_env.core.state import PlannerState
-from rigid_env.envs.gym_env import check_action, check_flag
+from rigid_env.envs.gym_env import check_action, check_flag, check_seed
 
 __all__ = ["RSSLocalizationVectorEnv"]
 
@@ -166,6 +166,7 @@ class RSSLocalizationVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         keep their episode; the info has every key for every sub-env (the others' current
         values), its ``"_"`` masks True for the reset ones, as in Gymnasium's own vector envs.
         """
+        self._check_open("reset")
         n = self.num_envs
         if seed is None:
             seeds: list[int | None] = [None] * n
@@ -174,7 +175,7 @@ class RSSLocalizationVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
                 raise ValueError(f"seed must be an int, a list of seeds or None, got {seed!r}")
             seeds = [int(seed) + i for i in range(n)]
         else:
-            seeds = list(seed)
+            seeds = [check_seed(s) for s in seed]
             if len(seeds) != n:
                 raise ValueError(f"seed must hold one seed per sub-env ({n}), got {len(seeds)}")
         mask = np.ones(n, dtype=bool) if options is None else options.get("reset_mask")
@@ -204,6 +205,7 @@ class RSSLocalizationVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
     def step(
         self, actions: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        self._check_open("step")
         n, I, l = self.num_envs, self.config.num_uavs, self.config.num_headings
         if not self.sim.started.all():
             raise RuntimeError("step() called before reset(): call reset() first")
@@ -251,6 +253,13 @@ class RSSLocalizationVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         self._last_terms = terms
         obs = self.sim.central_observations()
         return obs, rewards, terminated, truncated, info
+
+    def _check_open(self, method: str) -> None:
+        if self.closed:
+            raise RuntimeError(
+                f"{method}() called after close(): the env is closed; make a new one "
+                "(gym.make_vec(...))"
+            )
 
     def _step_sim(
         self,

@@ -20,6 +20,8 @@ afar with well-spread bearings can be faster than flying there.
 
 from __future__ import annotations
 
+import math
+import numbers
 from typing import Any
 
 import numpy as np
@@ -38,9 +40,13 @@ class OraclePolicy:
     """the harness calls :meth:`act_privileged` with the env, not ``act`` with a state"""
 
     def __init__(self, *, spread_m: float | None = None) -> None:
-        if spread_m is not None and not (isinstance(spread_m, (int, float)) and spread_m >= 0):
-            raise ValueError(f"spread_m must be None or a number >= 0, got {spread_m!r}")
-        self.spread_m = spread_m
+        if spread_m is not None and (
+            isinstance(spread_m, bool)
+            or not isinstance(spread_m, numbers.Real)
+            or not 0 <= spread_m < math.inf
+        ):
+            raise ValueError(f"spread_m must be None or a finite number >= 0, got {spread_m!r}")
+        self.spread_m = None if spread_m is None else float(spread_m)
         """distance of the aim points from the target [m] (None: 0 for I <= 2, else 100)"""
         self.decision_records: list[Any] = []
 

@@ -93,14 +93,18 @@ def check_num_threads(num_threads: object) -> int | None:
     if num_threads is None:
         return None
     top = numba_threads_available()
-    if isinstance(num_threads, bool) or not isinstance(num_threads, int) or num_threads < 1:
+    if (
+        isinstance(num_threads, (bool, np.bool_))
+        or not isinstance(num_threads, (int, np.integer))
+        or num_threads < 1
+    ):
         raise ValueError(f"num_threads must be None or an integer >= 1, got {num_threads!r}")
     if num_threads > top:
         raise ValueError(
             f"num_threads must be at most {top} (numba's thread pool on this machine; set "
             f"NUMBA_NUM_THREADS to change it), got {num_threads}"
         )
-    return num_threads
+    return int(num_threads)
 
 
 @contextmanager
