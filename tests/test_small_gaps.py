@@ -85,7 +85,7 @@ def test_curves_on_a_binary_file_names_the_file(
     assert main(["curves", "--run", f"x={run}", "--out", str(tmp_path / "c.png")]) == 2
     line = _one_line_error(capsys)
     assert str(run / "curves.csv") in line and "not a text" in line
-    with pytest.raises(ValueError, match="curves.csv"):
+    with pytest.raises(ValueError, match=r"curves\.csv"):
         read_curves(run)
 
 
