@@ -9,18 +9,21 @@
 
 from __future__ import annotations
 
-import dataclasses
 from typing import Any
 
+from baselines import registry
 from baselines.base import BasePolicy, DecisionRecord, Policy, agent_names
 from baselines.fim import FIMPolicy
-from baselines.rigidity import PRESETS, RigidityConfig, RigidityPolicy
+from baselines.registry import PLANNERS, Planner, available_policies, planners_markdown
+from baselines.rigidity import RigidityConfig, RigidityPolicy
 from baselines.simple import RandomPolicy, StraightPolicy
 
 __all__ = [
+    "PLANNERS",
     "BasePolicy",
     "DecisionRecord",
     "FIMPolicy",
+    "Planner",
     "Policy",
     "RandomPolicy",
     "RigidityConfig",
@@ -29,24 +32,12 @@ __all__ = [
     "agent_names",
     "available_policies",
     "make_policy",
+    "planners_markdown",
 ]
-
-_RIGIDITY_OPTIONS = tuple(f.name for f in dataclasses.fields(RigidityConfig))
-_OPTIONS: dict[str, tuple[str, ...]] = {
-    **{name: _RIGIDITY_OPTIONS for name in PRESETS},
-    "fim": ("search",),
-    "random": (),
-    "straight": (),
-}
-
-
-def available_policies() -> tuple[str, ...]:
-    """Names accepted by :func:`make_policy`, sorted."""
-    return tuple(sorted(_OPTIONS))
 
 
 def make_policy(name: str, **options: Any) -> BasePolicy:
-    """Build a planner by name: the one registry.
+    """Build a planner by name: an entry of the one registry, :data:`PLANNERS`.
 
     Parameters
     ----------
@@ -71,18 +62,4 @@ def make_policy(name: str, **options: Any) -> BasePolicy:
     >>> make_policy("full_svd", solver="exact").config.solver
     'exact'
     """
-    if name not in _OPTIONS:
-        known = ", ".join(available_policies())
-        raise ValueError(f"unknown policy {name!r}; known policies: {known}")
-    allowed = _OPTIONS[name]
-    for key in options:
-        if key not in allowed:
-            hint = f"it takes: {', '.join(allowed)}" if allowed else "it takes no options"
-            raise TypeError(f"policy {name!r} got an unknown option {key!r}; {hint}")
-    if name in PRESETS:
-        return RigidityPolicy(RigidityConfig(**{**PRESETS[name], **options}), name=name)
-    if name == "fim":
-        return FIMPolicy(**options)
-    if name == "random":
-        return RandomPolicy()
-    return StraightPolicy()
+    return registry.make_policy(name, **options)

@@ -171,11 +171,29 @@ def _bench(ns: argparse.Namespace) -> int:
     return 0
 
 
+def _planner_help(indent: str = "    ") -> str:
+    """The planners of the one registry (baselines.PLANNERS), a line each, for the help."""
+    import textwrap
+
+    from baselines import PLANNERS  # baselines depend on rigid_env: imported when needed
+
+    width = max(len(n) for n in PLANNERS)
+    lines = []
+    for p in PLANNERS.values():
+        lines += textwrap.wrap(
+            p.help,
+            width=94,
+            initial_indent=f"{indent}{p.name:<{width}}  ",
+            subsequent_indent=indent + " " * (width + 2),
+        )
+    return "\n".join(lines) + "\n"
+
+
 _EVALUATE_EPILOG = (
     """\
 policies (--policy, repeatable): [LABEL=]NAME[:KEY=VALUE,...]
-  NAME      a planner of baselines (fim, full_svd, r, rs, rsv, rigidity, random, straight) or
-            the dotted path of a factory (package.module.callable) returning a policy
+  NAME      a planner of baselines (below) or the dotted path of a factory
+            (package.module.callable) returning a policy
   KEY=VALUE a planner option (JSON value, 'none', or a string), e.g. rsv:prune_k=40
   LABEL     the name in tables and figures (default: the spec itself)
   examples  --policy fim --policy full_svd=full_svd:solver=exact
@@ -183,6 +201,9 @@ policies (--policy, repeatable): [LABEL=]NAME[:KEY=VALUE,...]
   default   the paper's five: fim, full_svd (Monte Carlo with solver=exact), r, rs, rsv
   Timing episodes (--timing-episodes) always use the preset's literal solver (any solver=
   option dropped); only they feed figures/decision_time.png.
+
+planners (baselines.PLANNERS):
+{planners}
 
 outputs (in --out): config.json, records.csv.gz (per episode and epoch), timing.csv.gz,
   episodes.csv, summary.json, summary.md, figures/*.png, evaluate.log (failures)
@@ -416,7 +437,14 @@ def build_parser() -> argparse.ArgumentParser:
 
     d = sub.add_parser("demo", help="run one episode, print a summary, write a PNG (and GIF)")
     d.add_argument("--out", default="out/demo", help="output folder (default: out/demo)")
-    d.add_argument("--policy", default="rsv", help="policy name from baselines (default: rsv)")
+    from baselines import available_policies
+
+    d.add_argument(
+        "--policy",
+        default="rsv",
+        metavar="{" + ",".join(available_policies()) + "}",
+        help="a planner of baselines.PLANNERS (default: rsv; see rigid-env evaluate --help)",
+    )
     d.add_argument("--seed", type=int, default=0, help="episode seed (default: 0)")
     d.add_argument("--no-gif", dest="gif", action="store_false", help="skip the GIF")
     d.add_argument("--frame-every", type=int, default=5, help="epochs between GIF frames")
@@ -500,7 +528,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Run every policy on the same episode seeds (common random numbers), in "
         "parallel, writing each episode as it finishes; then merge the records, print the "
         "summary table and draw the figures. With no options: the paper's experiment.",
-        epilog=_EVALUATE_EPILOG,
+        epilog=_EVALUATE_EPILOG.replace("{planners}", _planner_help().rstrip("\n")),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     e.add_argument(
