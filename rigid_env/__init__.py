@@ -60,14 +60,17 @@ __all__ = [
 
 ENV_ID = "rigid_env/RSSLocalization-v0"
 
-# Every scenario of the suite (rigid_env.envs.scenarios), the paper's first. The env truncates at
-# its own horizon (horizon_epochs), so no TimeLimit wrapper is added.
+# Every scenario of the suite (rigid_env.envs.scenarios), the paper's first, with its horizon as
+# max_episode_steps: the spec states the episode length (TimeAwareObservation, SB3 and other
+# clients read it). The env truncates itself at horizon_epochs; the TimeLimit that gym.make adds
+# cuts at the same epoch, so nothing is cut twice (docs/method.md, "Registration").
 for _id, _scenario in SCENARIOS.items():
     if _id not in registry:
         register(
             id=_id,
             entry_point="rigid_env.envs.gym_env:RSSLocalizationEnv",
             vector_entry_point="rigid_env.envs.vector_env:RSSLocalizationVectorEnv",
+            max_episode_steps=_scenario.config().horizon_epochs,
             kwargs=dict(_scenario.kwargs),
         )
 

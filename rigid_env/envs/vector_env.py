@@ -79,6 +79,10 @@ class RSSLocalizationVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         results do not depend on this number, only the speed.
     autoreset_mode : AutoresetMode or str
         ``"NextStep"`` (default), ``"SameStep"`` or ``"Disabled"`` (see the module docstring).
+    max_episode_steps : int, optional
+        What ``gym.make_vec`` passes from the registry (the scenario's horizon). The env
+        truncates at ``horizon_epochs``; a larger value changes nothing, a smaller one is a
+        ``ValueError`` (it would cut episodes short of the horizon their observation counts).
     """
 
     metadata: dict[str, Any] = {
@@ -101,6 +105,7 @@ class RSSLocalizationVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
         observation: ObservationKind = "vector",
         likelihood_cells: int = 10,
+        max_episode_steps: int | None = None,
         **overrides: Any,
     ) -> None:
         self.num_threads = check_num_threads(num_threads)
@@ -120,6 +125,7 @@ class RSSLocalizationVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         scenario_cfg, estimator_cfg, reward_cfg = resolve_env_configs(
             "RSSLocalizationVectorEnv.__init__", config, estimator, reward, overrides
         )
+        _check_episode_steps(max_episode_steps, scenario_cfg.horizon_epochs)
         obs_cfg = ObservationConfig(observation=observation, likelihood_cells=likelihood_cells)
         self.observation_config = obs_cfg
         self.sim = build_simulation(
@@ -315,6 +321,32 @@ class RSSLocalizationVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
 
     def close_extras(self, **kwargs: Any) -> None:
         self._renderer = None
+
+
+def _check_episode_steps(max_episode_steps: object, horizon: int) -> None:
+    """Refuse a ``max_episode_steps`` that would cut episodes before the env's own horizon.
+
+    ``gym.make_vec(..., vectorization_mode="vector_entry_point")`` passes the registered
+    ``max_episode_steps`` (the scenario's horizon). The batched env truncates at
+    ``horizon_epochs`` alone, so a limit above it changes nothing; a limit below it would cut
+    episodes whose observation counts time to ``horizon_epochs``: refused, naming both.
+    """
+    if max_episode_steps is None:
+        return
+    if (
+        isinstance(max_episode_steps, (bool, np.bool_))
+        or not isinstance(max_episode_steps, (int, np.integer))
+        or max_episode_steps < 1
+    ):
+        raise ValueError(
+            f"max_episode_steps must be None or an integer >= 1, got {max_episode_steps!r}"
+        )
+    if max_episode_steps < horizon:
+        raise ValueError(
+            f"max_episode_steps={max_episode_steps} (gym.make_vec passes the registered one) is "
+            f"below horizon_epochs={horizon}: the batched env truncates at horizon_epochs; "
+            f"pass max_episode_steps={horizon} too, or a horizon_epochs of {max_episode_steps}"
+        )
 
 
 def _masked(arrays: dict[str, np.ndarray], mask: np.ndarray) -> dict[str, Any]:
