@@ -95,21 +95,22 @@ def _non_negative(name: str, value: object) -> float:
     return v
 
 
-def _at_most(name: str, value: object, v: float, hi: float, why: str = "") -> float:
+def _at_most(name: str, value: object, v: float, hi: float, unit: str = "") -> float:
     if v > hi:
-        _fail(name, value, f"must be at most {hi!r}{' (' + why + ')' if why else ''}")
+        _fail(name, value, f"must be at most {hi!r}{' ' + unit if unit else ''}")
     return v
 
 
-def _int_at_least(name: str, value: Any, lo: int, hi: int | None = None, why: str = "") -> int:
+def _int_at_least(name: str, value: Any, lo: int, hi: int | None = None) -> int:
     """``value`` as a Python int: any ``numbers.Integral`` (numpy integers too), not a bool."""
     if isinstance(value, bool) or not isinstance(value, numbers.Integral):
         _fail(name, value, "must be an integer")
-    if value < lo:
+    v = int(value)
+    if v < lo:
         _fail(name, value, f"must be >= {lo}")
-    if hi is not None and value > hi:
-        _fail(name, value, f"must lie in [{lo}, {hi}]{' (' + why + ')' if why else ''}")
-    return int(value)
+    if hi is not None and v > hi:
+        _fail(name, value, f"must lie in [{lo}, {hi}]")
+    return v
 
 
 def _choice(name: str, value: object, options: Sequence[str]) -> None:
