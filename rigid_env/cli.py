@@ -52,6 +52,8 @@ def _demo(ns: argparse.Namespace) -> int:
     from rigid_env.envs.gym_env import RSSLocalizationEnv
     from rigid_env.envs.render import Renderer
 
+    if ns.seed < 0:  # numpy's own message ("expected non-negative integer") names no option
+        raise ValueError(f"--seed must be an integer >= 0, got {ns.seed}")
     scenario = dataclass_from_options(ScenarioConfig, ns)
     env = RSSLocalizationEnv(scenario)
     policy = make_policy(ns.policy)

@@ -1,0 +1,183 @@
+"""Issue 22, its goal: no traceback for bad input anywhere in the CLI.
+
+Every ``rigid-env`` subcommand (demo, suite, warmup, bench env/vector/planners/train, evaluate,
+curves, train) runs in-process (``rigid_env.cli.main``) with bad values: a negative count, an
+unknown choice, a value that is no number, a missing or binary file. Each must exit 2 (bad
+input) or 3 (a missing file, an I/O error) with a one-line error and no traceback: our own
+errors are the only line on stderr; argparse's are its last line, after argparse's usage.
+Every case fails before any work starts, so the test is quick; each runs in ``tmp_path``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from rigid_env.cli import main
+
+# "{tmp}" is replaced by the test's tmp_path; {bin} is a binary file, {binrun} a run folder
+# whose curves.csv is binary, {badcfg} one whose config.json is.
+CASES: list[tuple[str, str] | tuple[str, str, str]] = [
+    # demo
+    ("demo-negative-seed", "demo --out {tmp}/d --seed -1", "--seed"),
+    ("demo-negative-uavs", "demo --out {tmp}/d --num-uavs -3"),
+    ("demo-negative-frame-every", "demo --out {tmp}/d --frame-every -1"),
+    ("demo-non-number", "demo --out {tmp}/d --speed-mps abc"),
+    ("demo-unknown-policy", "demo --out {tmp}/d --policy nope", "unknown policy 'nope'"),
+    ("demo-unknown-choice", "demo --out {tmp}/d --target-sampling nope"),
+    ("demo-not-json", "demo --out {tmp}/d --start-positions-m notjson"),
+    ("demo-underflow", "demo --out {tmp}/d --reference-distance-m 1e-300"),
+    ("demo-out-under-a-file", "demo --out {bin}/d --horizon-epochs 2 --no-gif"),
+    # suite
+    ("suite-negative-episodes", "suite --out {tmp}/s --episodes -1"),
+    ("suite-negative-workers", "suite --out {tmp}/s --workers -2 --episodes -1"),
+    ("suite-unknown-scenario", "suite --out {tmp}/s --scenario nope"),
+    ("suite-unknown-backend", "suite --out {tmp}/s --backend nope"),
+    ("suite-non-number", "suite --out {tmp}/s --workers abc"),
+    # warmup (it takes no option)
+    ("warmup-unknown-option", "warmup --bogus"),
+    # bench
+    ("bench-unknown-what", "bench nope --out {tmp}/b"),
+    ("bench-env-negative-steps", "bench env --out {tmp}/b --steps -5"),
+    ("bench-env-negative-episodes", "bench env --out {tmp}/b --accuracy-episodes -1"),
+    ("bench-env-non-number", "bench env --out {tmp}/b --accuracy-episodes abc"),
+    ("bench-train-negative-steps", "bench train --out {tmp}/b --steps -1"),
+    ("bench-train-non-number", "bench train --out {tmp}/b --steps abc"),
+    ("bench-vector-out-under-a-file", "bench vector --out {bin}/b"),
+    ("bench-planners-out-under-a-file", "bench planners --out {bin}/b --quick"),
+    # evaluate
+    ("evaluate-negative-episodes", "evaluate --out {tmp}/e --episodes -1"),
+    ("evaluate-negative-workers", "evaluate --out {tmp}/e --workers -3 --episodes 1"),
+    ("evaluate-negative-seed", "evaluate --out {tmp}/e --seed -1"),
+    ("evaluate-negative-times", "evaluate --out {tmp}/e --report-times -5 --episodes 1"),
+    ("evaluate-unknown-policy", "evaluate --out {tmp}/e --policy nope --episodes 1"),
+    ("evaluate-unknown-option", "evaluate --out {tmp}/e --policy rsv:bogus=1 --episodes 1"),
+    ("evaluate-unknown-backend", "evaluate --out {tmp}/e --backend nope"),
+    ("evaluate-non-number", "evaluate --out {tmp}/e --workers abc"),
+    ("evaluate-bad-option-value", "evaluate --out {tmp}/e --policy rsv:prune_k=abc"),
+    ("evaluate-grid-overflow", "evaluate --out {tmp}/e --estimator-grid-spacing-m 1e-300"),
+    ("evaluate-missing-model", "evaluate --out {tmp}/e --policy ppo:{tmp}/no/model.zip"),
+    ("evaluate-resume-missing", "evaluate --out {tmp}/none --resume"),
+    # curves
+    ("curves-missing-folder", "curves --run x={tmp}/none --out {tmp}/c.png"),
+    ("curves-binary-file", "curves --run x={binrun} --out {tmp}/c.png", "binrun/curves.csv"),
+    ("curves-binary-config", "curves --run x={badcfg} --out {tmp}/c.png", "badcfg/config.json"),
+    ("curves-file-not-folder", "curves --run x={bin} --out {tmp}/c.png", "binary.dat"),
+    ("curves-no-label", "curves --run nolabel --out {tmp}/c.png"),
+    # train
+    ("train-negative-timesteps", "train --out {tmp}/t --timesteps -1"),
+    ("train-negative-envs", "train --out {tmp}/t --num-envs -2"),
+    ("train-negative-seed", "train --out {tmp}/t --seed -1"),
+    ("train-unknown-mode", "train --out {tmp}/t --mode nope"),
+    ("train-unknown-reward", "train --out {tmp}/t --reward nope"),
+    ("train-non-number", "train --out {tmp}/t --n-envs abc"),
+    ("train-nan", "train --out {tmp}/t --learning-rate nan"),
+    ("train-resume-missing", "train --out {tmp}/none --resume"),
+]
+
+# Tracebacks (or a bad value accepted) in parsers other engineers own: listed, not fixed here.
+XFAIL: dict[str, tuple[str, bool]] = {
+    # id: (argv, run it): a case that would start a long run is not run
+    "train-unknown-device": ("train --out {tmp}/t --device tpu --timesteps 64", True),
+    "suite-missing-models": ("suite --out {tmp}/s --models {tmp}/none --episodes 1", False),
+    "evaluate-empty-label": ("evaluate --out {tmp}/e --policy =rsv --episodes 1", False),
+    "suite-unknown-policy": ("suite --out {tmp}/s --policy nope --episodes 1", True),
+}
+XFAIL_REASONS = {
+    "train-unknown-device": "issue 22 row 13: --device tpu is torch's RuntimeError traceback "
+    "(after config.json is written); train's parser is another engineer's",
+    "suite-missing-models": "issue 22 row 12: a missing --models folder is accepted and the "
+    "whole suite runs (exit 0); suite's parser is another engineer's",
+    "evaluate-empty-label": "evaluate's --policy parser accepts an empty LABEL ('=rsv') and "
+    "runs; the evaluate parser (rows 8/12) is another engineer's",
+    "suite-unknown-policy": "issue 22 row 22: the suite starts its first scenario (a progress "
+    "line on stderr, files in --out) before it refuses the policy; suite's parser is another "
+    "engineer's",
+}
+
+
+def _files(tmp: Path) -> dict[str, str]:
+    binary = tmp / "binary.dat"
+    binary.write_bytes(bytes(range(256)) * 8)
+    binrun = tmp / "binrun"
+    binrun.mkdir()
+    (binrun / "curves.csv").write_bytes(bytes(range(255, -1, -1)) * 8)
+    badcfg = tmp / "badcfg"
+    badcfg.mkdir()
+    (badcfg / "config.json").write_bytes(b"\xff\x00\x13garbage")
+    (badcfg / "curves.csv").write_text("timesteps\n1\n")
+    return {"tmp": str(tmp), "bin": str(binary), "binrun": str(binrun), "badcfg": str(badcfg)}
+
+
+def _run(argv: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> tuple[object, str]:
+    args = argv.format(**_files(tmp_path)).split()
+    capsys.readouterr()
+    try:
+        rc: object = main(args)
+        parsed = True
+    except SystemExit as exc:  # argparse: usage, then one error line
+        rc, parsed = exc.code, False
+    err = capsys.readouterr().err
+    assert "Traceback" not in err, err
+    lines = err.rstrip("\n").splitlines()
+    assert lines, "no error message"
+    last = lines[-1]
+    assert last.startswith("rigid-env") and "error:" in last, err
+    if parsed:
+        assert len(lines) == 1, f"more than one line on stderr:\n{err}"
+    else:
+        assert lines[0].startswith("usage: rigid-env"), err
+    return rc, last
+
+
+@pytest.mark.parametrize(
+    ("argv", "expect"),
+    [(c[1], c[2] if len(c) > 2 else "") for c in CASES],
+    ids=[c[0] for c in CASES],
+)
+def test_bad_input_is_one_line_and_exit_2_or_3(
+    argv: str,
+    expect: str,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.chdir(tmp_path)  # any default out/ lands here
+    rc, last = _run(argv, tmp_path, capsys)
+    assert rc in (2, 3), (rc, last)
+    assert expect in last  # the option or the file at fault is named
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        pytest.param(
+            argv,
+            marks=pytest.mark.xfail(strict=False, run=run, reason=XFAIL_REASONS[case]),
+            id=case,
+        )
+        for case, (argv, run) in XFAIL.items()
+    ],
+)
+def test_known_gaps_in_other_parsers(
+    argv: str, tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    rc, _ = _run(argv, tmp_path, capsys)
+    assert rc in (2, 3)
+
+
+def test_every_subcommand_is_covered() -> None:
+    """A new subcommand (or bench target) must get its bad-input cases here."""
+    from rigid_env.cli import build_parser
+
+    parser = build_parser()
+    sub = next(a for a in parser._actions if a.dest == "command")
+    commands = set(sub.choices)  # type: ignore[arg-type]
+    bench = sub.choices["bench"]  # type: ignore[index]
+    what = next(a for a in bench._actions if a.dest == "what")
+    covered = {c[1].split()[0] for c in CASES}
+    assert commands <= covered, commands - covered
+    bench_covered = {c[1].split()[1] for c in CASES if c[1].startswith("bench ")}
+    assert set(what.choices) <= bench_covered, set(what.choices) - bench_covered  # type: ignore[arg-type]
