@@ -3,8 +3,8 @@
 ``rigid_env.SCENARIOS`` maps each Gymnasium id to a :class:`Scenario`: the
 :class:`~rigid_env.core.config.ScenarioConfig` fields it sets (its ``kwargs``, which Gymnasium's
 registry passes to the env) and what it tests. Every id is registered on import of
-``rigid_env``; the horizon is the paper's 200 epochs in every scenario, so search times compare
-across them.
+``rigid_env``, with its horizon as the spec's ``max_episode_steps``; the horizon is the paper's
+200 epochs in every scenario, so search times compare across them.
 
 =====================================  ===================================================
 id                                     what it tests
