@@ -35,6 +35,7 @@ import dataclasses
 import io
 import json
 import math
+import numbers
 import platform
 import sys
 import time
@@ -68,6 +69,11 @@ __all__ = [
 ]
 
 Mode = Literal["central", "shared"]
+
+
+def _real(v: object) -> bool:
+    """A real number (``numbers.Real``: numpy scalars too), not a bool."""
+    return isinstance(v, numbers.Real) and not isinstance(v, (bool, np.bool_))
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -150,16 +156,19 @@ class TrainConfig:
             ("torch_threads", 0),
         ):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < lo:
+            if isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Integral) or v < lo:
                 fail(name, f"must be an integer >= {lo}")
+            object.__setattr__(self, name, int(v))  # numpy integers too, stored as int
         for name in ("learning_rate", "clip_range", "max_grad_norm"):
             v = getattr(self, name)
-            if not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+            if not _real(v) or not math.isfinite(v) or v <= 0:
                 fail(name, "must be a finite number > 0")
+            object.__setattr__(self, name, float(v))
         for name in ("ent_coef", "vf_coef"):
             v = getattr(self, name)
-            if not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+            if not _real(v) or not math.isfinite(v) or v < 0:
                 fail(name, "must be a finite number >= 0")
+            object.__setattr__(self, name, float(v))
         if not 0.0 <= self.gae_lambda <= 1.0:
             fail("gae_lambda", "must lie in [0, 1]")
         arch = tuple(self.net_arch)

@@ -205,3 +205,25 @@ def test_planner_options_take_numpy_integers() -> None:
     assert OraclePolicy(spread_m=np.float32(10.0)).spread_m == 10.0
     with pytest.raises(ValueError, match="spread_m"):
         OraclePolicy(spread_m=math.inf)
+
+
+def test_run_configs_take_numpy_scalars() -> None:
+    """EvaluationConfig, SuiteConfig and TrainConfig: the same numbers.Integral/Real rule."""
+    from agents.ppo import TrainConfig
+    from rigid_env.evaluation import EvaluationConfig
+    from rigid_env.evaluation.suite import SuiteConfig
+
+    ev = EvaluationConfig(
+        episodes=np.int64(3), base_seed=np.uint32(5), timing_horizon_epochs=np.int16(10)
+    )
+    assert (ev.episodes, ev.base_seed, ev.timing_horizon_epochs) == (3, 5, 10)
+    assert {type(ev.episodes), type(ev.base_seed), type(ev.timing_horizon_epochs)} == {int}
+    json.dumps({"e": ev.episodes, "s": ev.base_seed})
+    assert SuiteConfig(episodes=np.int64(4)).episodes == 4
+    tc = TrainConfig(timesteps=np.int64(4096), seed=np.int64(1), learning_rate=np.float32(1e-3))
+    assert (tc.timesteps, tc.seed) == (4096, 1)
+    assert type(tc.timesteps) is int and type(tc.learning_rate) is float
+    with pytest.raises(ValueError, match="episodes"):
+        EvaluationConfig(episodes=True)
+    with pytest.raises(ValueError, match="seed"):
+        TrainConfig(seed=np.bool_(True))

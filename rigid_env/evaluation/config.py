@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -83,8 +84,9 @@ class EvaluationConfig:
         object.__setattr__(self, "policies", pols)
         for name in ("episodes", "timing_episodes", "base_seed", "bootstrap_seed"):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+            if isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Integral) or v < 0:
                 raise ValueError(f"{name} must be an integer >= 0, got {v!r}")
+            object.__setattr__(self, name, int(v))  # numpy integers too, stored as int
         if self.episodes < 1:
             raise ValueError(f"episodes must be >= 1, got {self.episodes!r}")
         if self.bootstrap_samples < 1:
@@ -94,8 +96,12 @@ class EvaluationConfig:
             raise ValueError(f"report_times_s must be finite and >= 0, got {times!r}")
         object.__setattr__(self, "report_times_s", times)
         th = self.timing_horizon_epochs
-        if th is not None and (isinstance(th, bool) or not isinstance(th, int) or th < 1):
+        if th is not None and (
+            isinstance(th, (bool, np.bool_)) or not isinstance(th, numbers.Integral) or th < 1
+        ):
             raise ValueError(f"timing_horizon_epochs must be an integer >= 1 or None, got {th!r}")
+        if th is not None:
+            object.__setattr__(self, "timing_horizon_epochs", int(th))
         est = estimator_for(self.scenario, self.estimator)
         object.__setattr__(self, "estimator", est)
         check_compatible(self.scenario, est)

@@ -27,6 +27,7 @@ import csv
 import gzip
 import json
 import math
+import numbers
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -97,11 +98,12 @@ class SuiteConfig:
                     f"{list(self.policies)}"
                 )
         if (
-            isinstance(self.episodes, bool)
-            or not isinstance(self.episodes, int)
+            isinstance(self.episodes, (bool, np.bool_))
+            or not isinstance(self.episodes, numbers.Integral)
             or (self.episodes < 1)
         ):
             raise ValueError(f"episodes must be an integer >= 1, got {self.episodes!r}")
+        object.__setattr__(self, "episodes", int(self.episodes))  # numpy integers too
 
     def scenario_policies(self, scenario_id: str) -> tuple[PolicySpec, ...]:
         """The policies of one scenario: the references, its extra ones, its trained models."""
