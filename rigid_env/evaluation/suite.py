@@ -119,9 +119,11 @@ class SuiteConfig:
                 )
         for name, lo, hi in (("episodes", 1, MAX_EPISODES), ("bootstrap_samples", 1, None)):
             v = getattr(self, name)
-            if isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Integral) or v < lo:
+            if isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Integral):
                 raise ValueError(f"{name} must be an integer >= {lo}, got {v!r}")
-            if hi is not None and v > hi:
+            if int(v) < lo:
+                raise ValueError(f"{name} must be an integer >= {lo}, got {v!r}")
+            if hi is not None and int(v) > hi:
                 raise ValueError(f"{name} must be <= {hi:,}, got {v!r}")
             object.__setattr__(self, name, int(v))  # numpy integers too, stored as int
 

@@ -22,9 +22,11 @@ folder it did not make, uses a warm cache in a read-only install, and turns any 
 
 from __future__ import annotations
 
+import operator
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import SupportsIndex
 
 import numba
 
@@ -62,18 +64,20 @@ def check_num_threads(num_threads: object) -> int | None:
     if num_threads is None:
         return None
     top = numba_threads_available()
-    if (
-        isinstance(num_threads, (bool, np.bool_))
-        or not isinstance(num_threads, (int, np.integer))
-        or num_threads < 1
-    ):
+    n: int | None = None  # int and numpy integers; not floats, bools or numpy bools
+    if not isinstance(num_threads, bool) and isinstance(num_threads, SupportsIndex):
+        try:
+            n = operator.index(num_threads)
+        except TypeError:  # numpy bools have __index__ but refuse it
+            n = None
+    if n is None or n < 1:
         raise ValueError(f"num_threads must be None or an integer >= 1, got {num_threads!r}")
-    if num_threads > top:
+    if n > top:
         raise ValueError(
             f"num_threads must be at most {top} (numba's thread pool on this machine; set "
             f"NUMBA_NUM_THREADS to change it), got {num_threads}"
         )
-    return int(num_threads)
+    return n
 
 
 @contextmanager
