@@ -36,6 +36,7 @@ import csv
 import gzip
 import json
 import math
+import numbers
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass, field, fields
@@ -118,10 +119,13 @@ class SuiteConfig:
                 )
         for name, lo, hi in (("episodes", 1, MAX_EPISODES), ("bootstrap_samples", 1, None)):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < lo:
+            if isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Integral):
                 raise ValueError(f"{name} must be an integer >= {lo}, got {v!r}")
-            if hi is not None and v > hi:
+            if int(v) < lo:
+                raise ValueError(f"{name} must be an integer >= {lo}, got {v!r}")
+            if hi is not None and int(v) > hi:
                 raise ValueError(f"{name} must be <= {hi:,}, got {v!r}")
+            object.__setattr__(self, name, int(v))  # numpy integers too, stored as int
 
     def scenario_policies(self, scenario_id: str) -> tuple[PolicySpec, ...]:
         """The policies of one scenario: the references, its extra ones, its trained models."""
