@@ -18,8 +18,13 @@ the batched one) and ``sb3-shared-batched`` (the same PPO on
 the shared run's hyper-parameters of ``results/suite/make.sh`` (2,048 env steps = 8,192
 samples per rollout, minibatch 256, 10 epochs) in every entry. Each entry also reports its
 VecEnv alone (``vecenv_env_steps_per_s``: random actions, no learner), which separates the
-collection from PPO's update. A learner is one function in :data:`TEAM_RUNNERS` (name ->
-``(n_envs, timesteps, scenario, reward, folder) -> row``).
+collection from PPO's update. MAPPO and IPPO (``mappo``, ``ippo``:
+:func:`agents.marl.train_marl` with :class:`~agents.marl.MarlConfig`'s defaults, at least
+:data:`MARL_ROLLOUTS` rollouts) and the two batched envs alone (``gym-vector-alone``: the
+Gymnasium vector env; ``marl-env-alone``: the TorchRL multi-agent view, stepped as a collector
+steps it) are entries too. A learner is
+one function in :data:`TEAM_RUNNERS` (name -> ``(n_envs, timesteps, scenario, reward,
+folder) -> row``).
 """
 
 from __future__ import annotations
@@ -60,6 +65,10 @@ TEAM_SCENARIO = "rigid_env/RSSSearchTeam-v0"
 TEAM_ROLLOUT = 2048
 """Env steps per rollout of the team entries (``n_envs * n_steps``; ``x I`` agent samples)."""
 TEAM_CASES: tuple[tuple[str, int], ...] = (
+    ("gym-vector-alone", 1024),
+    ("marl-env-alone", 1024),
+    ("mappo", 1024),
+    ("ippo", 1024),
     ("sb3-shared-pettingzoo", 16),
     ("sb3-shared-batched", 16),
     ("sb3-shared-batched", 64),
@@ -128,7 +137,100 @@ def _sb3_shared(vec: str) -> Callable[..., dict[str, Any]]:
     return run
 
 
+MARL_ROLLOUTS = 3
+"""Rollouts that each MAPPO/IPPO entry trains at least (its rollout is ``n_envs x 32`` env
+steps, 32,768 at 1,024 envs: far more than the SB3 entries')."""
+
+
+def _marl(algo: str) -> Callable[..., dict[str, Any]]:
+    """The runner of ``rigid-env train --algo <algo>`` with MarlConfig's defaults."""
+
+    def run(
+        n_envs: int, timesteps: int, scenario: ScenarioConfig, reward: str, folder: Path
+    ) -> dict[str, Any]:
+        from agents.marl import MarlConfig, train_marl
+        from rigid_env.core.config import RewardConfig
+
+        base = MarlConfig(algo=algo, n_envs=n_envs)  # type: ignore[arg-type]
+        steps = max(timesteps, MARL_ROLLOUTS * base.frames_per_batch)
+        cfg = dataclasses.replace(
+            base, timesteps=steps, checkpoint_every=0, out=str(folder / f"{algo}-{n_envs}")
+        )
+        rew = RewardConfig(kind=reward)  # type: ignore[arg-type]
+        res = train_marl(cfg, scenario, reward=rew, progress=False)
+        return {
+            "n_steps": cfg.n_steps,
+            "batch_size": cfg.batch_size,
+            "n_epochs": cfg.n_epochs,
+            "net_arch": list(cfg.net_arch),
+            "critic_arch": list(cfg.critic_arch),
+            "agent_id": cfg.agent_id,
+            "env_steps": res.env_steps,
+            "wall_s": res.wall_time_s,
+            "env_steps_per_s": res.env_steps_per_s,
+        }
+
+    return run
+
+
+def _env_alone(kind: str) -> Callable[..., dict[str, Any]]:
+    """The batched env alone under uniform random actions: ``kind`` "gym-vector" (the
+    Gymnasium vector env) or "marl" (the TorchRL multi-agent view, through TorchRL's
+    ``step_and_maybe_reset`` as a collector steps it)."""
+
+    def run(
+        n_envs: int, timesteps: int, scenario: ScenarioConfig, reward: str, folder: Path
+    ) -> dict[str, Any]:
+        import time
+
+        import numpy as np
+
+        from rigid_env.core.config import RewardConfig
+
+        rew = RewardConfig(kind=reward)  # type: ignore[arg-type]
+        calls = max(-(-timesteps // n_envs), 64)
+        rng = np.random.default_rng(0)
+        acts = rng.integers(0, scenario.num_headings, size=(calls + 1, n_envs, scenario.num_uavs))
+        if kind == "gym-vector":
+            from rigid_env.envs.vector_env import RSSLocalizationVectorEnv
+
+            venv = RSSLocalizationVectorEnv(n_envs, scenario, reward=rew)
+            venv.reset(seed=0)
+            venv.step(acts[0])  # warm-up
+            t0 = time.perf_counter()
+            for a in acts[1:]:
+                venv.step(a)
+            wall = time.perf_counter() - t0
+        else:
+            import torch
+
+            from rigid_env.envs.torchrl_env import GROUP, RSSMultiAgentEnv
+
+            env = RSSMultiAgentEnv(scenario, num_envs=n_envs, reward=rew)
+            env.set_seed(0)
+            td = env.reset()
+            t_acts = torch.from_numpy(acts)
+            td[GROUP, "action"] = t_acts[0]
+            _, td = env.step_and_maybe_reset(td)  # warm-up
+            t0 = time.perf_counter()
+            for a in t_acts[1:]:
+                td[GROUP, "action"] = a
+                _, td = env.step_and_maybe_reset(td)
+            wall = time.perf_counter() - t0
+        return {
+            "env_steps": calls * n_envs,
+            "wall_s": wall,
+            "env_steps_per_s": calls * n_envs / wall,
+        }
+
+    return run
+
+
 TEAM_RUNNERS: dict[str, Callable[..., dict[str, Any]]] = {
+    "gym-vector-alone": _env_alone("gym-vector"),
+    "marl-env-alone": _env_alone("marl"),
+    "mappo": _marl("mappo"),
+    "ippo": _marl("ippo"),
     "sb3-shared-pettingzoo": _sb3_shared("pettingzoo"),
     "sb3-shared-batched": _sb3_shared("batched"),
 }
@@ -162,6 +264,38 @@ def _team_goal(rows: list[dict[str, Any]]) -> dict[str, Any] | None:
             same[0]["env_steps_per_s"] / ref["env_steps_per_s"]
         )
     out["met"] = bool(out["batched_over_pettingzoo"] >= 3.0)
+    return out
+
+
+def _marl_goals(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """MAPPO's env steps/s against 10,000 (stretch 25,000), and the multi-agent view alone
+    against the Gymnasium vector env alone (within 10 %), where both were measured."""
+    out: dict[str, Any] = {}
+    by = {r["entry"]: r for r in rows}
+    if "mappo" in by:
+        rate = by["mappo"]["env_steps_per_s"]
+        out["goal_mappo"] = {
+            "measure": "MAPPO training env steps/s (collection and updates), team of 4, "
+            "MarlConfig's defaults",
+            "n_envs": by["mappo"]["n_envs"],
+            "env_steps_per_s": rate,
+            "ippo_env_steps_per_s": by["ippo"]["env_steps_per_s"] if "ippo" in by else None,
+            "target": 10_000,
+            "stretch": 25_000,
+            "met": bool(rate >= 10_000),
+            "stretch_met": bool(rate >= 25_000),
+        }
+    if "marl-env-alone" in by and "gym-vector-alone" in by:
+        ratio = by["marl-env-alone"]["env_steps_per_s"] / by["gym-vector-alone"]["env_steps_per_s"]
+        out["goal_marl_env"] = {
+            "measure": "batched multi-agent TorchRL env alone / batched Gymnasium env alone, "
+            "random actions, same n_envs",
+            "marl_env_steps_per_s": by["marl-env-alone"]["env_steps_per_s"],
+            "gym_vector_env_steps_per_s": by["gym-vector-alone"]["env_steps_per_s"],
+            "ratio": ratio,
+            "target": 0.9,
+            "met": bool(ratio >= 0.9),
+        }
     return out
 
 
@@ -308,6 +442,7 @@ def run_train_bench(
     goal = _team_goal(team)
     if goal is not None:
         res["goal_sb3_shared"] = goal
+    res.update(_marl_goals(team))
     atomic_write(out / "train.json", (json.dumps(res, indent=2) + "\n").encode())
     _plot(out / "train.png", rows, rewards, team)
     return res

@@ -55,8 +55,31 @@ def test_bench_team_entries_and_their_goal(tmp_path: Path) -> None:
     assert (tmp_path / "train.png").stat().st_size > 10_000
 
 
+def test_bench_marl_entries_and_their_goals(tmp_path: Path) -> None:
+    """MAPPO, IPPO and the two batched envs alone, with their goals (tiny sizes)."""
+    import agents.bench_train as bt
+
+    pytest.importorskip("torchrl")
+    team = [("gym-vector-alone", 4), ("marl-env-alone", 4), ("mappo", 4), ("ippo", 4)]
+    res = run_train_bench(tmp_path, cases=[], team_cases=team, team_timesteps=TEAM_ROLLOUT)
+    rows = {r["entry"]: r for r in res["team"]["entries"]}
+    assert set(rows) == {name for name, _ in team}
+    for name in ("mappo", "ippo"):  # at least MARL_ROLLOUTS rollouts of 4 envs x 32 steps
+        assert rows[name]["env_steps"] >= bt.MARL_ROLLOUTS * 4 * 32
+        assert rows[name]["env_steps"] % (4 * 32) == 0
+        assert rows[name]["agent_id"] == "onehot"
+    goal = res["goal_mappo"]
+    assert goal["env_steps_per_s"] == rows["mappo"]["env_steps_per_s"]
+    assert goal["met"] == (goal["env_steps_per_s"] >= 10_000)
+    env_goal = res["goal_marl_env"]
+    assert env_goal["ratio"] == pytest.approx(
+        rows["marl-env-alone"]["env_steps_per_s"] / rows["gym-vector-alone"]["env_steps_per_s"]
+    )
+    assert json.loads((tmp_path / "train.json").read_text())["goal_marl_env"] == env_goal
+
+
 def test_bench_rejects_bad_cases(tmp_path: Path) -> None:
-    assert set(TEAM_RUNNERS) >= {"sb3-shared-batched", "sb3-shared-pettingzoo"}
+    assert set(TEAM_RUNNERS) >= {"sb3-shared-batched", "sb3-shared-pettingzoo", "mappo", "ippo"}
     with pytest.raises(ValueError, match="entry must be one of"):
         run_train_bench(tmp_path, cases=[], team_cases=[("mappo-typo", 2)])
     with pytest.raises(ValueError, match="n_envs"):
