@@ -94,10 +94,10 @@ class RigidEnvClass(TaskClass):
         return False
 
     def max_steps(self, env: EnvBase) -> int:
-        return int(env.config.horizon_epochs)  # type: ignore[attr-defined]
+        return int(env.config.horizon_epochs)
 
     def group_map(self, env: EnvBase) -> dict[str, list[str]]:
-        return {GROUP: [f"uav_{i}" for i in range(env.n_agents)]}  # type: ignore[attr-defined]
+        return {GROUP: [f"uav_{i}" for i in range(env.n_agents)]}
 
     def observation_spec(self, env: EnvBase) -> Composite:
         spec = env.full_observation_spec_unbatched.clone()
@@ -151,7 +151,7 @@ def _make_enum() -> Any:
     ns["get_from_yaml"] = lambda self, path=None: RigidEnvClass(name=self.name, config={})
     ns["__doc__"] = "The rigid-env scenarios as BenchMARL tasks (one member per scenario)."
     ns["__module__"] = __name__
-    return EnumMeta("RigidEnvTask", (Task,), ns)  # type: ignore[call-overload]
+    return EnumMeta("RigidEnvTask", (Task,), ns)
 
 
 RigidEnvTask: Any = _make_enum()
