@@ -6,11 +6,19 @@ Two modes (method.md section 6):
     one policy over the Gymnasium env (:class:`rigid_env.envs.gym_env.RSSLocalizationEnv`), one
     ``MultiDiscrete([41] * I)`` action per step (a heading index per UAV);
 ``shared``
-    one policy shared by every UAV of the PettingZoo env
-    (:class:`rigid_env.envs.pettingzoo_env.RSSLocalizationParallelEnv`), each UAV acting on its own
-    observation (own block first); every ``(copy, UAV)`` pair is one slot of
-    :class:`agents.sb3_adapters.ParallelEnvVecEnv`, so SB3's timesteps count UAV steps (one epoch
-    of a copy is ``I`` timesteps).
+    one policy shared by every UAV, each acting on its own per-agent observation (own block
+    first; ``TrainConfig.agent_id`` appends its identity); every ``(episode, UAV)`` pair is one
+    SB3 slot: of :class:`agents.sb3_adapters.SharedBatchedVecEnv` (``vec`` "auto"/"batched":
+    ``n_envs`` episodes in one batched simulation call per step) or of
+    :class:`agents.sb3_adapters.ParallelEnvVecEnv` (``vec="pettingzoo"``: ``n_envs`` copies of
+    :class:`rigid_env.envs.pettingzoo_env.RSSLocalizationParallelEnv`, the earlier path).
+
+``TrainConfig.timesteps`` counts env steps (epochs of one episode) in both modes. In the shared
+mode SB3 counts one timestep per slot, ``I`` per env step, so the run asks SB3 for
+``timesteps * I`` (``config.json``: ``"timesteps_unit": "env_steps"`` and
+``"sb3_total_timesteps"``); checkpoint names and ``curves.csv`` keep SB3's count. A shared run
+written before this (no ``timesteps_unit`` in its ``config.json``) counted SB3 timesteps and
+resumes as it was, on the PettingZoo copies.
 
 Training episodes end on success (``terminate_on_success``). The discount of PPO is the reward's
 ``gamma`` (:class:`rigid_env.core.config.RewardConfig`), so the potential-based shaping is exact for
@@ -35,6 +43,7 @@ import dataclasses
 import io
 import json
 import math
+import numbers
 import platform
 import sys
 import time
@@ -46,6 +55,7 @@ from typing import Any, Literal
 import numpy as np
 
 from rigid_env.core.config import (
+    AgentIdKind,
     EstimatorConfig,
     ObservationConfig,
     ObservationKind,
@@ -55,7 +65,7 @@ from rigid_env.core.config import (
     check_observation,
     estimator_for,
 )
-from rigid_env.fileio import FolderLock, atomic_write
+from rigid_env.fileio import TOOL_KEY, FolderLock, atomic_write, check_owner, folder_owner
 
 __all__ = [
     "TrainConfig",
@@ -70,6 +80,11 @@ __all__ = [
 Mode = Literal["central", "shared"]
 
 
+def _real(v: object) -> bool:
+    """A real number (``numbers.Real``: numpy scalars too), not a bool."""
+    return isinstance(v, numbers.Real) and not isinstance(v, (bool, np.bool_))
+
+
 @dataclass(frozen=True, kw_only=True)
 class TrainConfig:
     """One PPO training run (CleanRL's ``Args``): mode, budget, seed, PPO hyperparameters.
@@ -80,19 +95,22 @@ class TrainConfig:
 
     mode: Mode = "central"
     """"central": one policy steers every UAV (Gymnasium env); "shared": one policy shared by
-    every UAV, each on its own observation (PettingZoo env)"""
+    every UAV, each on its own per-agent observation (the PettingZoo env's; see vec)"""
     timesteps: int = 1_000_000
-    """total SB3 timesteps of the run (shared mode: UAV steps, I per epoch of a copy)"""
+    """total env steps of the run (epochs of one episode; shared mode: SB3 counts I timesteps,
+    one per UAV, per env step, and is asked for timesteps * I)"""
     seed: int = 0
     """seed of PPO (torch, numpy) and of the envs (copy c gets seed + c)"""
     out: str | None = None
     """run folder (default: a new out/train-<date>-<time>)"""
     n_envs: int = 8
     """env copies stepped together (shared mode: each holds I slots)"""
-    vec: Literal["auto", "dummy", "subproc", "batched"] = "auto"
+    vec: Literal["auto", "dummy", "subproc", "batched", "pettingzoo"] = "auto"
     """central mode: "batched" (one numpy-batched RSSLocalizationVectorEnv; what "auto" picks),
     "dummy" (SB3 DummyVecEnv of single envs, one process) or "subproc" (SB3 SubprocVecEnv, one
-    process per copy); the shared mode always uses the PettingZoo adapter ("auto")"""
+    process per copy); shared mode: "batched" (n_envs episodes x I UAVs as SB3 slots from one
+    simulation call per step; what "auto" picks) or "pettingzoo" ("dummy" too: n_envs copies
+    of the PettingZoo env, one step call each)"""
     terminate_on_success: bool = True
     """end a training episode at its first success (method.md section 6)"""
     observation: ObservationKind = "vector"
@@ -102,6 +120,10 @@ class TrainConfig:
     the model build the same (a config.json without it: "vector")"""
     likelihood_cells: int = 10
     """cells per side of the likelihood image (observation "likelihood" only)"""
+    agent_id: AgentIdKind = "none"
+    """shared mode: the agent identity appended to each UAV's observation ("none", "onehot",
+    "index"; rigid_env.core.config.ObservationConfig); UAVs that start together at one base
+    look alike to a shared policy without it (docs/method.md)"""
     learning_rate: float = 3e-4
     """Adam step size"""
     n_steps: int = 256
@@ -123,7 +145,7 @@ class TrainConfig:
     net_arch: tuple[int, ...] = (64, 64)
     """hidden layers of the policy and of the (separate) value network"""
     checkpoint_every: int = 50_000
-    """timesteps between checkpoints (0: only at the end)"""
+    """env steps between checkpoints (0: only at the end); the files are named by SB3's count"""
     device: str = "cpu"
     """torch device ("cpu", "cuda", "auto"); an MLP this small runs fastest on the CPU"""
     torch_threads: int = 1
@@ -135,10 +157,14 @@ class TrainConfig:
 
         if self.mode not in ("central", "shared"):
             fail("mode", "must be one of ('central', 'shared')")
-        if self.vec not in ("auto", "dummy", "subproc", "batched"):
-            fail("vec", "must be one of ('auto', 'dummy', 'subproc', 'batched')")
-        if self.vec not in ("auto", "dummy") and self.mode != "central":
+        if self.vec not in ("auto", "dummy", "subproc", "batched", "pettingzoo"):
+            fail("vec", "must be one of ('auto', 'dummy', 'subproc', 'batched', 'pettingzoo')")
+        if self.vec == "subproc" and self.mode != "central":
             fail("vec", f"{self.vec!r} needs mode='central'")
+        if self.vec == "pettingzoo" and self.mode != "shared":
+            fail("vec", f"{self.vec!r} needs mode='shared'")
+        if self.agent_id != "none" and self.mode != "shared":
+            fail("agent_id", "needs mode='shared' (the central observation has no agent identity)")
         for name, lo in (
             ("timesteps", 1),
             ("seed", 0),
@@ -150,32 +176,45 @@ class TrainConfig:
             ("torch_threads", 0),
         ):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < lo:
+            if isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Integral) or v < lo:
                 fail(name, f"must be an integer >= {lo}")
+            object.__setattr__(self, name, int(v))  # numpy integers too, stored as int
         for name in ("learning_rate", "clip_range", "max_grad_norm"):
             v = getattr(self, name)
-            if not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+            if not _real(v) or not math.isfinite(v) or v <= 0:
                 fail(name, "must be a finite number > 0")
+            object.__setattr__(self, name, float(v))
         for name in ("ent_coef", "vf_coef"):
             v = getattr(self, name)
-            if not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+            if not _real(v) or not math.isfinite(v) or v < 0:
                 fail(name, "must be a finite number >= 0")
+            object.__setattr__(self, name, float(v))
         if not 0.0 <= self.gae_lambda <= 1.0:
             fail("gae_lambda", "must lie in [0, 1]")
         arch = tuple(self.net_arch)
-        if not arch or any(isinstance(h, bool) or not isinstance(h, int) or h < 1 for h in arch):
+        if not arch or any(
+            isinstance(h, (bool, np.bool_)) or not isinstance(h, numbers.Integral) or h < 1
+            for h in arch
+        ):
             fail("net_arch", "must hold one or more integers >= 1")
-        object.__setattr__(self, "net_arch", arch)
+        object.__setattr__(self, "net_arch", tuple(int(h) for h in arch))
         if not isinstance(self.terminate_on_success, bool):
             fail("terminate_on_success", "must be a bool")
         # a bad observation option: ObservationConfig's ValueError, naming the field
-        ObservationConfig(observation=self.observation, likelihood_cells=self.likelihood_cells)
+        ObservationConfig(
+            observation=self.observation,
+            likelihood_cells=self.likelihood_cells,
+            agent_id=self.agent_id,
+        )
 
     @property
     def observation_config(self) -> ObservationConfig:
-        """The env observation of the run (``observation``, ``likelihood_cells``)."""
+        """The env observation of the run (``observation``, ``likelihood_cells``,
+        ``agent_id``)."""
         return ObservationConfig(
-            observation=self.observation, likelihood_cells=self.likelihood_cells
+            observation=self.observation,
+            likelihood_cells=self.likelihood_cells,
+            agent_id=self.agent_id,
         )
 
 
@@ -188,7 +227,7 @@ class TrainResult:
     model_path: Path | None
     """``model.zip`` (None when the run was interrupted)"""
     num_timesteps: int
-    """SB3 timesteps reached (all runs of the folder together)"""
+    """SB3 timesteps reached (all runs of the folder together; shared mode: I per env step)"""
     env_steps: int
     """env epochs stepped in this call (timesteps / I in the shared mode)"""
     wall_time_s: float
@@ -220,6 +259,11 @@ def make_vec_env(
         "likelihood_cells": cfg.likelihood_cells,
     }
     if cfg.mode == "shared":
+        kw["agent_id"] = cfg.agent_id
+        if cfg.vec in ("batched", "auto"):
+            from agents.sb3_adapters import SharedBatchedVecEnv
+
+            return VecMonitor(SharedBatchedVecEnv(cfg.n_envs, scenario, **kw))
         from agents.sb3_adapters import ParallelEnvVecEnv
         from rigid_env.envs.pettingzoo_env import RSSLocalizationParallelEnv
 
@@ -289,6 +333,10 @@ def load_run_config(
     path = Path(folder) / "config.json"
     if not path.is_file():
         raise FileNotFoundError(f"no config.json in {folder} (not a rigid-env train folder)")
+    owner = folder_owner(folder)  # an evaluation's or a suite's config: a one-line refusal
+    if owner != "rigid-env train":
+        by = "not by rigid-env" if owner == "other" else f"by {owner}"
+        raise ValueError(f"{path} is not the config.json of a rigid-env train run (written {by})")
     d = json.loads(path.read_text())
 
     def tup(v: Any) -> Any:
@@ -340,14 +388,15 @@ def _safe_objects(path: Path, cfg: TrainConfig, scenario: ScenarioConfig) -> dic
     except ImportError:  # stable-baselines3 < 2.6
         from stable_baselines3.common.utils import get_schedule_fn  # type: ignore[assignment]
 
-    from rigid_env.core.observation import obs_bounds
+    from rigid_env.core.observation import agent_obs_bounds, obs_bounds
 
     try:
         with zipfile.ZipFile(path) as z:
             data = json.loads(z.read("data"))
     except (zipfile.BadZipFile, KeyError, ValueError, OSError) as exc:
         raise ValueError(f"{path} is not a stable-baselines3 model archive: {exc}") from exc
-    lo, hi = obs_bounds(scenario.num_uavs, cfg.observation_config)
+    bounds = obs_bounds if cfg.mode == "central" else agent_obs_bounds
+    lo, hi = bounds(scenario.num_uavs, cfg.observation_config)
     known: dict[str, Any] = {
         "policy_class": ActorCriticPolicy,  # what PPO("MlpPolicy") uses
         "observation_space": spaces.Box(lo, hi, dtype=np.float32),
@@ -383,6 +432,17 @@ def load_ppo(
     path = Path(path)
     objects = _safe_objects(path, cfg, scenario)
     return PPO.load(path, env=env, device=device, custom_objects=objects, **kwargs)
+
+
+_ENV_UNIT, _SB3_UNIT = "env_steps", "sb3_timesteps"
+"""``config.json``'s ``timesteps_unit``: what ``TrainConfig.timesteps`` counts (a file without
+it is older: SB3 timesteps, which differ from env steps in the shared mode only)."""
+
+
+def _sb3_per_env_step(cfg: TrainConfig, scenario: ScenarioConfig, unit: str) -> int:
+    """SB3 timesteps per unit of ``cfg.timesteps``: ``I`` for a shared run counted in env
+    steps (SB3 counts one timestep per UAV slot), else 1."""
+    return scenario.num_uavs if cfg.mode == "shared" and unit == _ENV_UNIT else 1
 
 
 def _derived_seed(seed: int, timesteps: int) -> int:
@@ -445,6 +505,7 @@ def train(
         cfg = dataclasses.replace(cfg, out=f"out/train-{stamp}")
     assert cfg.out is not None
     out = Path(cfg.out)
+    check_owner(out, "rigid-env train")  # an evaluation's or a suite's folder: never replaced
     if resume and not (out / "config.json").is_file():
         raise FileNotFoundError(
             f"nothing to resume: no config.json in {out} (not a rigid-env train folder)"
@@ -523,12 +584,16 @@ def _train_locked(
             )
         saved, scenario, estimator, reward = load_run_config(out)
         cfg = dataclasses.replace(saved, timesteps=cfg.timesteps, out=str(out))
+        unit = json.loads((out / "config.json").read_text()).get("timesteps_unit", _SB3_UNIT)
+        if unit == _SB3_UNIT and cfg.mode == "shared":  # a shared run of the PettingZoo path
+            cfg = dataclasses.replace(cfg, vec="pettingzoo")
+        scale = _sb3_per_env_step(cfg, scenario, unit)
         good = complete_checkpoints(ckpt_dir, warn=sys.stderr)
         last = good[0] if good else None
-        if last is not None and cfg.timesteps < last[1]:
+        if last is not None and cfg.timesteps * scale < last[1]:
             raise ValueError(
-                f"--timesteps {cfg.timesteps} is below the {last[1]} timesteps the run in {out} "
-                f"has done; give a larger total (the saved one is {saved.timesteps})"
+                f"--timesteps {cfg.timesteps} is below the {last[1] // scale} timesteps the run "
+                f"in {out} has done; give a larger total (the saved one is {saved.timesteps})"
             )
         if last is None:
             print(
@@ -550,13 +615,18 @@ def _train_locked(
                 )
             _remove_run(out)
         out.mkdir(parents=True, exist_ok=True)
+        unit = _ENV_UNIT
+        scale = _sb3_per_env_step(cfg, scenario, unit)
     assert estimator is not None and reward is not None
     config_doc = {
+        TOOL_KEY: "rigid-env train",
         "train": _to_json(cfg),
         "scenario": _to_json(scenario),
         "estimator": _to_json(estimator),
         "reward": _to_json(reward),
         "ppo_gamma": reward.gamma,
+        "timesteps_unit": unit,
+        "sb3_total_timesteps": cfg.timesteps * scale,
         "versions": _versions(),
         "command": list(command) if command is not None else None,
     }
@@ -569,7 +639,7 @@ def _train_locked(
     if cfg.torch_threads:
         torch.set_num_threads(cfg.torch_threads)
     venv = make_vec_env(cfg, scenario, estimator, reward)
-    group = scenario.num_uavs if cfg.mode == "shared" else 1
+    group = scenario.num_uavs if cfg.mode == "shared" else 1  # slots per episode
     if last is not None:
         model = load_ppo(
             last[0], cfg, scenario, env=venv, device=cfg.device, tensorboard_log=str(tb_dir)
@@ -600,19 +670,20 @@ def _train_locked(
             verbose=verbose,
         )
     start = int(model.num_timesteps)
-    remaining = cfg.timesteps - start
+    total = cfg.timesteps * scale  # in SB3 timesteps (slots)
+    remaining = total - start
     model_path = out / "model.zip"
     if remaining <= 0:  # the run is complete (its last checkpoint is its end)
         venv.close()
         if not model_path.exists():
             save_model(model, model_path)
         return TrainResult(out, model_path, start, 0, 0.0, model)
-    ckpt = CheckpointCallback(ckpt_dir, cfg.checkpoint_every)
+    ckpt = CheckpointCallback(ckpt_dir, cfg.checkpoint_every * scale)
     callbacks = CallbackList(
         [
             EpisodeStatsCallback(group_size=group, csv_path=out / "curves.csv"),
             ckpt,
-            ProgressCallback(cfg.timesteps, desc=f"train {cfg.mode}", enabled=progress),
+            ProgressCallback(total, desc=f"train {cfg.mode}", enabled=progress),
         ]
     )
     t0 = time.perf_counter()

@@ -15,7 +15,12 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from rigid_env.cliargs import add_dataclass_options, dataclass_from_options, given_options
+from rigid_env.cliargs import (
+    _parser_for,
+    add_dataclass_options,
+    dataclass_from_options,
+    given_options,
+)
 from rigid_env.core.config import (
     REWARD_KINDS,
     EstimatorConfig,
@@ -31,7 +36,7 @@ __all__ = ["EXIT_CODES", "main"]
 EXIT_OK, EXIT_EPISODE_FAILED, EXIT_USAGE, EXIT_IO, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 EXIT_CODES: dict[int, str] = {
     EXIT_OK: "success",
-    EXIT_EPISODE_FAILED: "evaluate: some episode failed (its seed in the message)",
+    EXIT_EPISODE_FAILED: "evaluate or suite: some episode failed (its seed in the message)",
     EXIT_USAGE: "bad input: an option or config value, a taken or locked --out, nothing to resume",
     EXIT_IO: "I/O error or missing file: read-only or full disk, a missing model or folder",
     EXIT_INTERRUPTED: "interrupted (Ctrl-C); --resume continues",
@@ -52,8 +57,10 @@ def _demo(ns: argparse.Namespace) -> int:
     from rigid_env.envs.gym_env import RSSLocalizationEnv
     from rigid_env.envs.render import Renderer
 
-    scenario = dataclass_from_options(ScenarioConfig, ns)
-    env = RSSLocalizationEnv(scenario)
+    if ns.seed < 0:  # numpy's own message ("expected non-negative integer") names no option
+        raise ValueError(f"--seed must be an integer >= 0, got {ns.seed}")
+    scenario = scenario_from_options(ns)
+    env = RSSLocalizationEnv(scenario, estimator=_estimator_from_options(ns, scenario))
     policy = make_policy(ns.policy)
     out = Path(ns.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -98,22 +105,27 @@ def _suite(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
         REFERENCE_POLICIES,
         SuiteConfig,
         leaderboard_tables,
+        resume_config,
         run_suite,
     )
 
-    config = SuiteConfig(
-        scenarios=tuple(ns.scenario) if ns.scenario else SuiteConfig().scenarios,
-        policies=REFERENCE_POLICIES + tuple(ns.policy or ()),
-        models=ns.models,
-        episodes=ns.episodes,
-        base_seed=ns.seed,
-    )
+    given: dict[str, Any] = {
+        "scenarios": tuple(ns.scenario) if ns.scenario else None,
+        "policies": REFERENCE_POLICIES + tuple(ns.policy) if ns.policy else None,
+        "models": ns.models,
+        "episodes": ns.episodes,
+        "base_seed": ns.seed,
+    }
+    given = {k: v for k, v in given.items() if v is not None}
+    # resume: the stored options; a given one that differs is refused
+    config = resume_config(ns.out, **given) if ns.resume else SuiteConfig(**given)
     command = ["rigid-env", *(argv if argv is not None else sys.argv[1:])]
     board = run_suite(
         config,
         ns.out,
         workers=ns.workers,
         backend=ns.backend,
+        ray_address=ns.ray_address,
         resume=ns.resume,
         force=ns.force,
         progress=not ns.no_progress,
@@ -121,6 +133,17 @@ def _suite(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
     )
     print(leaderboard_tables(board))
     print(f"wrote {ns.out}")
+    failed = board.get("failed_episodes") or []
+    if failed:
+        print(
+            f"rigid-env: {len(failed)} episode(s) failed: "
+            + ", ".join(f"{f['scenario']} {f['policy']} seed {f['seed']}" for f in failed[:20])
+            + (" ..." if len(failed) > 20 else "")
+            + f" (tracebacks in {ns.out}/<scenario>/evaluate.log; those policies' numbers use "
+            "their complete episodes; once the cause is fixed, rerun with --resume)",
+            file=sys.stderr,
+        )
+        return EXIT_EPISODE_FAILED
     return EXIT_OK
 
 
@@ -131,15 +154,40 @@ def _warmup(ns: argparse.Namespace) -> int:
     return 0
 
 
-def _bench(ns: argparse.Namespace) -> int:
+def _bench(ns: argparse.Namespace, argv: Sequence[str] | None = None) -> int:
+    import dataclasses
+
     out = Path(ns.out)
     res: dict[str, Any]
+    # the scenario only when asked for: each benchmark's own default otherwise (the paper's;
+    # the team entries of bench train: rigid_env/RSSSearchTeam-v0)
+    asked = hasattr(ns, "scenario") or any(
+        hasattr(ns, f.name) for f in dataclasses.fields(ScenarioConfig)
+    )
+    if ns.what == "compare":
+        return _bench_compare(ns, out, asked, argv)
+    scenario = scenario_from_options(ns) if asked else None
+    # the scenario's own estimator where it sets one (the unknown power); else the benchmark's
+    estimator = None
+    if scenario is not None and scenario_estimator_fields(ns):
+        estimator = _estimator_from_options(ns, scenario)
+    if estimator is not None and ns.what in ("planners", "train"):
+        raise ValueError(
+            f"bench {ns.what} times the estimator's default model; --scenario {ns.scenario} "
+            f"sets the estimator's {sorted(scenario_estimator_fields(ns))} (bench env and bench "
+            "vector take it)"
+        )
     if ns.what == "env":
         from rigid_env.bench.env import run_env_bench
 
         steps = {} if ns.steps is None else {"steps": ns.steps}
         res = run_env_bench(
-            out, accuracy_episodes=ns.accuracy_episodes, startup=ns.startup, **steps
+            out,
+            accuracy_episodes=ns.accuracy_episodes,
+            startup=ns.startup,
+            scenario=scenario,
+            estimator=estimator,
+            **steps,
         )
         keys = [
             "gym_raw_steps_per_s",
@@ -152,17 +200,18 @@ def _bench(ns: argparse.Namespace) -> int:
     elif ns.what == "train":
         from agents.bench_train import run_train_bench
 
-        res = run_train_bench(out, **({} if ns.steps is None else {"timesteps": ns.steps}))
+        steps = {} if ns.steps is None else {"timesteps": ns.steps, "team_timesteps": ns.steps}
+        res = run_train_bench(out, scenario=scenario, **steps)
         keys = [k for k in res if k.startswith("goal")]
     elif ns.what == "vector":
         from rigid_env.bench.vector import run_vector_bench
 
-        res = run_vector_bench(out)
+        res = run_vector_bench(out, scenario=scenario, estimator=estimator)
         keys = ["goal"] if "goal" in res else []
     else:
         from rigid_env.bench.planners import run_planner_bench
 
-        res = run_planner_bench(out, quick=ns.quick)
+        res = run_planner_bench(out, quick=ns.quick, scenario=scenario)
         keys = [k for k in res if k.startswith("goal")]
     for k in keys:
         v = res[k]
@@ -171,11 +220,55 @@ def _bench(ns: argparse.Namespace) -> int:
     return 0
 
 
+def _bench_compare(
+    ns: argparse.Namespace, out: Path, scenario_asked: bool, argv: Sequence[str] | None
+) -> int:
+    from rigid_env.bench.compare import MEASURES, run_compare_bench
+
+    if ns.base is None:
+        raise ValueError("bench compare needs --base REV, the git revision to time against")
+    if scenario_asked:
+        raise ValueError("bench compare times the paper scenario; it takes no scenario options")
+    steps = {} if ns.steps is None else {"steps": ns.steps}
+    res = run_compare_bench(
+        out,
+        base=ns.base,
+        rounds=ns.rounds,
+        num_envs=ns.compare_num_envs,
+        command=["rigid-env", *(argv if argv is not None else sys.argv[1:])],
+        **steps,
+    )
+    for m in MEASURES:
+        r = res["ratio_new_to_old"][m]
+        print(f"{m:20s} new/old median {r['median']:.3f} (min {r['min']:.3f}, max {r['max']:.3f})")
+    print(f"goal (every median >= {res['goal']['at_least']:.2f}): {res['goal']['met']}")
+    print(f"wrote {out / 'compare.json'}")
+    return 0
+
+
+def _planner_help(indent: str = "    ") -> str:
+    """The planners of the one registry (baselines.PLANNERS), a line each, for the help."""
+    import textwrap
+
+    from baselines import PLANNERS  # baselines depend on rigid_env: imported when needed
+
+    width = max(len(n) for n in PLANNERS)
+    lines = []
+    for p in PLANNERS.values():
+        lines += textwrap.wrap(
+            p.help,
+            width=94,
+            initial_indent=f"{indent}{p.name:<{width}}  ",
+            subsequent_indent=indent + " " * (width + 2),
+        )
+    return "\n".join(lines) + "\n"
+
+
 _EVALUATE_EPILOG = (
     """\
 policies (--policy, repeatable): [LABEL=]NAME[:KEY=VALUE,...]
-  NAME      a planner of baselines (fim, full_svd, r, rs, rsv, rigidity, random, straight) or
-            the dotted path of a factory (package.module.callable) returning a policy
+  NAME      a planner of baselines (below) or the dotted path of a factory
+            (package.module.callable) returning a policy
   KEY=VALUE a planner option (JSON value, 'none', or a string), e.g. rsv:prune_k=40
   LABEL     the name in tables and figures (default: the spec itself)
   examples  --policy fim --policy full_svd=full_svd:solver=exact
@@ -183,6 +276,9 @@ policies (--policy, repeatable): [LABEL=]NAME[:KEY=VALUE,...]
   default   the paper's five: fim, full_svd (Monte Carlo with solver=exact), r, rs, rsv
   Timing episodes (--timing-episodes) always use the preset's literal solver (any solver=
   option dropped); only they feed figures/decision_time.png.
+
+planners (baselines.PLANNERS):
+{planners}
 
 outputs (in --out): config.json, records.csv.gz (per episode and epoch), timing.csv.gz,
   episodes.csv, summary.json, summary.md, figures/*.png, evaluate.log (failures)
@@ -195,10 +291,86 @@ one run per --out at a time: a second one is refused while the first holds out/.
 )
 
 
+def add_scenario_options(parser: argparse.ArgumentParser) -> None:
+    """``--scenario ID`` and one option per :class:`ScenarioConfig` field (which override the
+    scenario's values); :func:`scenario_from_options` resolves them."""
+    group = parser.add_argument_group("scenario")
+    group.add_argument(
+        "--scenario",
+        metavar="ID",
+        default=argparse.SUPPRESS,
+        help="a registered scenario (rigid_env.SCENARIOS: "
+        + ", ".join(sorted(SCENARIOS))
+        + "); the scenario options below override its fields (default: the paper's scenario, "
+        "ScenarioConfig())",
+    )
+    add_dataclass_options(parser, ScenarioConfig, title="scenario fields")
+
+
+def scenario_from_options(ns: argparse.Namespace) -> ScenarioConfig:
+    """The scenario of the options of :func:`add_scenario_options`: ``--scenario``'s config
+    (or the default one), each ScenarioConfig option given replacing that field.
+
+    An unknown id is a ``ValueError`` listing the registered ones (``main``: one line, exit 2).
+    """
+    import dataclasses
+
+    base = ScenarioConfig()
+    if hasattr(ns, "scenario"):
+        if ns.scenario not in SCENARIOS:
+            raise ValueError(
+                f"unknown --scenario {ns.scenario!r}; registered: {', '.join(sorted(SCENARIOS))}"
+            )
+        base = SCENARIOS[ns.scenario].config()
+    given = given_options(ScenarioConfig, ns)
+    return dataclasses.replace(base, **given) if given else base
+
+
+def scenario_estimator_fields(ns: argparse.Namespace) -> dict[str, Any]:
+    """The EstimatorConfig fields that ``--scenario``'s scenario sets (its
+    :attr:`~rigid_env.envs.scenarios.Scenario.estimator`, e.g. the transmit power unknown);
+    none without ``--scenario``. Call after :func:`scenario_from_options` (which refuses an
+    unknown id)."""
+    return dict(SCENARIOS[ns.scenario].estimator) if hasattr(ns, "scenario") else {}
+
+
 def _estimator_from_options(ns: argparse.Namespace, scenario: ScenarioConfig) -> EstimatorConfig:
-    """The ``--estimator-*`` options given, the region (if not given) the scenario's own
+    """The estimator of ``scenario``: ``--scenario``'s estimator fields, each ``--estimator-*``
+    option given replacing its field, the region (if not given) the scenario's own
     (:func:`~rigid_env.core.config.estimator_for`)."""
-    return estimator_for(scenario, given_options(EstimatorConfig, ns, prefix="estimator_"))
+    fields = scenario_estimator_fields(ns)
+    fields.update(given_options(EstimatorConfig, ns, prefix="estimator_"))
+    return estimator_for(scenario, fields)
+
+
+def _resumed_experiment(ns: argparse.Namespace, out: Path, given: dict[str, Any]) -> Any:
+    """``evaluate --resume`` with options: the stored experiment with the given ones on top.
+
+    Stored dotted-path factories are rebuilt only when ``--policy`` names them again.
+    """
+    import dataclasses
+
+    from rigid_env.evaluation.orchestrate import refuse_stored_factories
+    from rigid_env.evaluation.store import stored_run
+
+    stored = stored_run(out)[0]
+    if "policies" not in given:
+        refuse_stored_factories(stored, out)
+    assert stored.estimator is not None
+    return dataclasses.replace(
+        stored,
+        scenario=scenario_from_options(ns)  # --scenario given: its config, not the stored one
+        if hasattr(ns, "scenario")
+        else dataclasses.replace(stored.scenario, **given_options(ScenarioConfig, ns)),
+        estimator=dataclasses.replace(
+            stored.estimator,
+            **{
+                **scenario_estimator_fields(ns),
+                **given_options(EstimatorConfig, ns, prefix="estimator_"),
+            },
+        ),
+        **given,
+    )
 
 
 def _evaluate(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
@@ -207,7 +379,9 @@ def _evaluate(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
 
     from rigid_env.evaluation import EvaluationConfig, PolicySpec, run_evaluation
 
-    scenario_given = any(hasattr(ns, f.name) for f in dataclasses.fields(ScenarioConfig))
+    scenario_given = hasattr(ns, "scenario") or any(
+        hasattr(ns, f.name) for f in dataclasses.fields(ScenarioConfig)
+    )
     estimator_given = any(
         hasattr(ns, "estimator_" + f.name) for f in dataclasses.fields(EstimatorConfig)
     )
@@ -223,22 +397,27 @@ def _evaluate(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
     given = {k: v for k, v in experiment_opts.items() if v is not None}
     if given.get("timing_horizon_epochs") == 0:
         given["timing_horizon_epochs"] = None  # 0: the scenario's horizon
+    if "policies" in given:
+        given["policies"] = tuple(PolicySpec.parse(p) for p in given["policies"])
+    if "report_times_s" in given:
+        given["report_times_s"] = tuple(given["report_times_s"])
+    out = ns.out
+    if out is None:
+        stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+        out = f"out/evaluate-{stamp}"
     config: EvaluationConfig | None = None
-    if given or scenario_given or estimator_given or not ns.resume:
-        if "policies" in given:
-            given["policies"] = tuple(PolicySpec.parse(p) for p in given["policies"])
-        if "report_times_s" in given:
-            given["report_times_s"] = tuple(given["report_times_s"])
-        scenario = dataclass_from_options(ScenarioConfig, ns)
+    if ns.resume:
+        if given or scenario_given or estimator_given:
+            # the stored options, with the ones given on top: run_evaluation refuses the
+            # resume (naming the options) if any of them changes the stored experiment
+            config = _resumed_experiment(ns, Path(out), given)
+    else:
+        scenario = scenario_from_options(ns)
         config = EvaluationConfig(
             scenario=scenario,
             estimator=_estimator_from_options(ns, scenario),
             **given,
         )
-    out = ns.out
-    if out is None:
-        stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
-        out = f"out/evaluate-{stamp}"
     command = ["rigid-env", *(argv if argv is not None else sys.argv[1:])]
     res = run_evaluation(
         config,
@@ -268,8 +447,10 @@ def _evaluate(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
 _TRAIN_EPILOG = (
     """\
 modes: central  one policy steers every UAV (Gymnasium env, MultiDiscrete([41] * I))
-       shared   one policy shared by every UAV, each on its own observation (PettingZoo env);
-                timesteps count UAV steps (I per epoch)
+       shared   one policy shared by every UAV, each on its own observation (--agent-id
+                onehot|index adds its identity); --num-envs N episodes x I UAVs are SB3 slots
+                of one batched simulation call per step (--vec pettingzoo: N copies of the
+                PettingZoo env); --timesteps counts env steps (SB3 gets timesteps x I)
 rewards (--reward, or --reward-kind): rigidity (sigma_k shaping), sparse, fim (log det J
   shaping), error (the estimate's error against the true target: a privileged potential);
   weights --reward-w-shaping, --reward-w-success, --reward-w-time; --reward-gamma is also
@@ -336,6 +517,10 @@ def _missing_rl_packages() -> list[str]:
 def _train(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
     import dataclasses
 
+    if getattr(ns, "algo", "ppo") != "ppo":
+        return _train_marl(ns, argv)
+    if hasattr(ns, "critic_arch"):
+        raise ValueError("--critic-arch is an option of --algo mappo|ippo (PPO's net_arch is both)")
     missing = _missing_rl_packages()
     if missing:
         print(
@@ -369,7 +554,7 @@ def _train(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
         scenario = estimator = reward = None
     else:
         cfg = dataclass_from_options(TrainConfig, ns)
-        scenario = dataclass_from_options(ScenarioConfig, ns)
+        scenario = scenario_from_options(ns)
         estimator = _estimator_from_options(ns, scenario)
         reward = dataclass_from_options(RewardConfig, ns, prefix="reward_")
     try:
@@ -400,6 +585,83 @@ def _train(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
     return EXIT_OK
 
 
+def _train_marl(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
+    """``rigid-env train --algo mappo|ippo``: :func:`agents.marl.train_marl`."""
+    import dataclasses
+    import importlib.util
+
+    missing = [m for m in ("torch", "torchrl", "tensordict") if importlib.util.find_spec(m) is None]
+    if missing:
+        print(
+            f"rigid-env: error: --algo {ns.algo} needs the marl extra ({', '.join(missing)} not "
+            'installed); install it with: pip install "rigid-env[marl]"',
+            file=sys.stderr,
+        )
+        return EXIT_USAGE
+    from agents.marl import MarlConfig, load_marl_run_config, train_marl
+    from agents.ppo import TrainConfig
+
+    marl_fields = {f.name for f in dataclasses.fields(MarlConfig)}
+    ppo_only = sorted(k for k in given_options(TrainConfig, ns) if k not in marl_fields)
+    if ppo_only:
+        flags = ", ".join("--" + k.replace("_", "-") for k in ppo_only)
+        raise ValueError(f"{flags}: option(s) of --algo ppo, not of --algo {ns.algo}")
+    command = ["rigid-env", *(argv if argv is not None else sys.argv[1:])]
+    if ns.resume:
+        if not hasattr(ns, "out"):
+            raise ValueError("--resume needs --out, the folder of the run to continue")
+        allowed = {"out", "timesteps", "func", "command", "algo", *_TRAIN_RUN_OPTIONS}
+        extra = sorted(k for k in vars(ns) if k not in allowed)
+        if extra:
+            flags = ", ".join("--" + k.replace("_", "-") for k in extra)
+            raise ValueError(
+                f"with --resume the saved config.json is used; only --timesteps may change, "
+                f"got {flags}"
+            )
+        try:
+            saved = load_marl_run_config(ns.out)[0]
+        except FileNotFoundError as exc:
+            print(f"rigid-env: error: {exc}", file=sys.stderr)
+            return EXIT_USAGE
+        if saved.algo != ns.algo:
+            raise ValueError(f"the run in {ns.out} is --algo {saved.algo}, not {ns.algo}")
+        cfg = dataclasses.replace(
+            saved, out=ns.out, timesteps=getattr(ns, "timesteps", saved.timesteps)
+        )
+        scenario = estimator = reward = None
+    else:
+        cfg = dataclass_from_options(MarlConfig, ns)
+        scenario = scenario_from_options(ns)
+        estimator = _estimator_from_options(ns, scenario)
+        reward = dataclass_from_options(RewardConfig, ns, prefix="reward_")
+    try:
+        res = train_marl(
+            cfg,
+            scenario,
+            estimator,
+            reward,
+            resume=ns.resume,
+            force=ns.force,
+            progress=not ns.no_progress,
+            command=command,
+        )
+    except FileNotFoundError as exc:
+        print(f"rigid-env: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    print(f"algo              {cfg.algo}")
+    print(f"env steps         {res.env_steps_total}")
+    if res.env_steps:
+        print(f"env steps/s       {res.env_steps_per_s:.1f}")
+    else:
+        print("env steps/s       - (the run had already reached its timesteps)")
+    if res.model_path is None:
+        print(f"interrupted; continue with: rigid-env train --algo {cfg.algo} --out {res.out} "
+              "--resume")  # fmt: skip
+        return EXIT_INTERRUPTED
+    print(f"wrote             {res.model_path}")
+    return EXIT_OK
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="rigid-env",
@@ -416,12 +678,19 @@ def build_parser() -> argparse.ArgumentParser:
 
     d = sub.add_parser("demo", help="run one episode, print a summary, write a PNG (and GIF)")
     d.add_argument("--out", default="out/demo", help="output folder (default: out/demo)")
-    d.add_argument("--policy", default="rsv", help="policy name from baselines (default: rsv)")
+    from baselines import available_policies
+
+    d.add_argument(
+        "--policy",
+        default="rsv",
+        metavar="{" + ",".join(available_policies()) + "}",
+        help="a planner of baselines.PLANNERS (default: rsv; see rigid-env evaluate --help)",
+    )
     d.add_argument("--seed", type=int, default=0, help="episode seed (default: 0)")
     d.add_argument("--no-gif", dest="gif", action="store_false", help="skip the GIF")
     d.add_argument("--frame-every", type=int, default=5, help="epochs between GIF frames")
     d.add_argument("--likelihood", action="store_true", help="draw the likelihood surface")
-    add_dataclass_options(d, ScenarioConfig, title="scenario")
+    add_scenario_options(d)
     d.set_defaults(func=_demo)
 
     su = sub.add_parser(
@@ -451,12 +720,30 @@ def build_parser() -> argparse.ArgumentParser:
         help="folder of trained models MODELS/<scenario>/<run>/model.zip, run as ppo-<run> "
         "(security: loading a model file from someone else can run code; see README)",
     )
-    su.add_argument("--episodes", type=int, default=250, help="episodes per policy (default 250)")
-    su.add_argument("--seed", type=int, default=0, help="base seed of the episodes (default 0)")
-    su.add_argument("--workers", type=int, help="parallel episodes (default: os.cpu_count())")
+    su.add_argument(
+        "--episodes", type=int, help="episodes per policy (default 250; at most 1,000,000)"
+    )
+    su.add_argument("--seed", type=int, help="base seed of the episodes (default 0)")
+    su.add_argument(
+        "--workers",
+        type=int,
+        help="parallel episodes (default: os.cpu_count(); never more than a scenario's episodes; "
+        "at most 4 per core)",
+    )
     su.add_argument("--backend", choices=["process", "ray"], default="process")
-    su.add_argument("--resume", action="store_true", help="continue the suite in --out")
-    su.add_argument("--force", action="store_true", help="replace the suite in --out")
+    su.add_argument(
+        "--ray-address", help="Ray cluster address (default: $RAY_ADDRESS, else a local Ray)"
+    )
+    su.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the suite in --out with its stored options (a different one is refused)",
+    )
+    su.add_argument(
+        "--force",
+        action="store_true",
+        help="replace the suite in --out (only a folder that rigid-env suite wrote)",
+    )
     su.add_argument("--no-progress", action="store_true", help="no progress bar")
     su.set_defaults(func=_suite)
 
@@ -469,7 +756,7 @@ def build_parser() -> argparse.ArgumentParser:
     w.set_defaults(func=_warmup)
 
     b = sub.add_parser("bench", help="benchmarks that write their figures to files")
-    b.add_argument("what", choices=["env", "planners", "vector", "train"])
+    b.add_argument("what", choices=["env", "planners", "vector", "train", "compare"])
     b.add_argument(
         "--out",
         default="out/bench",
@@ -479,7 +766,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument(
         "--steps",
         type=int,
-        help="env steps per measurement (env, default 20000); timesteps per case (train, "
+        help="env steps per measurement (env, default 20000); env steps per case (train, "
         "default 16384)",
     )
     b.add_argument(
@@ -487,11 +774,24 @@ def build_parser() -> argparse.ArgumentParser:
     )
     b.add_argument("--quick", action="store_true", help="a small, fast run (planners)")
     b.add_argument(
+        "--base",
+        help="compare: the git revision to time against this checkout (required by compare)",
+    )
+    b.add_argument("--rounds", type=int, default=7, help="compare: alternating rounds (default: 7)")
+    b.add_argument(
+        "--num-envs-compare",
+        dest="compare_num_envs",
+        type=int,
+        default=1024,
+        help="compare: the batched env's size (default: 1024)",
+    )
+    b.add_argument(
         "--no-startup",
         dest="startup",
         action="store_false",
         help="skip timing a new process's first step with a cold and a warm numba cache (env)",
     )
+    add_scenario_options(b)
     b.set_defaults(func=_bench)
 
     e = sub.add_parser(
@@ -500,7 +800,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Run every policy on the same episode seeds (common random numbers), in "
         "parallel, writing each episode as it finishes; then merge the records, print the "
         "summary table and draw the figures. With no options: the paper's experiment.",
-        epilog=_EVALUATE_EPILOG,
+        epilog=_EVALUATE_EPILOG.replace("{planners}", _planner_help().rstrip("\n")),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     e.add_argument(
@@ -509,7 +809,12 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="SPEC",
         help="[LABEL=]NAME[:KEY=VALUE,...], repeatable (default: the paper's five; see below)",
     )
-    e.add_argument("--episodes", type=int, help="Monte Carlo episodes per policy (default: 250)")
+    e.add_argument(
+        "--episodes",
+        type=int,
+        help="Monte Carlo episodes per policy (default: 250; at most 1,000,000, and "
+        "episodes * policies * (horizon + 1) at most 10,000,000)",
+    )
     e.add_argument("--seed", type=int, help="base seed of the episode seeds (default: 0)")
     e.add_argument(
         "--timing-episodes",
@@ -535,7 +840,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     e.add_argument("--out", help="output folder (default: a new out/evaluate-<date>-<time>)")
     e.add_argument(
-        "--workers", type=int, help="parallel episodes (default: os.cpu_count(); 1: in-process)"
+        "--workers",
+        type=int,
+        help="parallel episodes (default: os.cpu_count(); never more than the episodes to run; "
+        "1: in-process; at most 4 per core); each policy's first episode runs alone first, to "
+        "compile the kernels once",
     )
     e.add_argument(
         "--backend",
@@ -546,10 +855,19 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument(
         "--ray-address", help="Ray cluster address (default: $RAY_ADDRESS, else a local Ray)"
     )
-    e.add_argument("--resume", action="store_true", help="continue the interrupted run in --out")
-    e.add_argument("--force", action="store_true", help="replace an earlier evaluation in --out")
+    e.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the interrupted run in --out with its stored options (a different one "
+        "is refused; a stored dotted-path --policy runs only when given again)",
+    )
+    e.add_argument(
+        "--force",
+        action="store_true",
+        help="replace an earlier evaluation in --out (never a train run's or a suite's folder)",
+    )
     e.add_argument("--no-progress", action="store_true", help="no progress bar")
-    add_dataclass_options(e, ScenarioConfig, title="scenario")
+    add_scenario_options(e)
     add_dataclass_options(e, EstimatorConfig, prefix="estimator_", title="estimator")
     e.set_defaults(func=_evaluate)
 
@@ -570,6 +888,22 @@ def build_parser() -> argparse.ArgumentParser:
         default=argparse.SUPPRESS,
         help="the reward's kind (short for --reward-kind; default: 'rigidity')",
     )
+    t.add_argument(
+        "--algo",
+        choices=("ppo", "mappo", "ippo"),
+        default="ppo",
+        help="ppo: stable-baselines3 PPO (--mode central|shared); mappo, ippo: TorchRL's PPO "
+        "loss on the batched multi-agent env, one actor shared by the UAVs (extra marl; "
+        "timesteps are env steps; agents.marl.MarlConfig's defaults: 1024 envs, 32-step "
+        "rollouts, minibatches of 8192, 4 epochs, --agent-id onehot)",
+    )
+    t.add_argument(
+        "--critic-arch",
+        type=_parser_for(tuple[int, ...], "critic-arch")[0],
+        metavar="JSON",
+        default=argparse.SUPPRESS,
+        help="--algo mappo|ippo: hidden layers of the critic, e.g. '[64, 64]' (the default)",
+    )
     t.add_argument("--resume", action="store_true", help="continue the run in --out")
     t.add_argument(
         "--force",
@@ -586,7 +920,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=argparse.SUPPRESS,
         help="the same as --n-envs (Gymnasium's name)",
     )
-    add_dataclass_options(t, ScenarioConfig, title="scenario")
+    add_scenario_options(t)
     add_dataclass_options(t, EstimatorConfig, prefix="estimator_", title="estimator")
     add_dataclass_options(t, RewardConfig, prefix="reward_", title="reward")
     t.set_defaults(func=_train)
@@ -621,6 +955,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _train(ns, argv)
         if ns.func is _suite:
             return _suite(ns, argv)
+        if ns.func is _bench:
+            return _bench(ns, argv)
         return int(ns.func(ns))
     except (ValueError, FileExistsError) as exc:
         # bad config values, a taken or locked folder: one clear line, not a traceback
@@ -628,7 +964,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_USAGE
     except OSError as exc:  # read-only or full disk, a missing file: not "an episode failed"
         hint = ""
-        missing = isinstance(exc, FileNotFoundError)
+        missing = isinstance(exc, (FileNotFoundError, ConnectionError))  # nothing written
         if ns.func in (_evaluate, _train, _suite) and getattr(ns, "out", None) and not missing:
             hint = f" (once fixed, continue with --resume --out {ns.out})"
         print(f"rigid-env: error: {exc}{hint}", file=sys.stderr)

@@ -14,7 +14,7 @@ import pytest
 import rigid_env
 from baselines import available_policies
 from rigid_env import SCENARIOS
-from rigid_env.cli import _EVALUATE_EPILOG, build_parser
+from rigid_env.cli import build_parser
 from rigid_env.core.config import REWARD_KINDS, ScenarioConfig
 from rigid_env.core.motion import TARGET_MOTIONS, register_target_motion
 from rigid_env.envs.pettingzoo_env import parallel_env
@@ -58,9 +58,10 @@ def _option(parser: argparse.ArgumentParser, flag: str) -> argparse.Action:
 
 
 def test_the_cli_help_lists_are_the_registries() -> None:
-    planners = re.search(r"a planner of baselines \(([^)]*)\)", " ".join(_EVALUATE_EPILOG.split()))
-    assert planners is not None
-    assert sorted(planners.group(1).replace(" ", "").split(",")) == sorted(available_policies())
+    epilog = _subparser("evaluate").epilog or ""
+    block = epilog.split("planners (baselines.PLANNERS):\n", 1)[1].split("\n\n", 1)[0]
+    listed = [ln.split()[0] for ln in block.splitlines() if re.match(r"    \S", ln)]
+    assert sorted(listed) == sorted(available_policies())
     assert sorted(_option(_subparser("suite"), "--scenario").choices) == sorted(SCENARIOS)  # type: ignore[arg-type]
     assert list(_option(_subparser("train"), "--reward").choices) == list(REWARD_KINDS)  # type: ignore[arg-type]
     motion_help = _option(_subparser("evaluate"), "--target-motion").help or ""

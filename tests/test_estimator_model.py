@@ -341,7 +341,9 @@ def test_simulation_with_the_power_unknown_runs_the_estimator_kernels() -> None:
             numba.set_num_threads(prev)
         return sim, np.array(est)
 
-    sim, est5 = run(5, 2)
+    from rigid_env.core.kernels import numba_threads_available
+
+    sim, est5 = run(5, min(2, numba_threads_available()))
     _, est1 = run(1, 1)
     np.testing.assert_array_equal(est5[:, :1], est1)
     # the class path on the episodes' measurements: the same grid, estimate and bound

@@ -8,6 +8,7 @@ default grid-plus-refinement estimator against a 1 m reference grid on the same 
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import platform
@@ -57,17 +58,21 @@ def estimator_accuracy(
     seed: int = 0,
     reference_spacing_m: float = 1.0,
     scenario: ScenarioConfig | None = None,
+    estimator: EstimatorConfig | None = None,
 ) -> dict[str, Any]:
     """Default estimator against a fine reference grid on the same episodes (random actions).
 
     Both estimators see the same measurements; the reference keeps the same local refinement,
     so any difference comes from the coarse grid choosing another basin or a worse start.
+    ``estimator``: the estimator checked (default ``EstimatorConfig()``); the reference is it
+    with the fine grid.
     """
     from rigid_env.core.simulation import Simulation
 
     scen = scenario if scenario is not None else ScenarioConfig()
-    fast = Simulation(scen, EstimatorConfig(), RewardConfig(kind="sparse"))
-    ref_cfg = EstimatorConfig(grid_spacing_m=reference_spacing_m)
+    est = estimator if estimator is not None else EstimatorConfig()
+    fast = Simulation(scen, est, RewardConfig(kind="sparse"))
+    ref_cfg = dataclasses.replace(est, grid_spacing_m=reference_spacing_m)
     ref = Simulation(scen, ref_cfg, RewardConfig(kind="sparse"))
     diffs, err_fast, err_ref = [], [], []
     rng = np.random.default_rng(seed)
@@ -154,8 +159,14 @@ def run_env_bench(
     seed: int = 0,
     accuracy_scenario: ScenarioConfig | None = None,
     startup: bool = False,
+    scenario: ScenarioConfig | None = None,
+    estimator: EstimatorConfig | None = None,
 ) -> dict[str, Any]:
     """Run the benchmark and write ``out_dir / "env.json"``; returns the figures.
+
+    ``scenario``: the scenario of our envs' throughput and (unless ``accuracy_scenario`` is
+    given) of the estimator check; default the paper's. ``estimator``: our envs' (default:
+    the scenario's, :func:`~rigid_env.core.config.estimator_for`) and the estimator check's.
 
     ``startup``: also time a fresh process's first ``gym.make`` + ``reset`` + ``step``, with an
     empty numba cache (every kernel compiled) and then with that cache warm
@@ -171,7 +182,11 @@ def run_env_bench(
     from rigid_env.bench.planners import blas_threads
 
     with blas_threads(1) as blas:
-        results = _measure(steps, accuracy_episodes, seed, accuracy_scenario, startup)
+        if accuracy_scenario is None:
+            accuracy_scenario = scenario
+        results = _measure(
+            steps, accuracy_episodes, seed, accuracy_scenario, startup, scenario, estimator
+        )
     results["machine"]["blas_threads"] = blas
     atomic_write(out_dir / "env.json", (json.dumps(results, indent=2) + "\n").encode())
     return results
@@ -183,6 +198,8 @@ def _measure(
     seed: int,
     accuracy_scenario: ScenarioConfig | None,
     startup: bool,
+    scenario: ScenarioConfig | None = None,
+    estimator: EstimatorConfig | None = None,
 ) -> dict[str, Any]:
     results: dict[str, Any] = {
         "command": f"rigid-env bench env --steps {steps} --accuracy-episodes {accuracy_episodes}",
@@ -194,6 +211,8 @@ def _measure(
             "numpy": np.__version__,
         },
         "steps": steps,
+        "scenario": None if scenario is None else dataclasses.asdict(scenario),
+        "estimator": None if estimator is None else dataclasses.asdict(estimator),
     }
     from rigid_env.bench.vector import mpe_simple_spread_rate
 
@@ -203,11 +222,15 @@ def _measure(
     from rigid_env.envs.gym_env import RSSLocalizationEnv
     from rigid_env.envs.pettingzoo_env import parallel_env
 
-    results["gym_raw_steps_per_s"] = _steps_per_s(RSSLocalizationEnv(), steps, seed)
-    results["gym_make_steps_per_s"] = _steps_per_s(
-        gym.make("rigid_env/RSSLocalization-v0"), steps, seed
+    results["gym_raw_steps_per_s"] = _steps_per_s(
+        RSSLocalizationEnv(scenario, estimator=estimator), steps, seed
     )
-    results["parallel_env_steps_per_s"] = _steps_per_s(parallel_env(), steps, seed, parallel=True)
+    results["gym_make_steps_per_s"] = _steps_per_s(
+        gym.make("rigid_env/RSSLocalization-v0", config=scenario, estimator=estimator), steps, seed
+    )
+    results["parallel_env_steps_per_s"] = _steps_per_s(
+        parallel_env(config=scenario, estimator=estimator), steps, seed, parallel=True
+    )
     results["cartpole_v1_steps_per_s_after"] = _steps_per_s(cart, steps, seed)
     results["mpe_simple_spread_steps_per_s_after"] = mpe_simple_spread_rate(steps)
     results["ratio_gym_raw_to_cartpole"] = (
@@ -234,6 +257,6 @@ def _measure(
         results["startup"] = startup_times()
     if accuracy_episodes > 0:
         results["estimator_accuracy"] = estimator_accuracy(
-            accuracy_episodes, seed=seed, scenario=accuracy_scenario
+            accuracy_episodes, seed=seed, scenario=accuracy_scenario, estimator=estimator
         )
     return results

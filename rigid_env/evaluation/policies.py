@@ -10,11 +10,16 @@ from __future__ import annotations
 
 import importlib
 import json
+import os
 import re
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["PAPER_POLICIES", "PolicySpec"]
+__all__ = ["LEARNED_POLICIES", "PAPER_POLICIES", "PolicySpec", "dotted_factories"]
+
+LEARNED_POLICIES: tuple[str, ...] = ("ppo", "marl")
+"""The names of trained models: ``ppo:<model.zip>`` (SB3) and ``marl:<run folder>`` (MAPPO,
+IPPO); the text after the colon is their ``path``."""
 
 PAPER_POLICIES: tuple[str, ...] = (
     "fim",
@@ -81,8 +86,11 @@ class PolicySpec:
         label, eq, name = head.partition("=")
         if not eq:
             label, name = "", head
-        if name.strip() == "ppo" and opts and "=" not in opts:
-            opts = "path=" + opts  # ppo:<model.zip> is short for ppo:path=<model.zip>
+        if name.strip() in LEARNED_POLICIES and opts and ("=" not in opts or os.path.exists(opts)):
+            # ppo:<model.zip> is short for ppo:path=<model.zip> (marl:<run folder> likewise); an
+            # existing file or folder is a path whatever it holds (run folders named lr=3e-4,
+            # a,b or v1:final)
+            return cls(name=name.strip(), options=(("path", opts),), label=label.strip())
         options: list[tuple[str, Any]] = []
         for item in filter(None, (s.strip() for s in opts.split(","))):
             key, eq, value = item.partition("=")
@@ -110,6 +118,8 @@ class PolicySpec:
         opts = self.literal_options() if literal else dict(self.options)
         if self.name == "ppo":  # a trained PPO model (extra "rl"); see agents.ppo_policy
             return importlib.import_module("agents.ppo_policy").PPOPolicy(**opts)
+        if self.name == "marl":  # a MAPPO/IPPO run (extra "marl"); see agents.marl_policy
+            return importlib.import_module("agents.marl_policy").MarlPolicy(**opts)
         if self.name == "oracle":  # the suite's cheating reference, never a planner
             from rigid_env.evaluation.oracle import OraclePolicy
 
@@ -120,6 +130,11 @@ class PolicySpec:
         from baselines import make_policy
 
         return make_policy(self.name, **opts)
+
+    @property
+    def dotted(self) -> bool:
+        """Whether the name is a dotted path: :meth:`make` imports and calls that factory."""
+        return "." in self.name
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -132,3 +147,13 @@ class PolicySpec:
     @classmethod
     def from_json(cls, d: dict[str, Any]) -> PolicySpec:
         return cls(name=d["name"], options=tuple(d["options"].items()), label=d["label"])
+
+
+def dotted_factories(specs: Any) -> list[PolicySpec]:
+    """The specs whose :meth:`PolicySpec.make` would import and call a dotted-path factory.
+
+    A stored ``config.json`` or ``suite.json`` is data, not code: ``--resume`` rebuilds these
+    only when the user names them again on the command line (a shared folder whose file
+    names ``os.system`` must not run a command).
+    """
+    return [s for s in specs if s.dotted]

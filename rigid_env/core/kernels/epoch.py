@@ -18,8 +18,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import prange
 
+from rigid_env.core.kernels._cache import cached_njit
 from rigid_env.core.kernels.rigidity import queue_push
 from rigid_env.core.kernels.stages import (
     measure,
@@ -71,7 +72,7 @@ plain tuple, unpacked by these names in the kernel: numba's dispatch of a namedt
 microseconds more per call)."""
 
 
-@njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def _epoch_one(
     e: int,
     fly: bool,
@@ -130,7 +131,7 @@ def _epoch_one(
     phi_prev[e] = phi
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
+@cached_njit(parallel=True, error_model="numpy")
 def epoch_batch(
     idx: np.ndarray,
     fly: bool,
@@ -176,7 +177,7 @@ def epoch_batch(
         _epoch_one(idx[j], fly, new_headings[j], step_m, state, const, params, j, out)
 
 
-@njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def epoch_serial(
     idx: np.ndarray,
     fly: bool,
@@ -192,7 +193,7 @@ def epoch_serial(
         _epoch_one(idx[j], fly, new_headings[j], step_m, state, const, params, j, out)
 
 
-@njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def observe_batch(
     positions: np.ndarray,
     headings: np.ndarray,

@@ -28,7 +28,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import prange
+
+from rigid_env.core.kernels._cache import cached_njit
 
 __all__ = [
     "crlb_batch",
@@ -71,7 +73,7 @@ _MAGIC = 0x4330000000000000  # 2^52: the integer e in the low bits of 2^52 + e
 _TWO52 = 4503599627370496.0
 
 
-@njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def log_positive(x: np.ndarray, n: int, work: np.ndarray, out: np.ndarray) -> None:
     """``out[:n] = log(x[:n])`` for positive normal ``x`` (float64), within 1 ulp of libm.
 
@@ -100,7 +102,7 @@ def log_positive(x: np.ndarray, n: int, work: np.ndarray, out: np.ndarray) -> No
         out[j] = k * _LN2_HI - ((hfsq - (s * (hfsq + (t2 + t1)) + k * _LN2_LO)) - f)
 
 
-@njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def grid_add_one(
     sse: np.ndarray,
     grid_x: np.ndarray,
@@ -142,7 +144,7 @@ def grid_add_one(
         flat[q] += acc[q]
 
 
-@njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def _cell_logs(
     grid_x: np.ndarray,
     grid_y: np.ndarray,
@@ -170,7 +172,7 @@ def _cell_logs(
     log_positive(d2, ny * nx, work, lg)
 
 
-@njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def grid_add_profiled_one(
     sse: np.ndarray,
     moments: np.ndarray,
@@ -220,7 +222,7 @@ def grid_add_profiled_one(
         flat[q] = v if v > 0.0 else 0.0  # >= 0 up to rounding; the clamp keeps it a cost
 
 
-@njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def sse_one(
     x: float,
     y: float,
@@ -244,7 +246,7 @@ def sse_one(
     return _residuals(T[1], a, n, c, S[0])
 
 
-@njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def sse_profiled_one(
     x: float,
     y: float,
@@ -267,7 +269,7 @@ def sse_profiled_one(
     return _residuals_profiled(T[1], a, n, c, S[0])
 
 
-@njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def _ranges(
     x: float,
     y: float,
@@ -298,7 +300,7 @@ def _ranges(
 # them; every term is computed as written, only the order of the additions is LLVM's. That
 # order is fixed in the compiled code, the same for every episode, batch and thread count; it
 # can differ in the last bits between CPUs of other vector widths (AVX2 against AVX-512).
-@njit(cache=True, error_model="numpy", fastmath={"reassoc"})
+@cached_njit(error_model="numpy", fastmath={"reassoc"})
 def _residuals(lg: np.ndarray, a: np.ndarray, n: int, c: float, r: np.ndarray) -> float:
     """``r_k = c lg_k + a_k`` into ``r`` and ``sum_k r_k^2`` (the first ``n``)."""
     cost = 0.0
@@ -309,7 +311,7 @@ def _residuals(lg: np.ndarray, a: np.ndarray, n: int, c: float, r: np.ndarray) -
     return cost
 
 
-@njit(cache=True, error_model="numpy", fastmath={"reassoc"})
+@cached_njit(error_model="numpy", fastmath={"reassoc"})
 def _residuals_profiled(lg: np.ndarray, a: np.ndarray, n: int, c: float, r: np.ndarray) -> float:
     """``r_k = c lg_k + a_k - r_bar`` into ``r`` and ``sum_k r_k^2``: the cost at the ML power.
 
@@ -330,7 +332,7 @@ def _residuals_profiled(lg: np.ndarray, a: np.ndarray, n: int, c: float, r: np.n
     return cost
 
 
-@njit(cache=True, error_model="numpy", fastmath={"reassoc"})
+@cached_njit(error_model="numpy", fastmath={"reassoc"})
 def _power_offset(lg: np.ndarray, a: np.ndarray, n: int, c: float) -> float:
     """``r_bar = mean_k (c lg_k + a_k)``: the ML power minus the nominal ``P0`` [dB]."""
     tot = 0.0
@@ -339,7 +341,7 @@ def _power_offset(lg: np.ndarray, a: np.ndarray, n: int, c: float) -> float:
     return tot / n
 
 
-@njit(cache=True, error_model="numpy", fastmath={"reassoc"})
+@cached_njit(error_model="numpy", fastmath={"reassoc"})
 def _newton_sums(S: np.ndarray, n: int, c: float, s02: float):
     """``J^T J`` (3), ``J^T r`` (2), ``sum r_k g_k`` and ``sum q_k d_k d_k^T`` (3) from ``S``.
 
@@ -372,7 +374,7 @@ def _newton_sums(S: np.ndarray, n: int, c: float, s02: float):
     return h00, h01, h11, g0, g1, sg, q00, q01, q11
 
 
-@njit(cache=True, error_model="numpy", fastmath={"reassoc"})
+@cached_njit(error_model="numpy", fastmath={"reassoc"})
 def _jacobian_sums(S: np.ndarray, n: int, c: float, s02: float) -> tuple[float, float]:
     """``sum_k dr_k/dx`` (2): the position block's coupling to the power, from ``S``."""
     dx, dy, s2 = S[1], S[2], S[3]
@@ -385,7 +387,7 @@ def _jacobian_sums(S: np.ndarray, n: int, c: float, s02: float) -> tuple[float, 
     return j0, j1
 
 
-@njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def _cost(
     x: float,
     y: float,
@@ -406,7 +408,7 @@ def _cost(
     return sse_one(x, y, pos, a, n, c, s02, dz2, S, T, W)
 
 
-@njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def refine_one(
     x: float,
     y: float,
@@ -477,7 +479,7 @@ def refine_one(
     return x, y
 
 
-@njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def estimate_one(
     sse: np.ndarray,
     grid_x: np.ndarray,
@@ -550,7 +552,7 @@ def estimate_one(
                                 tol, S)  # fmt: skip
 
 
-@njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def _episode_arrays(
     rss: np.ndarray, n: int, p0: float, c: float, s02: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -566,7 +568,7 @@ def _episode_arrays(
     return a, S, T, W
 
 
-@njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def crlb_one(
     x: np.ndarray,
     pos: np.ndarray,
@@ -602,7 +604,7 @@ def crlb_one(
     C[0, 1] = C[1, 0] = -j01 / det
 
 
-@njit(cache=True, error_model="numpy", fastmath={"reassoc"})
+@cached_njit(error_model="numpy", fastmath={"reassoc"})
 def _fisher_sums(x: float, y: float, pos: np.ndarray, n: int, b: float, s02: float, dz2: float):
     """``b sum_k d_k d_k^T / (s_k^2 max(s_k, s0)^2)`` (3 entries) at ``(x, y)``, branch-free."""
     j00 = j01 = j11 = 0.0
@@ -617,7 +619,7 @@ def _fisher_sums(x: float, y: float, pos: np.ndarray, n: int, b: float, s02: flo
     return j00, j01, j11
 
 
-@njit(cache=True, error_model="numpy", fastmath={"reassoc"})
+@cached_njit(error_model="numpy", fastmath={"reassoc"})
 def _fisher_sums_profiled(
     x: float, y: float, pos: np.ndarray, n: int, b: float, s02: float, dz2: float
 ):
@@ -650,7 +652,7 @@ def _fisher_sums_profiled(
 # ---------------------------------------------------------------- batches (one episode a row)
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
+@cached_njit(parallel=True, error_model="numpy")
 def grid_add_batch(
     sse: np.ndarray,
     rows: np.ndarray,
@@ -668,7 +670,7 @@ def grid_add_batch(
         grid_add_one(sse[rows[j]], grid_x, grid_y, pos[j], rss[j], p0, c, s0, dz2)
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
+@cached_njit(parallel=True, error_model="numpy")
 def grid_add_profiled_batch(
     sse: np.ndarray,
     moments: np.ndarray,
@@ -691,7 +693,7 @@ def grid_add_profiled_batch(
                               c, s0, dz2)  # fmt: skip
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
+@cached_njit(parallel=True, error_model="numpy")
 def estimate_batch(
     sse: np.ndarray,
     rows: np.ndarray,
@@ -735,7 +737,7 @@ def estimate_batch(
         )
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
+@cached_njit(parallel=True, error_model="numpy")
 def refine_batch(
     x0: np.ndarray,
     pos: np.ndarray,
@@ -761,7 +763,7 @@ def refine_batch(
                                           profiled, iterations, region, tol_m, S)  # fmt: skip
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
+@cached_njit(parallel=True, error_model="numpy")
 def sse_batch(
     x: np.ndarray,
     pos: np.ndarray,
@@ -784,7 +786,7 @@ def sse_batch(
     return out
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
+@cached_njit(parallel=True, error_model="numpy")
 def power_batch(
     x: np.ndarray,
     pos: np.ndarray,
@@ -807,7 +809,7 @@ def power_batch(
     return out
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
+@cached_njit(parallel=True, error_model="numpy")
 def crlb_batch(
     x: np.ndarray,
     pos: np.ndarray,

@@ -17,8 +17,9 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
+
+from rigid_env.core.kernels._cache import cached_njit
 
 __all__ = [
     "fim_add",
@@ -31,7 +32,7 @@ __all__ = [
 ]
 
 
-@numba.njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def fim_add(J: np.ndarray, pos: np.ndarray, x: np.ndarray, b: float, s0: float, dz2: float) -> None:
     """Add the information of the measurement positions ``pos`` (N, 2) to ``J`` (2, 2) at ``x``."""
     for k in range(pos.shape[0]):
@@ -46,7 +47,7 @@ def fim_add(J: np.ndarray, pos: np.ndarray, x: np.ndarray, b: float, s0: float, 
             J[1, 1] += w * dy * dy
 
 
-@numba.njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def fim_det_candidates(
     J0: np.ndarray, cand: np.ndarray, x: np.ndarray, b: float, s0: float, dz2: float
 ) -> np.ndarray:
@@ -60,7 +61,7 @@ def fim_det_candidates(
     return out
 
 
-@numba.njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def fim_decide_sequential(
     measurements: np.ndarray, cand: np.ndarray, x: np.ndarray, b: float, s0: float, dz2: float
 ) -> np.ndarray:
@@ -100,7 +101,7 @@ def fim_decide_sequential(
 # ------------------------------------------------------- the power unknown: Schur complements
 
 
-@numba.njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def moments_add(
     M: np.ndarray, pos: np.ndarray, x: np.ndarray, b: float, s0: float, dz2: float
 ) -> None:
@@ -120,7 +121,7 @@ def moments_add(
         M[5] += 1.0  # every measurement informs the power, one without direction too
 
 
-@numba.njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def moments_det(M: np.ndarray) -> float:
     """``det`` of the Schur complement ``S - m m^T / n`` of the moments ``M`` (6,)."""
     n = M[5] if M[5] > 0.0 else 1.0
@@ -130,7 +131,7 @@ def moments_det(M: np.ndarray) -> float:
     return j00 * j11 - j01 * j01
 
 
-@numba.njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def moments_det_candidates(
     M0: np.ndarray, cand: np.ndarray, x: np.ndarray, b: float, s0: float, dz2: float
 ) -> np.ndarray:
@@ -144,7 +145,7 @@ def moments_det_candidates(
     return out
 
 
-@numba.njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def moments_decide_sequential(
     measurements: np.ndarray, cand: np.ndarray, x: np.ndarray, b: float, s0: float, dz2: float
 ) -> np.ndarray:

@@ -28,8 +28,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
+from rigid_env.core.kernels._cache import cached_njit
 from rigid_env.core.kernels.estimator import (
     crlb_one,
     estimate_one,
@@ -131,7 +131,7 @@ PARAMS_DTYPE = np.dtype(
 """Every stage's parameters, one nested record per stage (one array of shape (1,) is passed)."""
 
 
-@njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def move_target(m, e: int, ep: int, path: np.ndarray, target: np.ndarray) -> None:
     """Target motion: episode ``e``'s target at epoch ``ep`` from its trajectory ``path``.
 
@@ -142,7 +142,7 @@ def move_target(m, e: int, ep: int, path: np.ndarray, target: np.ndarray) -> Non
         target[e, 1] = path[e, ep, 1]
 
 
-@njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def measure(
     ch,
     e: int,
@@ -169,7 +169,7 @@ def measure(
     return t.tx_power_dbm - t.c * math.log(s2 / s02) + t.sigma * noise[e, ep, i]
 
 
-@njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def update_estimate(
     es,
     e: int,
@@ -226,7 +226,7 @@ def update_estimate(
              covariance[e], information[e])  # fmt: skip
 
 
-@njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def update_framework(
     rw,
     e: int,
@@ -281,7 +281,7 @@ def update_framework(
     frame_n[e] = count + 1
 
 
-@njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def sparse_edges_of(slots: np.ndarray, ni: int) -> np.ndarray:
     """The sparse edge set of the framework on history ``slots`` plus a last target vertex.
 
@@ -327,7 +327,7 @@ def sparse_edges_of(slots: np.ndarray, ni: int) -> np.ndarray:
     return edges
 
 
-@njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def potential(
     rw,
     e: int,
@@ -365,7 +365,7 @@ def potential(
     return 0.0
 
 
-@njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def shaped_reward(
     rw, phi: float, phi_prev: float, success: bool, terminated: bool
 ) -> tuple[float, float]:
@@ -381,7 +381,7 @@ def shaped_reward(
     return shaping + rw.w_success * (1.0 if success else 0.0) - rw.w_time, shaping
 
 
-@njit(cache=True, error_model="numpy")
+@cached_njit(error_model="numpy")
 def terminate(tm, err: float, ep: int) -> tuple[bool, bool, bool]:
     """Termination: ``(success, terminated, truncated)`` after epoch ``ep`` with error ``err``.
 
