@@ -460,9 +460,25 @@ def _missing_rl_packages() -> list[str]:
     return [pip for mod, pip in names.items() if importlib.util.find_spec(mod) is None]
 
 
+def _stored_algo(folder: str) -> str | None:
+    """The ``train.algo`` of ``folder``'s config.json (a MAPPO/IPPO run's), or None where there is
+    none to read (an SB3 run stores none; a missing or damaged file is the loader's to report)."""
+    import json
+
+    try:
+        algo = json.loads((Path(folder) / "config.json").read_text())["train"]["algo"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    return algo if isinstance(algo, str) else None
+
+
 def _train(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
     import dataclasses
 
+    if not hasattr(ns, "algo") and getattr(ns, "resume", False) and hasattr(ns, "out"):
+        stored = _stored_algo(ns.out)  # --resume without --algo: the run's own
+        if stored in ("mappo", "ippo"):
+            ns.algo = stored
     if getattr(ns, "algo", "ppo") != "ppo":
         return _train_marl(ns, argv)
     if hasattr(ns, "critic_arch"):
@@ -481,7 +497,7 @@ def _train(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
     if ns.resume:
         if not hasattr(ns, "out"):
             raise ValueError("--resume needs --out, the folder of the run to continue")
-        allowed = {"out", "timesteps", "func", "command", *_TRAIN_RUN_OPTIONS}
+        allowed = {"out", "timesteps", "func", "command", "algo", *_TRAIN_RUN_OPTIONS}
         extra = sorted(k for k in vars(ns) if k not in allowed)
         if extra:
             flags = ", ".join("--" + k.replace("_", "-") for k in extra)
@@ -825,11 +841,12 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument(
         "--algo",
         choices=("ppo", "mappo", "ippo"),
-        default="ppo",
-        help="ppo: stable-baselines3 PPO (--mode central|shared); mappo, ippo: TorchRL's PPO "
-        "loss on the batched multi-agent env, one actor shared by the UAVs (extra marl; "
-        "timesteps are env steps; agents.marl.MarlConfig's defaults: 1024 envs, 32-step "
-        "rollouts, minibatches of 8192, 4 epochs, --agent-id onehot)",
+        default=argparse.SUPPRESS,
+        help="ppo (the default): stable-baselines3 PPO (--mode central|shared); mappo, ippo: "
+        "TorchRL's PPO loss on the batched multi-agent env, one actor shared by the UAVs (extra "
+        "marl; timesteps are env steps; agents.marl.MarlConfig's defaults: 1024 envs, 32-step "
+        "rollouts, minibatches of 8192, 4 epochs, --agent-id onehot); with --resume, the run's "
+        "own",
     )
     t.add_argument(
         "--critic-arch",

@@ -155,3 +155,20 @@ def test_cli_train_mappo_and_bad_options(tmp_path: Path, capsys: pytest.CaptureF
     err = capsys.readouterr().err
     assert "--mode" in err and "--algo ppo" in err
     assert not (tmp_path / "x").exists()
+
+
+def test_cli_resume_takes_the_runs_own_algo(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    """``train --resume --out <MAPPO/IPPO run>`` without --algo continues that run (argparse's
+    default "ppo" once made every --resume fail with "got --algo"); a wrong --algo is refused."""
+    out = tmp_path / "run"
+    args = ["train", "--algo", "ippo", "--num-uavs", "2", "--timesteps", "16", "--n-envs", "4",
+            "--n-steps", "4", "--batch-size", "8", "--n-epochs", "1", "--net-arch", "[8]",
+            "--critic-arch", "[8]", "--checkpoint-every", "0", "--no-progress",
+            "--out", str(out)]  # fmt: skip
+    assert main(args) == 0
+    capsys.readouterr()
+    resume = ["train", "--resume", "--out", str(out), "--no-progress"]
+    assert main([*resume, "--timesteps", "32"]) == 0, capsys.readouterr().err
+    assert json.loads((out / "config.json").read_text())["train"]["timesteps"] == 32
+    assert main([*resume, "--algo", "mappo", "--timesteps", "48"]) == 2
+    assert "--algo ippo" in capsys.readouterr().err
