@@ -217,16 +217,16 @@ def test_corrupt_cache_files_recompile_once_and_are_rewritten(warm: Warm, tmp_pa
     src, home, folder = _fresh(warm, tmp_path)
     a, b = _cheap(warm)
     _files(folder, a, "nbi")[0].write_bytes(b"")
-    (nbc,) = _files(folder, b, "nbc")
-    nbc.write_bytes(nbc.read_bytes()[: nbc.stat().st_size // 2])
+    for nbc in _files(folder, b, "nbc"):  # one per compiled signature
+        nbc.write_bytes(nbc.read_bytes()[: nbc.stat().st_size // 2])
     out = probe(src, home, "--rollout")
     assert out["hash"] == warm.ref
     assert out["misses"] >= 2, out
     assert len(out["warnings"]) == 1 and str(folder) in out["warnings"][0], out["warnings"]
-    (nbc,) = _files(folder, a, "nbc")  # rewritten by that run; a bit flip that still unpickles
-    blob = bytearray(nbc.read_bytes())
-    blob[len(blob) // 2] ^= 0x01
-    nbc.write_bytes(bytes(blob))
+    for nbc in _files(folder, a, "nbc"):  # rewritten by that run; a flip that still unpickles
+        blob = bytearray(nbc.read_bytes())
+        blob[len(blob) // 2] ^= 0x01
+        nbc.write_bytes(bytes(blob))
     out = probe(src, home, "--rollout")
     assert out["hash"] == warm.ref and out["misses"] >= 1, out
     assert len(out["warnings"]) == 1 and "checksum" in out["warnings"][0], out["warnings"]
