@@ -118,11 +118,16 @@ class MarlConfig:
     vf_coef: float = 0.5
     """value-loss weight"""
     max_grad_norm: float = 0.5
-    """gradient-norm clip"""
+    """gradient-norm clip, of the actor's and of the critic's gradients each on their own (one
+    joint norm is the critic's alone: its gradients are 100-1000x the actor's)"""
     net_arch: tuple[int, ...] = (64, 64)
     """hidden layers of the shared actor"""
     critic_arch: tuple[int, ...] = (64, 64)
     """hidden layers of the critic"""
+    value_norm: bool = True
+    """the critic predicts value targets normalised by their running mean and std (MAPPO's value
+    normalisation, Yu et al. 2022): the team's returns reach ~100, which a critic whose output
+    starts at 0 takes thousands of Adam steps to reach, and advantages are noise until it does"""
     agent_id: AgentIdKind = "onehot"
     """agent identity in each UAV's observation ("none", "onehot", "index"): one shared actor
     needs it to tell UAVs that start together apart"""
@@ -263,6 +268,55 @@ class _TeamCritic:
         return TeamCritic()
 
 
+class _ValueNorm:
+    """Factory of the value-normalising critic wrapper: ``net(x) * std + mean``, where mean and
+    std are the running (exact, Welford/Chan) moments of every value target seen so far,
+    updated once per rollout before its epochs; buffers, so checkpoints hold them."""
+
+    @staticmethod
+    def build(net: Any) -> Any:
+        import torch
+
+        class ValueNorm(torch.nn.Module):
+            count: torch.Tensor
+            mean: torch.Tensor
+            m2: torch.Tensor
+
+            def __init__(self) -> None:
+                super().__init__()
+                self.net = net
+                dt = torch.float64
+                self.register_buffer("count", torch.zeros((), dtype=dt))
+                self.register_buffer("mean", torch.zeros((), dtype=dt))
+                self.register_buffer("m2", torch.zeros((), dtype=dt))
+
+            def std(self) -> torch.Tensor:  # 1 before two targets; no branch (vmap)
+                var = self.m2 / self.count.clamp_min(1.0)
+                return torch.where(
+                    self.count >= 2, var.sqrt().clamp_min(1e-4), torch.ones_like(var)
+                )
+
+            def forward(self, x: torch.Tensor) -> torch.Tensor:
+                raw = self.net(x)
+                return raw * self.std().to(raw.dtype) + self.mean.to(raw.dtype)
+
+            @torch.no_grad()
+            def update(self, targets: torch.Tensor) -> None:
+                t = targets.detach().reshape(-1).double()
+                n = float(t.numel())
+                if n == 0:
+                    return
+                bm = t.mean()
+                bm2 = ((t - bm) ** 2).sum()
+                tot = self.count + n
+                delta = bm - self.mean
+                self.mean += delta * (n / tot)
+                self.m2 += bm2 + delta**2 * self.count * n / tot
+                self.count.fill_(tot)
+
+        return ValueNorm()
+
+
 def _modules(cfg: MarlConfig, env: Any) -> tuple[Any, Any]:
     """The TorchRL actor (ProbabilisticActor) and critic (TensorDictModule) of ``cfg``."""
     import torch
@@ -283,18 +337,14 @@ def _modules(cfg: MarlConfig, env: Any) -> tuple[Any, Any]:
         return_log_prob=True,
         log_prob_key=(GROUP, "sample_log_prob"),
     )
+    key: Any
     if cfg.algo == "mappo":
-        critic = TensorDictModule(
-            _TeamCritic.build(state_dim, I, cfg.critic_arch),
-            in_keys=["state"],
-            out_keys=[(GROUP, "state_value")],
-        )
+        net, key = _TeamCritic.build(state_dim, I, cfg.critic_arch), "state"
     else:
-        critic = TensorDictModule(
-            _mlp(obs_dim, 1, cfg.critic_arch),
-            in_keys=[(GROUP, "observation")],
-            out_keys=[(GROUP, "state_value")],
-        )
+        net, key = _mlp(obs_dim, 1, cfg.critic_arch), (GROUP, "observation")
+    if cfg.value_norm:
+        net = _ValueNorm.build(net)
+    critic = TensorDictModule(net, in_keys=[key], out_keys=[(GROUP, "state_value")])
     return actor, critic
 
 
@@ -603,6 +653,7 @@ def _train_locked(
     )
     loss.make_value_estimator(ValueEstimators.GAE, gamma=reward.gamma, lmbda=cfg.gae_lambda)
     optim = _adam(loss.parameters(), cfg.learning_rate)
+    actor_params, critic_params = list(actor.parameters()), list(critic.parameters())
     if state is not None:
         ckpt_path = out / "checkpoints" / f"marl_{done_steps}_steps.pt"
         _load_state(actor.module[0].module, state["actor"], ckpt_path, "actor")
@@ -641,6 +692,8 @@ def _train_locked(
                     params=loss.critic_network_params,
                     target_params=loss.target_critic_network_params,
                 )
+            if cfg.value_norm:
+                critic.module.update(data[GROUP, "value_target"])
             # only what the loss reads: a minibatch gathers each of these (the infos and the
             # "next" entries would triple the gather's cost)
             flat = data.select(*_loss_keys(cfg.algo)).reshape(-1)
@@ -653,7 +706,8 @@ def _train_locked(
                     total = lv["loss_objective"] + lv["loss_critic"] + lv["loss_entropy"]
                     optim.zero_grad(set_to_none=True)
                     total.backward()
-                    torch.nn.utils.clip_grad_norm_(loss.parameters(), cfg.max_grad_norm)
+                    torch.nn.utils.clip_grad_norm_(actor_params, cfg.max_grad_norm)
+                    torch.nn.utils.clip_grad_norm_(critic_params, cfg.max_grad_norm)
                     optim.step()
             collector.update_policy_weights_()
             done_steps += n

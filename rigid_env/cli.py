@@ -483,6 +483,8 @@ def _train(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
         return _train_marl(ns, argv)
     if hasattr(ns, "critic_arch"):
         raise ValueError("--critic-arch is an option of --algo mappo|ippo (PPO's net_arch is both)")
+    if hasattr(ns, "value_norm"):
+        raise ValueError("--value-norm is an option of --algo mappo|ippo")
     missing = _missing_rl_packages()
     if missing:
         print(
@@ -854,6 +856,15 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="JSON",
         default=argparse.SUPPRESS,
         help="--algo mappo|ippo: hidden layers of the critic, e.g. '[64, 64]' (the default)",
+    )
+    vn_type, vn_kw = _parser_for(bool, "value-norm")
+    t.add_argument(
+        "--value-norm",
+        type=vn_type,
+        default=argparse.SUPPRESS,
+        help="--algo mappo|ippo: the critic on value targets normalised by their running mean "
+        "and std (default: true; agents.marl.MarlConfig.value_norm)",
+        **vn_kw,
     )
     t.add_argument("--resume", action="store_true", help="continue the run in --out")
     t.add_argument(

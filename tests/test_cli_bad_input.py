@@ -74,26 +74,21 @@ CASES: list[tuple[str, str] | tuple[str, str, str]] = [
     ("train-non-number", "train --out {tmp}/t --n-envs abc"),
     ("train-nan", "train --out {tmp}/t --learning-rate nan"),
     ("train-resume-missing", "train --out {tmp}/none --resume"),
+    # the gaps once listed below, fixed: row 12 (a missing --models folder), an empty LABEL,
+    # row 22 (the suite refuses a bad policy before it writes or starts anything)
+    ("suite-missing-models", "suite --out {tmp}/s --models {tmp}/none --episodes 1", "--models"),
+    ("evaluate-empty-label", "evaluate --out {tmp}/e --policy =rsv --episodes 1", "LABEL"),
+    ("suite-unknown-policy", "suite --out {tmp}/s --policy nope --episodes 1", "nope"),
 ]
 
 # Tracebacks (or a bad value accepted) in parsers other engineers own: listed, not fixed here.
 XFAIL: dict[str, tuple[str, bool]] = {
     # id: (argv, run it): a case that would start a long run is not run
     "train-unknown-device": ("train --out {tmp}/t --device tpu --timesteps 64", True),
-    "suite-missing-models": ("suite --out {tmp}/s --models {tmp}/none --episodes 1", False),
-    "evaluate-empty-label": ("evaluate --out {tmp}/e --policy =rsv --episodes 1", False),
-    "suite-unknown-policy": ("suite --out {tmp}/s --policy nope --episodes 1", True),
 }
 XFAIL_REASONS = {
     "train-unknown-device": "issue 22 row 13: --device tpu is torch's RuntimeError traceback "
     "(after config.json is written); train's parser is another engineer's",
-    "suite-missing-models": "issue 22 row 12: a missing --models folder is accepted and the "
-    "whole suite runs (exit 0); suite's parser is another engineer's",
-    "evaluate-empty-label": "evaluate's --policy parser accepts an empty LABEL ('=rsv') and "
-    "runs; the evaluate parser (rows 8/12) is another engineer's",
-    "suite-unknown-policy": "issue 22 row 22: the suite starts its first scenario (a progress "
-    "line on stderr, files in --out) before it refuses the policy; suite's parser is another "
-    "engineer's",
 }
 
 

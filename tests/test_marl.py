@@ -172,3 +172,45 @@ def test_cli_resume_takes_the_runs_own_algo(tmp_path: Path, capsys: pytest.Captu
     assert json.loads((out / "config.json").read_text())["train"]["timesteps"] == 32
     assert main([*resume, "--algo", "mappo", "--timesteps", "48"]) == 2
     assert "--algo ippo" in capsys.readouterr().err
+
+
+def test_value_norm_tracks_the_moments_of_every_target() -> None:
+    """The critic's value normalisation: its mean/std are the exact moments of all targets
+    seen (batches merged, against numpy), its output is net * std + mean, the loss's copy of
+    the buffers is the module's, and its buffers go into the critic's state dict."""
+    import torch
+
+    from agents.marl import _ValueNorm
+
+    net = torch.nn.Linear(3, 1)
+    vn = _ValueNorm.build(net)
+    x = torch.randn(5, 3)
+    assert torch.equal(vn(x), net(x))  # before any target: the identity
+    rng = np.random.default_rng(0)
+    seen = []
+    for n in (7, 1, 300, 2):
+        t = rng.normal(40.0, 12.0, size=(n, 2, 1))
+        seen.append(t.ravel())
+        vn.update(torch.as_tensor(t, dtype=torch.float32))
+    allt = np.concatenate(seen).astype(np.float32).astype(np.float64)
+    assert vn.count.item() == allt.size
+    assert vn.mean.item() == pytest.approx(allt.mean(), rel=1e-12)
+    assert vn.std().item() == pytest.approx(allt.std(), rel=1e-10)
+    expect = net(x) * float(allt.std()) + float(allt.mean())
+    assert torch.allclose(vn(x), expect, rtol=1e-5)
+    assert {"count", "mean", "m2"} <= set(vn.state_dict())
+
+
+def test_value_norm_off_gives_the_plain_critic(tmp_path: Path) -> None:
+    import torch
+
+    res = train_marl(_cfg(tmp_path / "plain", timesteps=32, value_norm=False), progress=False)
+    assert json.loads((res.out / "config.json").read_text())["train"]["value_norm"] is False
+    ckpts = list((res.out / "checkpoints").iterdir())
+    assert ckpts
+    for ckpt in ckpts:
+        assert not any("mean" in k for k in torch.load(ckpt, weights_only=True)["critic"])
+    normed = train_marl(_cfg(tmp_path / "normed", timesteps=32), progress=False)
+    for ckpt in (normed.out / "checkpoints").iterdir():
+        critic = torch.load(ckpt, weights_only=True)["critic"]
+        assert critic["count"].item() > 0  # updated from the rollout's targets

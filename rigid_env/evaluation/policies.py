@@ -86,6 +86,11 @@ class PolicySpec:
         label, eq, name = head.partition("=")
         if not eq:
             label, name = "", head
+        elif not label.strip():  # "=rsv": a forgotten label, not a request for the default one
+            raise ValueError(
+                f"--policy {text!r}: empty LABEL before '=' (give one, or drop the '=': the "
+                "label then is the spec itself)"
+            )
         if name.strip() in LEARNED_POLICIES and opts and ("=" not in opts or os.path.exists(opts)):
             # ppo:<model.zip> is short for ppo:path=<model.zip> (marl:<run folder> likewise); an
             # existing file or folder is a path whatever it holds (run folders named lr=3e-4,
