@@ -514,13 +514,31 @@ def _missing_rl_packages() -> list[str]:
     return [pip for mod, pip in names.items() if importlib.util.find_spec(mod) is None]
 
 
+def _stored_algo(folder: str) -> str | None:
+    """The ``train.algo`` of ``folder``'s config.json (a MAPPO/IPPO run's), or None where there is
+    none to read (an SB3 run stores none; a missing or damaged file is the loader's to report)."""
+    import json
+
+    try:
+        algo = json.loads((Path(folder) / "config.json").read_text())["train"]["algo"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    return algo if isinstance(algo, str) else None
+
+
 def _train(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
     import dataclasses
 
+    if not hasattr(ns, "algo") and getattr(ns, "resume", False) and hasattr(ns, "out"):
+        stored = _stored_algo(ns.out)  # --resume without --algo: the run's own
+        if stored in ("mappo", "ippo"):
+            ns.algo = stored
     if getattr(ns, "algo", "ppo") != "ppo":
         return _train_marl(ns, argv)
     if hasattr(ns, "critic_arch"):
         raise ValueError("--critic-arch is an option of --algo mappo|ippo (PPO's net_arch is both)")
+    if hasattr(ns, "value_norm"):
+        raise ValueError("--value-norm is an option of --algo mappo|ippo")
     missing = _missing_rl_packages()
     if missing:
         print(
@@ -535,7 +553,7 @@ def _train(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
     if ns.resume:
         if not hasattr(ns, "out"):
             raise ValueError("--resume needs --out, the folder of the run to continue")
-        allowed = {"out", "timesteps", "func", "command", *_TRAIN_RUN_OPTIONS}
+        allowed = {"out", "timesteps", "func", "command", "algo", *_TRAIN_RUN_OPTIONS}
         extra = sorted(k for k in vars(ns) if k not in allowed)
         if extra:
             flags = ", ".join("--" + k.replace("_", "-") for k in extra)
@@ -891,11 +909,12 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument(
         "--algo",
         choices=("ppo", "mappo", "ippo"),
-        default="ppo",
-        help="ppo: stable-baselines3 PPO (--mode central|shared); mappo, ippo: TorchRL's PPO "
-        "loss on the batched multi-agent env, one actor shared by the UAVs (extra marl; "
-        "timesteps are env steps; agents.marl.MarlConfig's defaults: 1024 envs, 32-step "
-        "rollouts, minibatches of 8192, 4 epochs, --agent-id onehot)",
+        default=argparse.SUPPRESS,
+        help="ppo (the default): stable-baselines3 PPO (--mode central|shared); mappo, ippo: "
+        "TorchRL's PPO loss on the batched multi-agent env, one actor shared by the UAVs (extra "
+        "marl; timesteps are env steps; agents.marl.MarlConfig's defaults: 1024 envs, 32-step "
+        "rollouts, minibatches of 8192, 4 epochs, --agent-id onehot); with --resume, the run's "
+        "own",
     )
     t.add_argument(
         "--critic-arch",
@@ -903,6 +922,15 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="JSON",
         default=argparse.SUPPRESS,
         help="--algo mappo|ippo: hidden layers of the critic, e.g. '[64, 64]' (the default)",
+    )
+    vn_type, vn_kw = _parser_for(bool, "value-norm")
+    t.add_argument(
+        "--value-norm",
+        type=vn_type,
+        default=argparse.SUPPRESS,
+        help="--algo mappo|ippo: the critic on value targets normalised by their running mean "
+        "and std (default: true; agents.marl.MarlConfig.value_norm)",
+        **vn_kw,
     )
     t.add_argument("--resume", action="store_true", help="continue the run in --out")
     t.add_argument(

@@ -216,10 +216,8 @@ def test_corrupt_cache_files_recompile_once_and_are_rewritten(warm: Warm, tmp_pa
     """Row 5: an empty ``.nbi``, a truncated ``.nbc``, a flipped byte: recompiled, repaired."""
     src, home, folder = _fresh(warm, tmp_path)
     a, b = _cheap(warm)
-    # every overload's file: the warm cache holds whatever this test session compiled, e.g.
-    # observe_batch also on the read-only arrays of a PlannerState (Observer.from_state)
     _files(folder, a, "nbi")[0].write_bytes(b"")
-    for nbc in _files(folder, b, "nbc"):
+    for nbc in _files(folder, b, "nbc"):  # one per compiled signature
         nbc.write_bytes(nbc.read_bytes()[: nbc.stat().st_size // 2])
     out = probe(src, home, "--rollout")
     assert out["hash"] == warm.ref
