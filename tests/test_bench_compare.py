@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from rigid_env.bench.compare import MEASURES, _run_child, run_compare_bench
+from rigid_env.bench.compare import MEASURES, _Timer, run_compare_bench
 from rigid_env.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -43,7 +43,11 @@ def test_cli_needs_a_base_and_no_scenario(
     assert "paper scenario" in capsys.readouterr().err
 
 
-def test_a_timing_process_runs_in_the_tree_it_is_given() -> None:
-    res = _run_child(ROOT, steps=50, num_envs=2, threads=1, warm=True)
-    assert Path(res["rigid_env"]).resolve().parent == ROOT / "rigid_env"
-    assert all(res[m] > 0 for m in MEASURES)
+def test_a_timing_process_times_each_measure_in_its_tree() -> None:
+    timer = _Timer(ROOT, steps=50, num_envs=2, threads=1)  # refuses another tree's rigid_env
+    try:
+        assert all(timer.measure(m) > 0 for m in MEASURES)
+        assert timer.measure("gym_make") > 0  # a second request: the same work again
+    finally:
+        timer.close()
+    assert timer.proc.returncode == 0

@@ -4,13 +4,14 @@ Times the paper scenario's throughput figures of ``bench env`` (``gym.make`` and
 parallel env, random actions) and of ``bench vector`` (the batched env at 1,024 envs, rigidity
 and sparse reward, whole episodes) in two source trees: the checkout this package runs from
 (uncommitted changes included) and ``base``, a commit checked out into a temporary
-``git worktree``. A machine shared with other jobs drifts by 10-30 % within minutes, so the two
-trees are timed in alternating rounds, each measurement a fresh process running
-:data:`CHILD` (the same code for both trees; only ``import rigid_env`` differs, the tree first
-on ``sys.path``), the order flipped every round (old-new, new-old, ...), and the figure of
-merit is the **median over the rounds of new / old** for each measure; the json keeps every
-round's rates. One untimed warm-up process per tree first fills its numba cache (a fresh
-worktree compiles every kernel once).
+``git worktree``. A machine shared with other jobs drifts by 10-30 % within minutes, so each
+tree gets one timing process (:data:`CHILD`, the same code for both; only ``import rigid_env``
+differs, the tree first on ``sys.path``) that builds the envs once and then times one measure
+per request, and the two are driven in rounds: in each round every measure runs in the old
+and the new tree back to back (seconds apart), the order flipped every round (old-new,
+new-old, ...). The figure of merit is the **median over the rounds of new / old** for each
+measure; the json keeps every round's rates. Each process first runs every measure once,
+untimed (a fresh worktree compiles its kernels there).
 
 Writes ``out_dir / "compare.json"`` with the command, both commits, the per-round rates and
 ratios, and ``goal``: every median ratio at least ``1 - max_slowdown`` (issue 23: within 5 %).
@@ -45,55 +46,111 @@ import rigid_env
 from rigid_env.core.config import RewardConfig
 from rigid_env.envs.vector_env import RSSLocalizationVectorEnv
 
-steps, num_envs, threads, warm = (int(a) for a in sys.argv[1:5])
-out = {"rigid_env": rigid_env.__file__}
+steps, num_envs, threads = (int(a) for a in sys.argv[1:4])
+rng = np.random.default_rng(0)
 
-def rate_single(env, n, parallel):
-    rng = np.random.default_rng(0)
+def single(parallel):
+    env = rigid_env.parallel_env() if parallel else gym.make(rigid_env.ENV_ID)
     if parallel:
         agents = list(env.possible_agents)
-        acts = rng.integers(0, env.action_space(agents[0]).n, size=(n, len(agents)))
+        acts = rng.integers(0, env.action_space(agents[0]).n, size=(steps, len(agents)))
+    else:
+        acts = rng.integers(0, env.action_space.nvec, size=(steps, len(env.action_space.nvec)))
+
+    def run():
         env.reset(seed=0)
         t0 = time.perf_counter()
-        for k in range(n):
-            if not env.agents:
-                env.reset()
-            env.step(dict(zip(agents, acts[k].tolist())))
-        return n / (time.perf_counter() - t0)
-    nvec = env.action_space.nvec
-    acts = rng.integers(0, nvec, size=(n, len(nvec)))
-    env.reset(seed=0)
-    t0 = time.perf_counter()
-    for k in range(n):
-        _, _, term, trunc, _ = env.step(acts[k])
-        if term or trunc:
-            env.reset()
-    return n / (time.perf_counter() - t0)
+        for k in range(steps):
+            if parallel:
+                if not env.agents:
+                    env.reset()
+                env.step(dict(zip(agents, acts[k].tolist())))
+            else:
+                _, _, term, trunc, _ = env.step(acts[k])
+                if term or trunc:
+                    env.reset()
+        return steps / (time.perf_counter() - t0)
+    return run
 
-def rate_batched(kind, n):
-    env = RSSLocalizationVectorEnv(num_envs=n, reward=RewardConfig(kind=kind), num_threads=threads)
-    env.reset(seed=0)
-    rng = np.random.default_rng(0)
+def batched(kind):
+    env = RSSLocalizationVectorEnv(num_envs=num_envs, reward=RewardConfig(kind=kind),
+                                   num_threads=threads)
     nvec = env.single_action_space.nvec
     calls = env.sim.scenario.horizon_epochs + 1  # a whole episode of every sub-env, its reset
-    acts = rng.integers(0, nvec, size=(calls + 1, n, len(nvec)))
-    env.step(acts[0])  # warm-up (first-call allocations)
-    t0 = time.perf_counter()
-    for k in range(calls):
-        env.step(acts[k + 1])
-    return calls * n / (time.perf_counter() - t0)
+    acts = rng.integers(0, nvec, size=(calls + 1, num_envs, len(nvec)))
 
-s = 200 if warm else steps
-b = 2 if warm else num_envs
-out["gym_make"] = rate_single(gym.make(rigid_env.ENV_ID), s, False)
-out["parallel_env"] = rate_single(rigid_env.parallel_env(), s, True)
-out["batched_rigidity"] = rate_batched("rigidity", b)
-out["batched_sparse"] = rate_batched("sparse", b)
-print("RESULT " + json.dumps(out))
+    def run():
+        env.reset(seed=0)
+        env.step(acts[0])  # first-call allocations, untimed
+        t0 = time.perf_counter()
+        for k in range(calls):
+            env.step(acts[k + 1])
+        return calls * num_envs / (time.perf_counter() - t0)
+    return run
+
+measures = {
+    "gym_make": single(False),
+    "parallel_env": single(True),
+    "batched_rigidity": batched("rigidity"),
+    "batched_sparse": batched("sparse"),
+}
+print("READY " + json.dumps({"rigid_env": rigid_env.__file__}), flush=True)
+for line in sys.stdin:
+    name = line.strip()
+    print("RESULT " + json.dumps({name: measures[name]()}), flush=True)
 """
-"""The timing process: ``python -c CHILD steps num_envs threads warm`` in a tree; the rates
-follow ``rigid-env bench env`` (random actions, autoreset) and ``bench vector`` (a whole
-episode of every sub-env per rate) at paper defaults."""
+"""The timing process of one tree (``python -c CHILD steps num_envs threads``): it builds the
+envs once, prints ``READY``, then times the measure named on each line of its stdin and
+prints ``RESULT {name: env steps/s}``. Each measure repeats the same work every time (a reset
+with seed 0, the same actions): ``gym_make`` and ``parallel_env`` as ``rigid-env bench env``
+(random actions, autoreset), ``batched_*`` as ``bench vector`` (a whole episode of every
+sub-env and its reset) at paper defaults."""
+
+
+class _Timer:
+    """One tree's timing process; only one of the two runs at a time (the other waits on its
+    stdin)."""
+
+    def __init__(self, tree: Path, steps: int, num_envs: int, threads: int) -> None:
+        self.tree = tree
+        self.proc = subprocess.Popen(
+            [sys.executable, "-c", CHILD, str(steps), str(num_envs), str(threads)],
+            cwd=tree,
+            env=_child_env(tree),
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        ready = self._line("READY ")
+        here = Path(ready["rigid_env"]).resolve()
+        if tree.resolve() not in here.parents:
+            self.close()
+            raise RuntimeError(f"the timing process in {tree} imported rigid_env from {here}")
+
+    def _line(self, head: str) -> dict[str, Any]:
+        assert self.proc.stdout is not None
+        for line in self.proc.stdout:
+            if line.startswith(head):
+                out: dict[str, Any] = json.loads(line[len(head) :])
+                return out
+        err = self.proc.stderr.read() if self.proc.stderr is not None else ""
+        raise RuntimeError(f"the timing process in {self.tree} failed:\n{err[-4000:]}")
+
+    def measure(self, name: str) -> float:
+        assert self.proc.stdin is not None
+        self.proc.stdin.write(name + "\n")
+        self.proc.stdin.flush()
+        return float(self._line("RESULT ")[name])
+
+    def close(self) -> None:
+        if self.proc.stdin is not None:
+            self.proc.stdin.close()
+        try:
+            self.proc.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
 
 
 def _git(repo: Path, *args: str) -> str:
@@ -111,26 +168,6 @@ def _child_env(tree: Path) -> dict[str, str]:
     for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         env[k] = "1"
     return env
-
-
-def _run_child(tree: Path, steps: int, num_envs: int, threads: int, warm: bool) -> dict[str, Any]:
-    args = [str(steps), str(num_envs), str(threads), "1" if warm else "0"]
-    done = subprocess.run(
-        [sys.executable, "-c", CHILD, *args],
-        cwd=tree,
-        env=_child_env(tree),
-        capture_output=True,
-        text=True,
-        check=False,
-    )
-    lines = [ln for ln in done.stdout.splitlines() if ln.startswith("RESULT ")]
-    if done.returncode != 0 or not lines:
-        raise RuntimeError(f"the timing process in {tree} failed:\n{done.stderr[-4000:]}")
-    res: dict[str, Any] = json.loads(lines[-1][len("RESULT ") :])
-    here = Path(res["rigid_env"]).resolve()
-    if tree.resolve() not in here.parents:
-        raise RuntimeError(f"the timing process in {tree} imported rigid_env from {here}")
-    return res
 
 
 def run_compare_bench(
@@ -170,8 +207,9 @@ def run_compare_bench(
         "command": list(command) if command is not None else None,
         "what": "paper scenario, random actions: gym.make and PettingZoo parallel env steps/s "
         f"({steps} steps each), batched env steps/s at {num_envs} envs ({threads} kernel "
-        "thread(s), whole episodes), each in a fresh process per tree and round; rounds "
-        "alternate the order (old-new, new-old, ...); ratio = new / old per round",
+        "thread(s), a whole episode), one timing process per tree; in each round every "
+        "measure runs in both trees back to back, the order flipped every round (old-new, "
+        "new-old, ...); ratio = new / old per round",
         "base": {"rev": base, "commit": base_commit},
         "new": {"tree": str(new_tree), "commit": new_commit, "uncommitted_changes": dirty},
         "rounds": rounds,
@@ -188,24 +226,31 @@ def run_compare_bench(
     with tempfile.TemporaryDirectory(prefix="rigid-env-compare-") as tmp:
         old_tree = Path(tmp) / "base"
         _git(new_tree, "worktree", "add", "--detach", str(old_tree), base_commit)
+        timers: dict[str, _Timer] = {}
         try:
-            trees = {"old": old_tree, "new": new_tree}
             t0 = time.perf_counter()
-            for tree in trees.values():  # fills each tree's numba cache; untimed
-                _run_child(tree, steps, num_envs, threads, warm=True)
+            for name, tree in (("old", old_tree), ("new", new_tree)):
+                timers[name] = _Timer(tree, steps, num_envs, threads)
+                for m in MEASURES:  # compiles or loads the kernels; untimed
+                    timers[name].measure(m)
             res["warmup_s"] = time.perf_counter() - t0
             per: dict[str, list[dict[str, float]]] = {"old": [], "new": []}
             for r in range(rounds):
                 order = ("old", "new") if r % 2 == 0 else ("new", "old")
-                for name in order:
-                    got = _run_child(trees[name], steps, num_envs, threads, warm=False)
-                    per[name].append({m: float(got[m]) for m in MEASURES})
-                    print(
-                        f"bench compare: round {r + 1}/{rounds} {name}: "
-                        + ", ".join(f"{m} {got[m]:,.0f}" for m in MEASURES),
-                        file=sys.stderr,
-                    )
+                got: dict[str, dict[str, float]] = {"old": {}, "new": {}}
+                for m in MEASURES:  # each measure's pair back to back
+                    for name in order:
+                        got[name][m] = timers[name].measure(m)
+                for name in ("old", "new"):
+                    per[name].append(got[name])
+                print(
+                    f"bench compare: round {r + 1}/{rounds} new/old: "
+                    + ", ".join(f"{m} {got['new'][m] / got['old'][m]:.3f}" for m in MEASURES),
+                    file=sys.stderr,
+                )
         finally:
+            for t in timers.values():
+                t.close()
             _git(new_tree, "worktree", "remove", "--force", str(old_tree))
     res["rates"] = per
     ratios: dict[str, Any] = {}
