@@ -35,16 +35,20 @@ import dataclasses
 import io
 import json
 import math
+import numbers
+import os
 import platform
+import re
 import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, NoReturn
 
 import numpy as np
 
+from agents.train_bounds import available_cores, check_resources
 from rigid_env.core.config import (
     EstimatorConfig,
     ObservationConfig,
@@ -69,6 +73,27 @@ __all__ = [
 
 Mode = Literal["central", "shared"]
 
+MAX_SEED = 2**32 - 1
+"""Largest ``TrainConfig.seed``: SB3 seeds numpy's legacy generator (32-bit seeds)."""
+MAX_N_EPOCHS = 1000
+"""Largest ``TrainConfig.n_epochs``: more passes over one rollout only hang the run."""
+MAX_TORCH_THREADS = 1024
+"""Largest ``TrainConfig.torch_threads`` anywhere; a run is also refused above the CPUs it may
+use (:func:`agents.train_bounds.check_resources`)."""
+
+_DEVICE_RE = re.compile(r"^(auto|(cpu|cuda|mps|xpu)(:\d+)?)$")
+
+
+def check_device(name: str, value: object) -> str:
+    """``ValueError`` unless ``value`` is a torch device string this code runs on: "auto",
+    "cpu", "cuda", "mps" or "xpu", optionally with an index ("cuda:1")."""
+    if not isinstance(value, str) or not _DEVICE_RE.match(value):
+        raise ValueError(
+            f"{name} must be 'auto', 'cpu', 'cuda', 'mps' or 'xpu' (optionally with an index, "
+            f"e.g. 'cuda:1'), got {value!r}"
+        )
+    return value
+
 
 @dataclass(frozen=True, kw_only=True)
 class TrainConfig:
@@ -84,7 +109,7 @@ class TrainConfig:
     timesteps: int = 1_000_000
     """total SB3 timesteps of the run (shared mode: UAV steps, I per epoch of a copy)"""
     seed: int = 0
-    """seed of PPO (torch, numpy) and of the envs (copy c gets seed + c)"""
+    """seed of PPO (torch, numpy) and of the envs (copy c gets seed + c); in [0, 2**32 - 1]"""
     out: str | None = None
     """run folder (default: a new out/train-<date>-<time>)"""
     n_envs: int = 8
@@ -109,7 +134,7 @@ class TrainConfig:
     batch_size: int = 256
     """minibatch size"""
     n_epochs: int = 10
-    """passes over each rollout"""
+    """passes over each rollout (at most MAX_N_EPOCHS)"""
     gae_lambda: float = 0.95
     """GAE lambda"""
     clip_range: float = 0.2
@@ -127,11 +152,37 @@ class TrainConfig:
     device: str = "cpu"
     """torch device ("cpu", "cuda", "auto"); an MLP this small runs fastest on the CPU"""
     torch_threads: int = 1
-    """torch intra-op threads (0: torch's default); 1 avoids oversubscribing the env's CPU"""
+    """torch intra-op threads (0: torch's default); 1 avoids oversubscribing the env's CPU; at
+    most the CPUs the process may use (and MAX_TORCH_THREADS)"""
+    max_memory_gib: float | None = None
+    """refuse a run whose estimated memory (rollout buffer, envs, network, subprocesses;
+    agents.train_bounds.memory_estimate) exceeds this [GiB] (None: the machine's physical
+    memory)"""
 
     def __post_init__(self) -> None:
-        def fail(name: str, why: str) -> None:
+        def fail(name: str, why: str) -> NoReturn:
             raise ValueError(f"{name} {why}, got {getattr(self, name)!r}")
+
+        def integer(name: str, lo: int, hi: int | None = None) -> None:
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, numbers.Integral):
+                fail(name, "must be an integer")
+            n = int(v)
+            if n < lo or (hi is not None and n > hi):
+                fail(name, f"must be an integer in [{lo}, {hi}]" if hi else f"must be >= {lo}")
+            object.__setattr__(self, name, n)  # numpy integers become plain ints (JSON)
+
+        def real(name: str, lo: float, *, strict: bool, hi: float | None = None) -> None:
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, numbers.Real):
+                fail(name, "must be a real number")
+            x = float(v)
+            bad = not math.isfinite(x) or (x <= lo if strict else x < lo)
+            if bad or (hi is not None and x > hi):
+                rel = ">" if strict else ">="
+                why = f"must be a finite number {rel} {lo:g}"
+                fail(name, f"must lie in [{lo:g}, {hi:g}]" if hi is not None else why)
+            object.__setattr__(self, name, x)
 
         if self.mode not in ("central", "shared"):
             fail("mode", "must be one of ('central', 'shared')")
@@ -139,37 +190,41 @@ class TrainConfig:
             fail("vec", "must be one of ('auto', 'dummy', 'subproc', 'batched')")
         if self.vec not in ("auto", "dummy") and self.mode != "central":
             fail("vec", f"{self.vec!r} needs mode='central'")
-        for name, lo in (
-            ("timesteps", 1),
-            ("seed", 0),
-            ("n_envs", 1),
-            ("n_steps", 2),
-            ("batch_size", 2),
-            ("n_epochs", 1),
-            ("checkpoint_every", 0),
-            ("torch_threads", 0),
-        ):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < lo:
-                fail(name, f"must be an integer >= {lo}")
+        if isinstance(self.out, os.PathLike):
+            object.__setattr__(self, "out", os.fspath(self.out))
+        if self.out is not None and not isinstance(self.out, str):
+            fail("out", "must be a folder path or None")
+        integer("timesteps", 1)
+        # SB3 seeds numpy's legacy global generator, which takes 32-bit seeds
+        integer("seed", 0, MAX_SEED)
+        integer("n_envs", 1)
+        integer("n_steps", 2)
+        integer("batch_size", 2)
+        integer("n_epochs", 1, MAX_N_EPOCHS)
+        integer("checkpoint_every", 0)
+        integer("torch_threads", 0, MAX_TORCH_THREADS)
         for name in ("learning_rate", "clip_range", "max_grad_norm"):
-            v = getattr(self, name)
-            if not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
-                fail(name, "must be a finite number > 0")
+            real(name, 0.0, strict=True)
+        if self.max_memory_gib is not None:
+            real("max_memory_gib", 0.0, strict=True)
         for name in ("ent_coef", "vf_coef"):
-            v = getattr(self, name)
-            if not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
-                fail(name, "must be a finite number >= 0")
-        if not 0.0 <= self.gae_lambda <= 1.0:
-            fail("gae_lambda", "must lie in [0, 1]")
-        arch = tuple(self.net_arch)
-        if not arch or any(isinstance(h, bool) or not isinstance(h, int) or h < 1 for h in arch):
+            real(name, 0.0, strict=False)
+        real("gae_lambda", 0.0, strict=False, hi=1.0)
+        check_device("device", self.device)
+        try:
+            arch = tuple(self.net_arch)
+        except TypeError:
             fail("net_arch", "must hold one or more integers >= 1")
-        object.__setattr__(self, "net_arch", arch)
+        if not arch or any(
+            isinstance(h, bool) or not isinstance(h, numbers.Integral) or h < 1 for h in arch
+        ):
+            fail("net_arch", "must hold one or more integers >= 1")
+        object.__setattr__(self, "net_arch", tuple(int(h) for h in arch))
         if not isinstance(self.terminate_on_success, bool):
             fail("terminate_on_success", "must be a bool")
         # a bad observation option: ObservationConfig's ValueError, naming the field
         ObservationConfig(observation=self.observation, likelihood_cells=self.likelihood_cells)
+        integer("likelihood_cells", 1)
 
     @property
     def observation_config(self) -> ObservationConfig:
@@ -282,26 +337,82 @@ def _versions() -> dict[str, str]:
     }
 
 
+_SECTIONS: dict[str, type] = {
+    "train": TrainConfig,
+    "scenario": ScenarioConfig,
+    "estimator": EstimatorConfig,
+    "reward": RewardConfig,
+}
+
+
 def load_run_config(
     folder: str | Path,
 ) -> tuple[TrainConfig, ScenarioConfig, EstimatorConfig, RewardConfig]:
-    """The four configs of a run folder's ``config.json``."""
+    """The four configs of a run folder's ``config.json``.
+
+    Raises
+    ------
+    FileNotFoundError
+        No ``config.json`` in ``folder``.
+    OSError
+        It cannot be read (the message names the file).
+    ValueError
+        It is not a train run's config: not UTF-8 JSON, not an object, a section missing or
+        not an object, a key its section does not know (a file of a newer rigid-env), or a
+        value its config refuses. One line naming the file and the problem.
+    """
     path = Path(folder) / "config.json"
     if not path.is_file():
         raise FileNotFoundError(f"no config.json in {folder} (not a rigid-env train folder)")
-    d = json.loads(path.read_text())
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise OSError(exc.errno, f"cannot read {path}: {exc.strerror}") from None
+    try:
+        d = json.loads(raw.decode("utf-8"))
+    except (UnicodeDecodeError, ValueError) as exc:
+        raise ValueError(f"{path} is not a JSON file ({exc})") from None
+    names = ", ".join(_SECTIONS)
+    if not isinstance(d, dict):
+        raise ValueError(
+            f"{path}: expected a JSON object with the sections {names}, got {type(d).__name__}"
+        )
 
     def tup(v: Any) -> Any:
         return tuple(tup(x) for x in v) if isinstance(v, list) else v
 
-    def build(cls: type, values: dict[str, Any]) -> Any:
-        return cls(**{k: tup(v) for k, v in values.items()})
+    def build(section: str, cls: type) -> Any:
+        values = d.get(section)
+        if values is None:
+            raise ValueError(
+                f"{path}: section {section!r} is missing (a train run's config.json has {names})"
+            )
+        if not isinstance(values, dict):
+            raise ValueError(
+                f"{path}: section {section!r} must be a JSON object, got {type(values).__name__}"
+            )
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(k for k in values if k not in known)
+        if unknown:
+            import rigid_env
+
+            versions = d.get("versions")
+            written = versions.get("rigid_env") if isinstance(versions, dict) else None
+            raise ValueError(
+                f"{path}: unknown key(s) {', '.join(map(repr, unknown))} in section {section!r} "
+                f"(written by rigid-env {written or '?'}, a newer version? this is "
+                f"rigid-env {rigid_env.__version__})"
+            )
+        try:
+            return cls(**{k: tup(v) for k, v in values.items()})
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{path}: section {section!r}: {exc}") from None
 
     return (
-        build(TrainConfig, d["train"]),
-        build(ScenarioConfig, d["scenario"]),
-        build(EstimatorConfig, d["estimator"]),
-        build(RewardConfig, d["reward"]),
+        build("train", TrainConfig),
+        build("scenario", ScenarioConfig),
+        build("estimator", EstimatorConfig),
+        build("reward", RewardConfig),
     )
 
 
@@ -321,17 +432,10 @@ def save_model(model: Any, path: str | Path) -> Path:
     return Path(path)
 
 
-def _safe_objects(path: Path, cfg: TrainConfig, scenario: ScenarioConfig) -> dict[str, Any]:
-    """``custom_objects`` for ``PPO.load`` that leave nothing in the archive to unpickle.
-
-    SB3 stores some attributes (spaces, schedules, the policy class, buffers) cloudpickled in
-    the zip's ``data``; unpickling runs whatever code the file's author chose. Each such entry
-    is replaced by an object rebuilt from the run's config (spaces, schedules, the policy
-    class) or by None (the last observation and the episode buffers, which learning rebuilds).
-    The weights themselves are read by ``torch.load(weights_only=True)``.
-    """
-    import zipfile
-
+def _safe_objects(cfg: TrainConfig, scenario: ScenarioConfig) -> dict[str, Any]:
+    """``custom_objects`` for ``PPO.load``: every entry SB3 stores cloudpickled, rebuilt from
+    the run's config (spaces, schedules, the policy class) or None (the last observation and
+    the episode buffers, which learning rebuilds)."""
     from gymnasium import spaces
     from stable_baselines3.common.policies import ActorCriticPolicy
 
@@ -342,13 +446,8 @@ def _safe_objects(path: Path, cfg: TrainConfig, scenario: ScenarioConfig) -> dic
 
     from rigid_env.core.observation import obs_bounds
 
-    try:
-        with zipfile.ZipFile(path) as z:
-            data = json.loads(z.read("data"))
-    except (zipfile.BadZipFile, KeyError, ValueError, OSError) as exc:
-        raise ValueError(f"{path} is not a stable-baselines3 model archive: {exc}") from exc
     lo, hi = obs_bounds(scenario.num_uavs, cfg.observation_config)
-    known: dict[str, Any] = {
+    return {
         "policy_class": ActorCriticPolicy,  # what PPO("MlpPolicy") uses
         "observation_space": spaces.Box(lo, hi, dtype=np.float32),
         "action_space": (
@@ -358,8 +457,12 @@ def _safe_objects(path: Path, cfg: TrainConfig, scenario: ScenarioConfig) -> dic
         ),
         "lr_schedule": get_schedule_fn(cfg.learning_rate),
         "clip_range": get_schedule_fn(cfg.clip_range),
+        "_last_obs": None,
+        "_last_episode_starts": None,
+        "ep_info_buffer": None,
+        "ep_success_buffer": None,
+        "rollout_buffer_class": None,
     }
-    return {k: known.get(k) for k, v in data.items() if isinstance(v, dict) and ":serialized:" in v}
 
 
 def load_ppo(
@@ -367,22 +470,44 @@ def load_ppo(
     cfg: TrainConfig,
     scenario: ScenarioConfig,
     *,
+    gamma: float | None = None,
     env: Any = None,
     device: str = "cpu",
     **kwargs: Any,
 ) -> Any:
-    """``PPO.load`` of a ``rigid-env train`` model without unpickling anything in the file.
+    """``PPO.load`` of a ``rigid-env train`` model that trusts nothing in the file.
 
-    Security: a stable-baselines3 zip holds cloudpickled objects, and a plain ``PPO.load``
-    runs any code they carry. This loader gives ``custom_objects`` for every pickled entry
-    (:func:`_safe_objects`), so only JSON and tensors (``weights_only``) are read. Still load
-    only models you trust: the policy network computes whatever its weights say.
+    The network is built with ``cfg``'s architecture (config.json's), never the archive's
+    ``policy_kwargs`` or sizes; the weights are read with ``torch.load(weights_only=True)`` and
+    their shapes checked against that architecture before loading; nothing is unpickled
+    (:func:`agents.model_file.sanitized_archive`). ``gamma``: the discount (the run's
+    ``RewardConfig.gamma``; default the reward's default). Still load only models you trust:
+    the policy network computes whatever its weights say.
+
+    Raises
+    ------
+    ValueError
+        One line naming the file: not a model archive, pickled objects in a torch file,
+        weights of another architecture than ``cfg``'s, or a file SB3 cannot load.
+    OSError
+        The file cannot be read.
     """
     from stable_baselines3 import PPO
 
+    from agents.model_file import sanitized_archive
+
+    check_device("device", device)
     path = Path(path)
-    objects = _safe_objects(path, cfg, scenario)
-    return PPO.load(path, env=env, device=device, custom_objects=objects, **kwargs)
+    objects = _safe_objects(cfg, scenario)
+    g = RewardConfig().gamma if gamma is None else gamma
+    archive = sanitized_archive(path, cfg, scenario, gamma=g, custom_objects=objects)
+    try:
+        return PPO.load(
+            io.BytesIO(archive), env=env, device=device, custom_objects=objects, **kwargs
+        )
+    except (RuntimeError, ValueError, KeyError, TypeError, AssertionError) as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise ValueError(f"{path}: stable-baselines3 cannot load the model ({first})") from None
 
 
 def _derived_seed(seed: int, timesteps: int) -> int:
@@ -449,6 +574,17 @@ def train(
         raise FileNotFoundError(
             f"nothing to resume: no config.json in {out} (not a rigid-env train folder)"
         )
+    if not resume:
+        if not force and _holds_run(out):  # checked again under the lock
+            raise _taken(out)
+        # every option is checked before anything is written (not even the folder or its
+        # lock): a refused run leaves nothing that would refuse the corrected one
+        scenario = scenario if scenario is not None else ScenarioConfig()
+        estimator = estimator_for(scenario, estimator)
+        reward = reward if reward is not None else RewardConfig()
+        check_compatible(scenario, estimator)
+        check_observation(cfg.observation_config, estimator)
+        _print_notes(check_resources(cfg, scenario, estimator))
     with FolderLock(out, ".train.lock", what="rigid-env train"):
         return _train_locked(
             cfg,
@@ -461,6 +597,24 @@ def train(
             verbose=verbose,
             command=command,
         )
+
+
+def _holds_run(out: Path) -> bool:
+    from agents.callbacks import latest_checkpoint
+
+    return (out / "config.json").exists() or latest_checkpoint(out / "checkpoints") is not None
+
+
+def _taken(out: Path) -> FileExistsError:
+    return FileExistsError(
+        f"{out} already holds a training run: pass --resume to continue it, --force to "
+        "replace it, or choose another --out"
+    )
+
+
+def _print_notes(notes: list[str]) -> None:
+    for note in notes:
+        print(f"rigid-env: note: {note}", file=sys.stderr)
 
 
 def _remove_run(out: Path) -> None:
@@ -500,22 +654,14 @@ def _train_locked(
     command: Sequence[str] | None,
 ) -> TrainResult:
     import torch
-    from stable_baselines3 import PPO
-    from stable_baselines3.common.callbacks import CallbackList
 
-    from agents.callbacks import (
-        CheckpointCallback,
-        EpisodeStatsCallback,
-        ProgressCallback,
-        complete_checkpoints,
-        latest_checkpoint,
-    )
-    from agents.curves import truncate_curves
+    from agents.callbacks import complete_checkpoints
 
     assert cfg.out is not None
     out = Path(cfg.out)
-    ckpt_dir, tb_dir = out / "checkpoints", out / "tb"
+    ckpt_dir = out / "checkpoints"
     last: tuple[Path, int] | None = None
+    threads = cfg.torch_threads
     if resume:
         if scenario is not None or estimator is not None or reward is not None:
             raise ValueError(
@@ -523,6 +669,16 @@ def _train_locked(
             )
         saved, scenario, estimator, reward = load_run_config(out)
         cfg = dataclasses.replace(saved, timesteps=cfg.timesteps, out=str(out))
+        threads, cores = cfg.torch_threads, available_cores()
+        if threads > cores:  # a run resumed on a smaller machine: not a dead end
+            print(
+                f"rigid-env: note: the run's torch_threads={threads} exceeds the {cores} "
+                f"CPU(s) here; using {cores}",
+                file=sys.stderr,
+            )
+            threads = cores
+        checked = dataclasses.replace(cfg, torch_threads=threads)
+        _print_notes(check_resources(checked, scenario, estimator))
         good = complete_checkpoints(ckpt_dir, warn=sys.stderr)
         last = good[0] if good else None
         if last is not None and cfg.timesteps < last[1]:
@@ -536,18 +692,16 @@ def _train_locked(
                 "saved configs",
                 file=sys.stderr,
             )
+        else:  # refuse a checkpoint that is not this run's before config.json is rewritten
+            from agents.model_file import sanitized_archive
+
+            objects = _safe_objects(cfg, scenario)
+            sanitized_archive(last[0], cfg, scenario, gamma=reward.gamma, custom_objects=objects)
     else:
-        scenario = scenario if scenario is not None else ScenarioConfig()
-        estimator = estimator_for(scenario, estimator)
-        reward = reward if reward is not None else RewardConfig()
-        check_compatible(scenario, estimator)
-        check_observation(cfg.observation_config, estimator)
-        if (out / "config.json").exists() or latest_checkpoint(ckpt_dir) is not None:
+        assert scenario is not None  # resolved and checked by train()
+        if _holds_run(out):
             if not force:
-                raise FileExistsError(
-                    f"{out} already holds a training run: pass --resume to continue it, "
-                    "--force to replace it, or choose another --out"
-                )
+                raise _taken(out)
             _remove_run(out)
         out.mkdir(parents=True, exist_ok=True)
     assert estimator is not None and reward is not None
@@ -561,18 +715,55 @@ def _train_locked(
         "command": list(command) if command is not None else None,
     }
     if resume:
-        old = json.loads((out / "config.json").read_text())
-        config_doc["resumed"] = [*old.get("resumed", []), {"command": config_doc["command"]}]
+        old = json.loads((out / "config.json").read_text())  # parsed by load_run_config
+        before = old.get("resumed")
+        before = before if isinstance(before, list) else []
+        config_doc["resumed"] = [*before, {"command": config_doc["command"]}]
         config_doc["command"] = old.get("command")
     _write_json(out / "config.json", config_doc)
 
-    if cfg.torch_threads:
-        torch.set_num_threads(cfg.torch_threads)
+    if threads:
+        torch.set_num_threads(threads)
     venv = make_vec_env(cfg, scenario, estimator, reward)
+    try:
+        return _learn(
+            cfg, scenario, reward, venv, last, resume=resume, progress=progress, verbose=verbose
+        )
+    finally:
+        venv.close()
+
+
+def _learn(
+    cfg: TrainConfig,
+    scenario: ScenarioConfig,
+    reward: RewardConfig,
+    venv: Any,
+    last: tuple[Path, int] | None,
+    *,
+    resume: bool,
+    progress: bool,
+    verbose: int,
+) -> TrainResult:
+    """Build or load the model and learn up to ``cfg.timesteps`` (the caller closes ``venv``)."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import CallbackList
+
+    from agents.callbacks import CheckpointCallback, EpisodeStatsCallback, ProgressCallback
+    from agents.curves import truncate_curves
+
+    assert cfg.out is not None
+    out = Path(cfg.out)
+    ckpt_dir, tb_dir = out / "checkpoints", out / "tb"
     group = scenario.num_uavs if cfg.mode == "shared" else 1
     if last is not None:
         model = load_ppo(
-            last[0], cfg, scenario, env=venv, device=cfg.device, tensorboard_log=str(tb_dir)
+            last[0],
+            cfg,
+            scenario,
+            gamma=reward.gamma,
+            env=venv,
+            device=cfg.device,
+            tensorboard_log=str(tb_dir),
         )
         truncate_curves(out / "curves.csv", int(model.num_timesteps))
         # load() re-seeds with the first run's seed; a fresh one avoids replaying its episodes
@@ -603,7 +794,6 @@ def _train_locked(
     remaining = cfg.timesteps - start
     model_path = out / "model.zip"
     if remaining <= 0:  # the run is complete (its last checkpoint is its end)
-        venv.close()
         if not model_path.exists():
             save_model(model, model_path)
         return TrainResult(out, model_path, start, 0, 0.0, model)
@@ -631,7 +821,6 @@ def _train_locked(
     ckpt.save_now()  # the last checkpoint is always the latest state: --resume starts there
     if not interrupted:
         save_model(model, model_path)
-    venv.close()
     steps = (int(model.num_timesteps) - start) // group
     if interrupted:
         print(

@@ -18,6 +18,7 @@ and in ``rigid-env evaluate``: ``--policy PPO=agents.ppo_policy.PPOPolicy:path=<
 from __future__ import annotations
 
 import functools
+import numbers
 import warnings
 from pathlib import Path
 from typing import Any
@@ -25,7 +26,8 @@ from typing import Any
 import numpy as np
 
 from agents.observation import observation_from_state
-from agents.ppo import TrainConfig, load_run_config
+from agents.ppo import TrainConfig, check_device, load_run_config
+from agents.train_bounds import available_cores
 from baselines.base import BasePolicy
 from rigid_env._types import IntArray
 from rigid_env.core.config import EstimatorConfig, RewardConfig, ScenarioConfig
@@ -52,8 +54,8 @@ def _load_model(path: str, mtime_ns: int, device: str, folder: str) -> Any:
     # load_ppo unpickles nothing from the archive (see its docstring: security).
     from agents.ppo import load_ppo
 
-    cfg, scenario = load_run_config(folder)[:2]
-    return load_ppo(path, cfg, scenario, device=device)
+    cfg, scenario, _, reward = load_run_config(folder)
+    return load_ppo(path, cfg, scenario, gamma=reward.gamma, device=device)
 
 
 class PPOPolicy(BasePolicy):
@@ -76,9 +78,13 @@ class PPOPolicy(BasePolicy):
     Raises
     ------
     ValueError
-        In :meth:`check_scenario` (the evaluation calls it before its first episode) and at
-        the first decision, when the scenario has another number of UAVs or of candidate
-        headings than the training scenario (the observation or action would not fit). Other
+        At construction, one line naming the file: a ``config.json`` that is not a train
+        run's (:func:`agents.ppo.load_run_config`), a model archive that is not this run's or
+        holds pickled objects (:func:`agents.ppo.load_ppo`); a bad ``device`` or
+        ``torch_threads``. In :meth:`check_scenario` (the evaluation calls it before its
+        first episode) and at the first decision, when the scenario has another number of
+        UAVs or of candidate headings than the training scenario (the observation or action
+        would not fit). Other
         scenario differences (target sampling, horizon, channel) are allowed: the evaluation
         may test a policy off its training distribution. In :meth:`check_estimator`, for a
         model trained on the likelihood observation, when the estimator's grid has another
@@ -87,9 +93,10 @@ class PPOPolicy(BasePolicy):
     Notes
     -----
     Security: a stable-baselines3 archive may carry pickled objects that run code when
-    unpickled. The model is loaded with :func:`agents.ppo.load_ppo`, which replaces every
-    pickled entry by an object rebuilt from the run's ``config.json``; still, evaluate only
-    models (and run folders) from people you trust.
+    unpickled. The model is loaded with :func:`agents.ppo.load_ppo`, which unpickles nothing
+    (weights through ``torch.load(weights_only=True)``, every pickled entry rebuilt from the
+    run's ``config.json``) and builds the network with config.json's architecture, never the
+    archive's; still, evaluate only models (and run folders) from people you trust.
     """
 
     name = "ppo"
@@ -103,6 +110,18 @@ class PPOPolicy(BasePolicy):
         torch_threads: int | None = 1,
     ) -> None:
         super().__init__()
+        check_device("device", device)
+        if torch_threads is not None:
+            cores = available_cores()
+            if (
+                isinstance(torch_threads, bool)
+                or not isinstance(torch_threads, numbers.Integral)
+                or not 1 <= torch_threads <= cores
+            ):
+                raise ValueError(
+                    f"torch_threads must be None or an integer in [1, {cores}] (the CPUs this "
+                    f"process may use), got {torch_threads!r}"
+                )
         self.path = Path(path)
         if not self.path.is_file():
             raise FileNotFoundError(f"no PPO model at {path}")
