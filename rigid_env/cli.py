@@ -400,6 +400,73 @@ def _train(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
     return EXIT_OK
 
 
+def _export(ns: argparse.Namespace) -> int:
+    missing = _missing_rl_packages()
+    if missing:
+        print(
+            f"rigid-env: error: export needs the rl extra ({', '.join(missing)} not installed); "
+            'install it with: pip install "rigid-env[rl,export]"',
+            file=sys.stderr,
+        )
+        return EXIT_USAGE
+    from agents.export import export_onnx
+
+    try:
+        res = export_onnx(ns.model, ns.onnx, force=ns.force, check=ns.check, opset=ns.opset)
+    except ImportError as exc:
+        print(f"rigid-env: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except RuntimeError as exc:  # onnxruntime's actions differ from torch's: nothing written
+        print(f"rigid-env: error: {exc}", file=sys.stderr)
+        return EXIT_EPISODE_FAILED
+    print(f"model             {res.model} ({res.mode} mode)")
+    print(f"input             observation: float32 (batch, {res.obs_dim})")
+    shape = "(batch, num_uavs)" if res.mode == "central" else "(batch,)"
+    print(f"output            action: int64 heading indices {shape}")
+    if res.checked:
+        print(f"checked           onnxruntime = torch on {res.checked} observations")
+    else:
+        print("checked           - (onnxruntime not installed, or --check 0)")
+    print(f"wrote             {res.path}")
+    return EXIT_OK
+
+
+_EXPORT_EPILOG = """\
+the graph: input "observation", float32 (batch, D), the env observation the model was trained
+  on (D = 6 I + 7, plus G^2 with --observation likelihood; central: one row per team, shared:
+  one row per UAV); output "action", int64 heading indices (central: (batch, I), shared:
+  (batch,)): the policy's deterministic action, model.predict(obs, deterministic=True)
+needs the export extra: pip install "rigid-env[export]" (onnx; onnxruntime for the check)
+exit status: 0 written, 1 onnxruntime's actions differ from torch's (nothing written), 2 bad
+  options, an existing --onnx without --force, a model that does not load, onnx not installed,
+  3 I/O error or a missing model
+"""
+
+
+def _add_export_parser(sub: Any) -> None:
+    x = sub.add_parser(
+        "export",
+        help="export a trained PPO policy's deterministic action to ONNX (onnxruntime)",
+        description="Export the deterministic action of a rigid-env train model (a run "
+        "folder's model.zip, or a model zip) to ONNX, for a UAV's companion computer; the "
+        "exported graph is checked against the torch policy in onnxruntime.",
+        epilog=_EXPORT_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    x.add_argument("model", help="a run folder of rigid-env train, or a model zip")
+    x.add_argument("--onnx", required=True, metavar="OUT.onnx", help="the ONNX file to write")
+    x.add_argument("--force", action="store_true", help="replace an existing --onnx file")
+    x.add_argument(
+        "--check",
+        type=int,
+        default=100,
+        help="observations on which onnxruntime's actions are compared with torch's "
+        "(default 100; 0: none)",
+    )
+    x.add_argument("--opset", type=int, help="ONNX opset (default: torch's)")
+    x.set_defaults(func=_export)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="rigid-env",
@@ -606,6 +673,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--out", default="out/curves.png", help="the PNG (default: out/curves.png)")
     c.add_argument("--json", help="also write the final values and throughput per label here")
     c.set_defaults(func=_curves)
+    _add_export_parser(sub)
     return p
 
 

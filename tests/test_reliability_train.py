@@ -1,6 +1,6 @@
-"""Reliability of ``rigid-env train`` and of model loading (issue 22, rows 13-17): bad options
-refused before any file is written, bounds on memory and threads, corrupt config.json and
-crafted model archives reported in one line."""
+"""Reliability of ``rigid-env train``, of model loading and of ``rigid-env export`` (issue 22,
+rows 13-17 and 26): bad options refused before any file is written, bounds on memory and
+threads, corrupt config.json and crafted model archives reported in one line."""
 
 from __future__ import annotations
 
@@ -379,3 +379,74 @@ def test_numpy_numbers_are_accepted(tmp_path: Path) -> None:
     assert res.num_timesteps == 64
     saved = load_run_config(tmp_path / "run")[0]
     assert saved.seed == 3 and saved.learning_rate == pytest.approx(1e-3)
+
+
+# ------------------------------------------------------------------ row 26: ONNX export
+@pytest.mark.parametrize("mode", ["central", "shared"])
+def test_onnx_export_matches_the_torch_policy(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], mode: str
+) -> None:
+    pytest.importorskip("onnx")
+    ort = pytest.importorskip("onnxruntime")
+    from stable_baselines3 import PPO
+
+    from rigid_env.core.observation import obs_bounds
+
+    run = tmp_path / "run"
+    train(_tiny_cfg(run, mode=mode, timesteps=256, n_epochs=2), SCENARIO, progress=False)
+    onnx_path = tmp_path / "policy.onnx"
+    assert main(["export", "--onnx", str(onnx_path), str(run)]) == 0, capsys.readouterr().err
+    assert str(onnx_path) in capsys.readouterr().out
+    # 100 observations: from episodes of the env, and uniform within the observation bounds
+    rng = np.random.default_rng(0)
+    lo, hi = obs_bounds(SCENARIO.num_uavs)
+    obs = rng.uniform(lo, hi, size=(100, lo.size)).astype(np.float32)
+    from rigid_env.envs.gym_env import RSSLocalizationEnv
+
+    env = RSSLocalizationEnv(SCENARIO)
+    x, _ = env.reset(seed=1)
+    for k in range(50):
+        obs[k] = x
+        x, _, term, trunc, _ = env.step(rng.integers(0, 41, SCENARIO.num_uavs))
+        if term or trunc:
+            x, _ = env.reset(seed=k)
+    sess = ort.InferenceSession(str(onnx_path), providers=["CPUExecutionProvider"])
+    assert [i.name for i in sess.get_inputs()] == ["observation"]
+    assert [o.name for o in sess.get_outputs()] == ["action"]
+    (got,) = sess.run(None, {"observation": obs})
+    model = PPO.load(run / "model.zip", device="cpu")
+    want, _ = model.predict(obs, deterministic=True)
+    assert got.dtype == np.int64
+    np.testing.assert_array_equal(got, np.asarray(want).reshape(got.shape))
+    assert got.shape == ((100, SCENARIO.num_uavs) if mode == "central" else (100,))
+    # the policy's actions differ across observations (not a constant graph)
+    assert len(np.unique(got)) > 1
+    # an existing file is not overwritten without --force; a model zip is accepted too
+    assert main(["export", "--onnx", str(onnx_path), str(run / "model.zip")]) == 2
+    assert "--force" in _one_line(capsys.readouterr().err)
+    assert main(["export", "--onnx", str(onnx_path), "--force", str(run / "model.zip")]) == 0
+
+
+def test_export_of_something_that_is_not_a_model(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "policy.onnx"
+    assert main(["export", "--onnx", str(out), str(tmp_path / "missing")]) in (2, 3)
+    assert "missing" in _one_line(capsys.readouterr().err)
+    assert not out.exists()
+
+
+def test_export_without_onnx_names_the_extra(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import importlib.util
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(
+        importlib.util, "find_spec", lambda name, *a: None if name == "onnx" else real(name, *a)
+    )
+    (tmp_path / "model.zip").write_bytes(b"")
+    out = tmp_path / "policy.onnx"
+    assert main(["export", "--onnx", str(out), str(tmp_path / "model.zip")]) == 2
+    assert "rigid-env[export]" in _one_line(capsys.readouterr().err)
+    assert not out.exists()
