@@ -8,7 +8,8 @@ input ``observation``
     float32 array of shape ``(batch, D)``: the env observation the model was trained on
     (``D = 6 I + 7``, plus ``G^2`` likelihood cells for ``observation="likelihood"``;
     :mod:`rigid_env.core.observation` documents each entry). Central mode: one row per team;
-    shared mode: one row per UAV, its own block first.
+    shared mode: one row per UAV, its per-agent observation (own block first, then its
+    identity when ``TrainConfig.agent_id`` is set).
 output ``action``
     int64 heading indices in ``[0, num_headings)``: shape ``(batch, I)`` in the central mode
     (one per UAV), ``(batch,)`` in the shared mode (the row's UAV).
@@ -63,6 +64,11 @@ def resolve_model(target: str | Path) -> Path:
     p = Path(target)
     if p.is_dir():
         model = p / "model.zip"
+        if not model.is_file() and (p / "model.pt").is_file():
+            raise ValueError(
+                f"{p} is a MAPPO/IPPO run (model.pt): rigid-env export takes the PPO models "
+                "of rigid-env train --algo ppo (model.zip)"
+            )
         if not model.is_file():
             raise FileNotFoundError(
                 f"no model.zip in {p} (a run that has not finished: pass one of its "
@@ -147,7 +153,7 @@ def export_onnx(
     from agents.ppo import load_ppo, load_run_config
     from agents.ppo_policy import find_run_folder
     from rigid_env import __version__
-    from rigid_env.core.observation import obs_bounds
+    from rigid_env.core.observation import agent_obs_bounds, obs_bounds
 
     if isinstance(check, bool) or not isinstance(check, int) or not 0 <= check <= MAX_CHECK:
         raise ValueError(f"check must be an integer in [0, {MAX_CHECK}], got {check!r}")
@@ -161,7 +167,11 @@ def export_onnx(
     out = Path(out)
     if out.exists() and not force:
         raise FileExistsError(f"{out} exists: pass --force to replace it")
-    model_path = resolve_model(target)  # a missing model is named even without onnx
+    # the model first: a missing or bad one is named even where onnx is not installed
+    model_path = resolve_model(target)
+    folder = find_run_folder(model_path)
+    cfg, scenario, _, reward = load_run_config(folder)
+    model = load_ppo(model_path, cfg, scenario, gamma=reward.gamma, device="cpu")
     if importlib.util.find_spec("onnx") is None:
         raise ImportError(
             'export needs onnx (the export extra): pip install "rigid-env[export]" (in a '
@@ -169,11 +179,9 @@ def export_onnx(
         )
     import onnx
 
-    folder = find_run_folder(model_path)
-    cfg, scenario, _, reward = load_run_config(folder)
-    model = load_ppo(model_path, cfg, scenario, gamma=reward.gamma, device="cpu")
     actor = _actor(model, cfg.mode)
-    lo, hi = obs_bounds(scenario.num_uavs, cfg.observation_config)
+    bounds = obs_bounds if cfg.mode == "central" else agent_obs_bounds
+    lo, hi = bounds(scenario.num_uavs, cfg.observation_config)
     dummy = torch.zeros(1, lo.size, dtype=torch.float32)
     buf = io.BytesIO()
     with warnings.catch_warnings():

@@ -6,11 +6,19 @@ Two modes (method.md section 6):
     one policy over the Gymnasium env (:class:`rigid_env.envs.gym_env.RSSLocalizationEnv`), one
     ``MultiDiscrete([41] * I)`` action per step (a heading index per UAV);
 ``shared``
-    one policy shared by every UAV of the PettingZoo env
-    (:class:`rigid_env.envs.pettingzoo_env.RSSLocalizationParallelEnv`), each UAV acting on its own
-    observation (own block first); every ``(copy, UAV)`` pair is one slot of
-    :class:`agents.sb3_adapters.ParallelEnvVecEnv`, so SB3's timesteps count UAV steps (one epoch
-    of a copy is ``I`` timesteps).
+    one policy shared by every UAV, each acting on its own per-agent observation (own block
+    first; ``TrainConfig.agent_id`` appends its identity); every ``(episode, UAV)`` pair is one
+    SB3 slot: of :class:`agents.sb3_adapters.SharedBatchedVecEnv` (``vec`` "auto"/"batched":
+    ``n_envs`` episodes in one batched simulation call per step) or of
+    :class:`agents.sb3_adapters.ParallelEnvVecEnv` (``vec="pettingzoo"``: ``n_envs`` copies of
+    :class:`rigid_env.envs.pettingzoo_env.RSSLocalizationParallelEnv`, the earlier path).
+
+``TrainConfig.timesteps`` counts env steps (epochs of one episode) in both modes. In the shared
+mode SB3 counts one timestep per slot, ``I`` per env step, so the run asks SB3 for
+``timesteps * I`` (``config.json``: ``"timesteps_unit": "env_steps"`` and
+``"sb3_total_timesteps"``); checkpoint names and ``curves.csv`` keep SB3's count. A shared run
+written before this (no ``timesteps_unit`` in its ``config.json``) counted SB3 timesteps and
+resumes as it was, on the PettingZoo copies.
 
 Training episodes end on success (``terminate_on_success``). The discount of PPO is the reward's
 ``gamma`` (:class:`rigid_env.core.config.RewardConfig`), so the potential-based shaping is exact for
@@ -48,8 +56,9 @@ from typing import Any, Literal, NoReturn
 
 import numpy as np
 
-from agents.train_bounds import available_cores, check_resources
+from agents.train_bounds import MAX_TORCH_THREADS, available_cores, check_resources
 from rigid_env.core.config import (
+    AgentIdKind,
     EstimatorConfig,
     ObservationConfig,
     ObservationKind,
@@ -59,7 +68,7 @@ from rigid_env.core.config import (
     check_observation,
     estimator_for,
 )
-from rigid_env.fileio import FolderLock, atomic_write
+from rigid_env.fileio import TOOL_KEY, FolderLock, atomic_write, check_owner, folder_owner
 
 __all__ = [
     "TrainConfig",
@@ -77,9 +86,6 @@ MAX_SEED = 2**32 - 1
 """Largest ``TrainConfig.seed``: SB3 seeds numpy's legacy generator (32-bit seeds)."""
 MAX_N_EPOCHS = 1000
 """Largest ``TrainConfig.n_epochs``: more passes over one rollout only hang the run."""
-MAX_TORCH_THREADS = 1024
-"""Largest ``TrainConfig.torch_threads`` anywhere; a run is also refused above the CPUs it may
-use (:func:`agents.train_bounds.check_resources`)."""
 
 _DEVICE_RE = re.compile(r"^(auto|(cpu|cuda|mps|xpu)(:\d+)?)$")
 
@@ -95,6 +101,11 @@ def check_device(name: str, value: object) -> str:
     return value
 
 
+def _real(v: object) -> bool:
+    """A real number (``numbers.Real``: numpy scalars too), not a bool."""
+    return isinstance(v, numbers.Real) and not isinstance(v, (bool, np.bool_))
+
+
 @dataclass(frozen=True, kw_only=True)
 class TrainConfig:
     """One PPO training run (CleanRL's ``Args``): mode, budget, seed, PPO hyperparameters.
@@ -105,19 +116,22 @@ class TrainConfig:
 
     mode: Mode = "central"
     """"central": one policy steers every UAV (Gymnasium env); "shared": one policy shared by
-    every UAV, each on its own observation (PettingZoo env)"""
+    every UAV, each on its own per-agent observation (the PettingZoo env's; see vec)"""
     timesteps: int = 1_000_000
-    """total SB3 timesteps of the run (shared mode: UAV steps, I per epoch of a copy)"""
+    """total env steps of the run (epochs of one episode; shared mode: SB3 counts I timesteps,
+    one per UAV, per env step, and is asked for timesteps * I)"""
     seed: int = 0
     """seed of PPO (torch, numpy) and of the envs (copy c gets seed + c); in [0, 2**32 - 1]"""
     out: str | None = None
     """run folder (default: a new out/train-<date>-<time>)"""
     n_envs: int = 8
     """env copies stepped together (shared mode: each holds I slots)"""
-    vec: Literal["auto", "dummy", "subproc", "batched"] = "auto"
+    vec: Literal["auto", "dummy", "subproc", "batched", "pettingzoo"] = "auto"
     """central mode: "batched" (one numpy-batched RSSLocalizationVectorEnv; what "auto" picks),
     "dummy" (SB3 DummyVecEnv of single envs, one process) or "subproc" (SB3 SubprocVecEnv, one
-    process per copy); the shared mode always uses the PettingZoo adapter ("auto")"""
+    process per copy); shared mode: "batched" (n_envs episodes x I UAVs as SB3 slots from one
+    simulation call per step; what "auto" picks) or "pettingzoo" ("dummy" too: n_envs copies
+    of the PettingZoo env, one step call each)"""
     terminate_on_success: bool = True
     """end a training episode at its first success (method.md section 6)"""
     observation: ObservationKind = "vector"
@@ -127,6 +141,10 @@ class TrainConfig:
     the model build the same (a config.json without it: "vector")"""
     likelihood_cells: int = 10
     """cells per side of the likelihood image (observation "likelihood" only)"""
+    agent_id: AgentIdKind = "none"
+    """shared mode: the agent identity appended to each UAV's observation ("none", "onehot",
+    "index"; rigid_env.core.config.ObservationConfig); UAVs that start together at one base
+    look alike to a shared policy without it (docs/method.md)"""
     learning_rate: float = 3e-4
     """Adam step size"""
     n_steps: int = 256
@@ -148,7 +166,7 @@ class TrainConfig:
     net_arch: tuple[int, ...] = (64, 64)
     """hidden layers of the policy and of the (separate) value network"""
     checkpoint_every: int = 50_000
-    """timesteps between checkpoints (0: only at the end)"""
+    """env steps between checkpoints (0: only at the end); the files are named by SB3's count"""
     device: str = "cpu"
     """torch device ("cpu", "cuda", "auto"); an MLP this small runs fastest on the CPU"""
     torch_threads: int = 1
@@ -186,10 +204,14 @@ class TrainConfig:
 
         if self.mode not in ("central", "shared"):
             fail("mode", "must be one of ('central', 'shared')")
-        if self.vec not in ("auto", "dummy", "subproc", "batched"):
-            fail("vec", "must be one of ('auto', 'dummy', 'subproc', 'batched')")
-        if self.vec not in ("auto", "dummy") and self.mode != "central":
+        if self.vec not in ("auto", "dummy", "subproc", "batched", "pettingzoo"):
+            fail("vec", "must be one of ('auto', 'dummy', 'subproc', 'batched', 'pettingzoo')")
+        if self.vec == "subproc" and self.mode != "central":
             fail("vec", f"{self.vec!r} needs mode='central'")
+        if self.vec == "pettingzoo" and self.mode != "shared":
+            fail("vec", f"{self.vec!r} needs mode='shared'")
+        if self.agent_id != "none" and self.mode != "shared":
+            fail("agent_id", "needs mode='shared' (the central observation has no agent identity)")
         if isinstance(self.out, os.PathLike):
             object.__setattr__(self, "out", os.fspath(self.out))
         if self.out is not None and not isinstance(self.out, str):
@@ -216,21 +238,29 @@ class TrainConfig:
         except TypeError:
             fail("net_arch", "must hold one or more integers >= 1")
         if not arch or any(
-            isinstance(h, bool) or not isinstance(h, numbers.Integral) or h < 1 for h in arch
+            isinstance(h, (bool, np.bool_)) or not isinstance(h, numbers.Integral) or h < 1
+            for h in arch
         ):
             fail("net_arch", "must hold one or more integers >= 1")
         object.__setattr__(self, "net_arch", tuple(int(h) for h in arch))
         if not isinstance(self.terminate_on_success, bool):
             fail("terminate_on_success", "must be a bool")
         # a bad observation option: ObservationConfig's ValueError, naming the field
-        ObservationConfig(observation=self.observation, likelihood_cells=self.likelihood_cells)
+        ObservationConfig(
+            observation=self.observation,
+            likelihood_cells=self.likelihood_cells,
+            agent_id=self.agent_id,
+        )
         integer("likelihood_cells", 1)
 
     @property
     def observation_config(self) -> ObservationConfig:
-        """The env observation of the run (``observation``, ``likelihood_cells``)."""
+        """The env observation of the run (``observation``, ``likelihood_cells``,
+        ``agent_id``)."""
         return ObservationConfig(
-            observation=self.observation, likelihood_cells=self.likelihood_cells
+            observation=self.observation,
+            likelihood_cells=self.likelihood_cells,
+            agent_id=self.agent_id,
         )
 
 
@@ -243,7 +273,7 @@ class TrainResult:
     model_path: Path | None
     """``model.zip`` (None when the run was interrupted)"""
     num_timesteps: int
-    """SB3 timesteps reached (all runs of the folder together)"""
+    """SB3 timesteps reached (all runs of the folder together; shared mode: I per env step)"""
     env_steps: int
     """env epochs stepped in this call (timesteps / I in the shared mode)"""
     wall_time_s: float
@@ -275,6 +305,11 @@ def make_vec_env(
         "likelihood_cells": cfg.likelihood_cells,
     }
     if cfg.mode == "shared":
+        kw["agent_id"] = cfg.agent_id
+        if cfg.vec in ("batched", "auto"):
+            from agents.sb3_adapters import SharedBatchedVecEnv
+
+            return VecMonitor(SharedBatchedVecEnv(cfg.n_envs, scenario, **kw))
         from agents.sb3_adapters import ParallelEnvVecEnv
         from rigid_env.envs.pettingzoo_env import RSSLocalizationParallelEnv
 
@@ -377,6 +412,10 @@ def load_run_config(
         raise ValueError(
             f"{path}: expected a JSON object with the sections {names}, got {type(d).__name__}"
         )
+    owner = folder_owner(folder)  # an evaluation's or a suite's config: a one-line refusal
+    if owner != "rigid-env train":
+        by = "not by rigid-env" if owner == "other" else f"by {owner}"
+        raise ValueError(f"{path} is not the config.json of a rigid-env train run (written {by})")
 
     def tup(v: Any) -> Any:
         return tuple(tup(x) for x in v) if isinstance(v, list) else v
@@ -444,9 +483,10 @@ def _safe_objects(cfg: TrainConfig, scenario: ScenarioConfig) -> dict[str, Any]:
     except ImportError:  # stable-baselines3 < 2.6
         from stable_baselines3.common.utils import get_schedule_fn  # type: ignore[assignment]
 
-    from rigid_env.core.observation import obs_bounds
+    from rigid_env.core.observation import agent_obs_bounds, obs_bounds
 
-    lo, hi = obs_bounds(scenario.num_uavs, cfg.observation_config)
+    bounds = obs_bounds if cfg.mode == "central" else agent_obs_bounds
+    lo, hi = bounds(scenario.num_uavs, cfg.observation_config)
     return {
         "policy_class": ActorCriticPolicy,  # what PPO("MlpPolicy") uses
         "observation_space": spaces.Box(lo, hi, dtype=np.float32),
@@ -510,6 +550,17 @@ def load_ppo(
         raise ValueError(f"{path}: stable-baselines3 cannot load the model ({first})") from None
 
 
+_ENV_UNIT, _SB3_UNIT = "env_steps", "sb3_timesteps"
+"""``config.json``'s ``timesteps_unit``: what ``TrainConfig.timesteps`` counts (a file without
+it is older: SB3 timesteps, which differ from env steps in the shared mode only)."""
+
+
+def _sb3_per_env_step(cfg: TrainConfig, scenario: ScenarioConfig, unit: str) -> int:
+    """SB3 timesteps per unit of ``cfg.timesteps``: ``I`` for a shared run counted in env
+    steps (SB3 counts one timestep per UAV slot), else 1."""
+    return scenario.num_uavs if cfg.mode == "shared" and unit == _ENV_UNIT else 1
+
+
 def _derived_seed(seed: int, timesteps: int) -> int:
     """A fresh seed for a resumed run, so that it does not replay the first run's episodes."""
     ss = np.random.SeedSequence(entropy=int(seed), spawn_key=(int(timesteps),))
@@ -570,11 +621,15 @@ def train(
         cfg = dataclasses.replace(cfg, out=f"out/train-{stamp}")
     assert cfg.out is not None
     out = Path(cfg.out)
-    if resume and not (out / "config.json").is_file():
-        raise FileNotFoundError(
-            f"nothing to resume: no config.json in {out} (not a rigid-env train folder)"
-        )
-    if not resume:
+    if resume:
+        if not (out / "config.json").is_file():
+            raise FileNotFoundError(
+                f"nothing to resume: no config.json in {out} (not a rigid-env train folder)"
+            )
+        # one line naming config.json: another command's, corrupt, or of a newer rigid-env
+        load_run_config(out)
+    else:
+        check_owner(out, "rigid-env train")  # an evaluation's or a suite's folder: never replaced
         if not force and _holds_run(out):  # checked again under the lock
             raise _taken(out)
         # every option is checked before anything is written (not even the folder or its
@@ -669,6 +724,10 @@ def _train_locked(
             )
         saved, scenario, estimator, reward = load_run_config(out)
         cfg = dataclasses.replace(saved, timesteps=cfg.timesteps, out=str(out))
+        unit = json.loads((out / "config.json").read_text()).get("timesteps_unit", _SB3_UNIT)
+        if unit == _SB3_UNIT and cfg.mode == "shared":  # a shared run of the PettingZoo path
+            cfg = dataclasses.replace(cfg, vec="pettingzoo")
+        scale = _sb3_per_env_step(cfg, scenario, unit)
         threads, cores = cfg.torch_threads, available_cores()
         if threads > cores:  # a run resumed on a smaller machine: not a dead end
             print(
@@ -678,13 +737,13 @@ def _train_locked(
             )
             threads = cores
         checked = dataclasses.replace(cfg, torch_threads=threads)
-        _print_notes(check_resources(checked, scenario, estimator))
+        _print_notes(check_resources(checked, scenario, estimator, scale=scale))
         good = complete_checkpoints(ckpt_dir, warn=sys.stderr)
         last = good[0] if good else None
-        if last is not None and cfg.timesteps < last[1]:
+        if last is not None and cfg.timesteps * scale < last[1]:
             raise ValueError(
-                f"--timesteps {cfg.timesteps} is below the {last[1]} timesteps the run in {out} "
-                f"has done; give a larger total (the saved one is {saved.timesteps})"
+                f"--timesteps {cfg.timesteps} is below the {last[1] // scale} timesteps the run "
+                f"in {out} has done; give a larger total (the saved one is {saved.timesteps})"
             )
         if last is None:
             print(
@@ -704,13 +763,18 @@ def _train_locked(
                 raise _taken(out)
             _remove_run(out)
         out.mkdir(parents=True, exist_ok=True)
+        unit = _ENV_UNIT
+        scale = _sb3_per_env_step(cfg, scenario, unit)
     assert estimator is not None and reward is not None
     config_doc = {
+        TOOL_KEY: "rigid-env train",
         "train": _to_json(cfg),
         "scenario": _to_json(scenario),
         "estimator": _to_json(estimator),
         "reward": _to_json(reward),
         "ppo_gamma": reward.gamma,
+        "timesteps_unit": unit,
+        "sb3_total_timesteps": cfg.timesteps * scale,
         "versions": _versions(),
         "command": list(command) if command is not None else None,
     }
@@ -727,7 +791,15 @@ def _train_locked(
     venv = make_vec_env(cfg, scenario, estimator, reward)
     try:
         return _learn(
-            cfg, scenario, reward, venv, last, resume=resume, progress=progress, verbose=verbose
+            cfg,
+            scenario,
+            reward,
+            venv,
+            last,
+            scale,
+            resume=resume,
+            progress=progress,
+            verbose=verbose,
         )
     finally:
         venv.close()
@@ -739,12 +811,14 @@ def _learn(
     reward: RewardConfig,
     venv: Any,
     last: tuple[Path, int] | None,
+    scale: int,
     *,
     resume: bool,
     progress: bool,
     verbose: int,
 ) -> TrainResult:
-    """Build or load the model and learn up to ``cfg.timesteps`` (the caller closes ``venv``)."""
+    """Build or load the model and learn up to ``cfg.timesteps`` (``scale`` SB3 timesteps per
+    unit; the caller closes ``venv``)."""
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import CallbackList
 
@@ -754,7 +828,7 @@ def _learn(
     assert cfg.out is not None
     out = Path(cfg.out)
     ckpt_dir, tb_dir = out / "checkpoints", out / "tb"
-    group = scenario.num_uavs if cfg.mode == "shared" else 1
+    group = scenario.num_uavs if cfg.mode == "shared" else 1  # slots per episode
     if last is not None:
         model = load_ppo(
             last[0],
@@ -791,18 +865,19 @@ def _learn(
             verbose=verbose,
         )
     start = int(model.num_timesteps)
-    remaining = cfg.timesteps - start
+    total = cfg.timesteps * scale  # in SB3 timesteps (slots)
+    remaining = total - start
     model_path = out / "model.zip"
     if remaining <= 0:  # the run is complete (its last checkpoint is its end)
         if not model_path.exists():
             save_model(model, model_path)
         return TrainResult(out, model_path, start, 0, 0.0, model)
-    ckpt = CheckpointCallback(ckpt_dir, cfg.checkpoint_every)
+    ckpt = CheckpointCallback(ckpt_dir, cfg.checkpoint_every * scale)
     callbacks = CallbackList(
         [
             EpisodeStatsCallback(group_size=group, csv_path=out / "curves.csv"),
             ckpt,
-            ProgressCallback(cfg.timesteps, desc=f"train {cfg.mode}", enabled=progress),
+            ProgressCallback(total, desc=f"train {cfg.mode}", enabled=progress),
         ]
     )
     t0 = time.perf_counter()

@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from rigid_env.core.config import EstimatorConfig, ScenarioConfig, estimator_for
-from rigid_env.core.observation import obs_bounds
+from rigid_env.core.observation import agent_obs_bounds, obs_bounds
 
 if TYPE_CHECKING:
     from agents.ppo import TrainConfig
@@ -26,9 +26,11 @@ if TYPE_CHECKING:
 __all__ = [
     "ENV_COPY_BASE_BYTES",
     "MAX_CHECKPOINTS",
+    "MAX_TORCH_THREADS",
     "SUBPROC_WORKER_BYTES",
     "available_cores",
     "check_resources",
+    "check_torch_threads",
     "checkpoint_bytes",
     "expected_state_shapes",
     "memory_estimate",
@@ -36,6 +38,10 @@ __all__ = [
     "physical_memory",
 ]
 
+MAX_TORCH_THREADS = 1024
+"""Largest ``torch_threads`` of a run config anywhere (``TrainConfig``, ``MarlConfig``); a run is
+also refused above the CPUs it may use (:func:`check_resources`, :func:`check_torch_threads`):
+more threads than cores only oversubscribe them, and 100000 made libgomp run out of memory."""
 MAX_CHECKPOINTS = 10_000
 """Most checkpoints one run may write (``timesteps // checkpoint_every``): each is a full model
 (weights and Adam state) that ``--resume`` reads again to find the newest complete one, and a
@@ -60,6 +66,17 @@ def available_cores() -> int:
         return os.cpu_count() or 1
 
 
+def check_torch_threads(threads: int) -> None:
+    """``ValueError`` when ``threads`` (a run's ``torch_threads``) exceeds the CPUs this process
+    may use (:func:`available_cores`; 0, torch's default, always passes)."""
+    cores = available_cores()
+    if threads > cores:
+        raise ValueError(
+            f"torch_threads={threads} exceeds the {cores} CPU(s) this process may use: give at "
+            f"most {cores} (0: torch's default)"
+        )
+
+
 def physical_memory() -> int | None:
     """The machine's physical memory [bytes], or None where the OS does not say."""
     try:
@@ -69,8 +86,10 @@ def physical_memory() -> int | None:
 
 
 def _sizes(cfg: TrainConfig, scenario: ScenarioConfig) -> tuple[int, int, int, int]:
-    """Observation size ``D``, action entries per slot, logits per slot, slots per copy."""
-    obs_dim = int(obs_bounds(scenario.num_uavs, cfg.observation_config)[0].size)
+    """Observation size ``D``, action entries per slot, logits per slot, slots per copy (the
+    shared mode: the per-agent observation, its identity included, one slot per UAV)."""
+    bounds = obs_bounds if cfg.mode == "central" else agent_obs_bounds
+    obs_dim = int(bounds(scenario.num_uavs, cfg.observation_config)[0].size)
     if cfg.mode == "central":
         return obs_dim, scenario.num_uavs, scenario.num_uavs * scenario.num_headings, 1
     return obs_dim, 1, scenario.num_headings, scenario.num_uavs
@@ -171,11 +190,16 @@ def check_resources(
     cfg: TrainConfig,
     scenario: ScenarioConfig,
     estimator: EstimatorConfig | None = None,
+    *,
+    scale: int | None = None,
 ) -> list[str]:
     """Refuse (``ValueError``, one line with the reason) a run that cannot fit; return notes.
 
-    Checked: one rollout (``n_steps`` x slots timesteps, slots = ``n_envs`` or ``n_envs x I``
-    in the shared mode) is at most ``timesteps``; the memory estimate
+    Checked: one rollout (``n_steps`` x slots SB3 timesteps, slots = ``n_envs`` or
+    ``n_envs x I`` in the shared mode) is at most the run's SB3 total, ``timesteps x scale``
+    (``scale``: SB3 timesteps per unit of ``timesteps``; default that of a new run, ``I`` in
+    the shared mode, whose ``timesteps`` count env steps; 1 for a shared run written before
+    that, resumed); the memory estimate
     (:func:`memory_estimate`) is at most ``max_memory_gib`` (None: the machine's physical
     memory, :func:`physical_memory`); at most :data:`MAX_CHECKPOINTS`
     checkpoints, whose size (:func:`checkpoint_bytes`) fits the free disk; ``torch_threads``
@@ -187,14 +211,17 @@ def check_resources(
     notes: list[str] = []
     _, _, _, per_copy = _sizes(cfg, scenario)
     slots = cfg.n_envs * per_copy
-    rollout = cfg.n_steps * slots
-    if rollout > cfg.timesteps:
-        shared = f" x {scenario.num_uavs} UAVs" if cfg.mode == "shared" else ""
+    rollout = cfg.n_steps * slots  # SB3 timesteps
+    scale = per_copy if scale is None else scale
+    if rollout > cfg.timesteps * scale:
+        if scale == per_copy:  # in the unit of --timesteps (env steps)
+            what = f"{cfg.n_steps * cfg.n_envs} env steps"
+        else:
+            what = f"{rollout} timesteps (x {scenario.num_uavs} UAVs)"
         raise ValueError(
-            f"one PPO rollout of n_steps={cfg.n_steps} x n_envs={cfg.n_envs}{shared} is "
-            f"{rollout} timesteps, more than --timesteps {cfg.timesteps}: SB3 would run the "
-            f"whole rollout ({rollout} timesteps); lower --num-envs or --n-steps, or raise "
-            "--timesteps"
+            f"one PPO rollout of n_steps={cfg.n_steps} x n_envs={cfg.n_envs} is {what}, more "
+            f"than --timesteps {cfg.timesteps}: SB3 would run the whole rollout; lower "
+            "--num-envs or --n-steps, or raise --timesteps"
         )
     mem = memory_estimate(cfg, scenario, estimator)
     if cfg.max_memory_gib is not None:
@@ -230,12 +257,7 @@ def check_resources(
             f"the run's {count + 2} model files need about {_gib(disk)} on disk, more than the "
             f"{_gib(free)} free at {cfg.out}: raise --checkpoint-every or free some space"
         )
-    cores = available_cores()
-    if cfg.torch_threads > cores:
-        raise ValueError(
-            f"torch_threads={cfg.torch_threads} exceeds the {cores} CPU(s) this process may "
-            f"use: give at most {cores} (0: torch's default)"
-        )
+    check_torch_threads(cfg.torch_threads)
     device = torch.device("cuda" if cfg.device == "auto" else cfg.device)
     if device.type == "cuda":
         if not torch.cuda.is_available():

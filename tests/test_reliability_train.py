@@ -108,9 +108,10 @@ def test_one_rollout_larger_than_the_run_is_refused(
     line = _one_line(capsys.readouterr().err)
     assert "25600000" in line and "--timesteps 256" in line
     assert not out.exists()
-    # the shared mode counts UAV steps: 64 steps x 2 copies x 2 UAVs = 256 > 200
-    cfg = _tiny_cfg(out, mode="shared", n_envs=2, timesteps=200)
-    with pytest.raises(ValueError, match="256 timesteps"):
+    # the shared mode: --timesteps counts env steps (SB3's 64 x 2 copies x 2 UAVs = 256 slots
+    # per rollout are 128 env steps)
+    cfg = _tiny_cfg(out, mode="shared", n_envs=2, timesteps=100)
+    with pytest.raises(ValueError, match="128 env steps"):
         train(cfg, SCENARIO, progress=False)
     assert not out.exists()
 
@@ -338,6 +339,23 @@ def test_torch_threads_are_bounded(tmp_path: Path, capsys: pytest.CaptureFixture
         PPOPolicy(tmp_path / "none.zip", torch_threads=100_000)
 
 
+def test_marl_torch_threads_are_bounded(tmp_path: Path) -> None:
+    """The same bound for --algo mappo|ippo (agents.marl), checked before the folder exists."""
+    import os
+
+    pytest.importorskip("torchrl")
+    from agents.marl import MarlConfig, train_marl
+
+    with pytest.raises(ValueError, match="torch_threads"):
+        MarlConfig(torch_threads=100_000)
+    out = tmp_path / "marl"
+    cores = len(os.sched_getaffinity(0))
+    cfg = MarlConfig(out=str(out), timesteps=64, torch_threads=cores + 1)
+    with pytest.raises(ValueError, match=f"{cores} CPU"):
+        train_marl(cfg, SCENARIO, progress=False)
+    assert not out.exists()
+
+
 @pytest.mark.parametrize(
     ("field", "value", "what"),
     [
@@ -382,34 +400,56 @@ def test_numpy_numbers_are_accepted(tmp_path: Path) -> None:
 
 
 # ------------------------------------------------------------------ row 26: ONNX export
-@pytest.mark.parametrize("mode", ["central", "shared"])
+def _episode_observations(mode: str, agent_id: str, n: int, rng: np.random.Generator) -> list:
+    """``n`` observations of random-action episodes: the team's (central) or each UAV's."""
+    out: list[np.ndarray] = []
+    if mode == "central":
+        from rigid_env.envs.gym_env import RSSLocalizationEnv
+
+        env = RSSLocalizationEnv(SCENARIO)
+        x, _ = env.reset(seed=1)
+        while len(out) < n:
+            out.append(x)
+            x, _, term, trunc, _ = env.step(rng.integers(0, 41, SCENARIO.num_uavs))
+            if term or trunc:
+                x, _ = env.reset(seed=len(out))
+        return out
+    from rigid_env.envs.pettingzoo_env import RSSLocalizationParallelEnv
+
+    penv = RSSLocalizationParallelEnv(SCENARIO, agent_id=agent_id)  # type: ignore[arg-type]
+    obs, _ = penv.reset(seed=1)
+    while len(out) < n:
+        out.extend(obs.values())
+        obs, _, terms, truncs, _ = penv.step({a: int(rng.integers(0, 41)) for a in penv.agents})
+        if not obs or any(terms.values()) or any(truncs.values()):
+            obs, _ = penv.reset(seed=len(out))
+    return out[:n]
+
+
+@pytest.mark.parametrize(
+    ("mode", "agent_id"), [("central", "none"), ("shared", "none"), ("shared", "onehot")]
+)
 def test_onnx_export_matches_the_torch_policy(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str], mode: str
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], mode: str, agent_id: str
 ) -> None:
     pytest.importorskip("onnx")
     ort = pytest.importorskip("onnxruntime")
     from stable_baselines3 import PPO
 
-    from rigid_env.core.observation import obs_bounds
+    from rigid_env.core.observation import agent_obs_bounds, obs_bounds
 
     run = tmp_path / "run"
-    train(_tiny_cfg(run, mode=mode, timesteps=256, n_epochs=2), SCENARIO, progress=False)
+    cfg = _tiny_cfg(run, mode=mode, agent_id=agent_id, timesteps=256, n_epochs=2)
+    train(cfg, SCENARIO, progress=False)
     onnx_path = tmp_path / "policy.onnx"
     assert main(["export", "--onnx", str(onnx_path), str(run)]) == 0, capsys.readouterr().err
     assert str(onnx_path) in capsys.readouterr().out
-    # 100 observations: from episodes of the env, and uniform within the observation bounds
+    # 100 observations: 50 from episodes of the env, 50 uniform within the observation bounds
     rng = np.random.default_rng(0)
-    lo, hi = obs_bounds(SCENARIO.num_uavs)
+    bounds = obs_bounds if mode == "central" else agent_obs_bounds
+    lo, hi = bounds(SCENARIO.num_uavs, cfg.observation_config)
     obs = rng.uniform(lo, hi, size=(100, lo.size)).astype(np.float32)
-    from rigid_env.envs.gym_env import RSSLocalizationEnv
-
-    env = RSSLocalizationEnv(SCENARIO)
-    x, _ = env.reset(seed=1)
-    for k in range(50):
-        obs[k] = x
-        x, _, term, trunc, _ = env.step(rng.integers(0, 41, SCENARIO.num_uavs))
-        if term or trunc:
-            x, _ = env.reset(seed=k)
+    obs[:50] = _episode_observations(mode, agent_id, 50, rng)
     sess = ort.InferenceSession(str(onnx_path), providers=["CPUExecutionProvider"])
     assert [i.name for i in sess.get_inputs()] == ["observation"]
     assert [o.name for o in sess.get_outputs()] == ["action"]
@@ -434,10 +474,18 @@ def test_export_of_something_that_is_not_a_model(
     assert main(["export", "--onnx", str(out), str(tmp_path / "missing")]) in (2, 3)
     assert "missing" in _one_line(capsys.readouterr().err)
     assert not out.exists()
+    marl = tmp_path / "marl"
+    marl.mkdir()
+    (marl / "model.pt").write_bytes(b"")
+    assert main(["export", "--onnx", str(out), str(marl)]) == 2
+    assert "MAPPO/IPPO" in _one_line(capsys.readouterr().err)
 
 
 def test_export_without_onnx_names_the_extra(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+    trained: Path,
 ) -> None:
     import importlib.util
 
@@ -445,8 +493,7 @@ def test_export_without_onnx_names_the_extra(
     monkeypatch.setattr(
         importlib.util, "find_spec", lambda name, *a: None if name == "onnx" else real(name, *a)
     )
-    (tmp_path / "model.zip").write_bytes(b"")
     out = tmp_path / "policy.onnx"
-    assert main(["export", "--onnx", str(out), str(tmp_path / "model.zip")]) == 2
+    assert main(["export", "--onnx", str(out), str(trained)]) == 2
     assert "rigid-env[export]" in _one_line(capsys.readouterr().err)
     assert not out.exists()
