@@ -87,24 +87,19 @@ CASES: list[tuple[str, str] | tuple[str, str, str]] = [
     ("export-bad-opset", "export --onnx {tmp}/p.onnx {tmp}/none --opset 99", "opset"),
     ("export-non-number", "export --onnx {tmp}/p.onnx {tmp}/none --check abc"),
     ("export-not-a-model", "export --onnx {tmp}/p.onnx {bin}", "binary.dat"),
+    # the gaps once listed below, fixed: row 12 (a missing --models folder), an empty LABEL,
+    # row 22 (the suite refuses a bad policy before it writes or starts anything)
+    ("suite-missing-models", "suite --out {tmp}/s --models {tmp}/none --episodes 1", "--models"),
+    ("evaluate-empty-label", "evaluate --out {tmp}/e --policy =rsv --episodes 1", "LABEL"),
+    ("suite-unknown-policy", "suite --out {tmp}/s --policy nope --episodes 1", "nope"),
 ]
 
 # Tracebacks (or a bad value accepted) in parsers other engineers own: listed, not fixed here.
 XFAIL: dict[str, tuple[str, bool]] = {
     # id: (argv, run it): a case that would start a long run is not run
-    "suite-missing-models": ("suite --out {tmp}/s --models {tmp}/none --episodes 1", False),
-    "evaluate-empty-label": ("evaluate --out {tmp}/e --policy =rsv --episodes 1", False),
-    "suite-unknown-policy": ("suite --out {tmp}/s --policy nope --episodes 1", True),
+    # none left: the last (train-unknown-device, row 13) is a plain case above
 }
-XFAIL_REASONS = {
-    "suite-missing-models": "issue 22 row 12: a missing --models folder is accepted and the "
-    "whole suite runs (exit 0); suite's parser is another engineer's",
-    "evaluate-empty-label": "evaluate's --policy parser accepts an empty LABEL ('=rsv') and "
-    "runs; the evaluate parser (rows 8/12) is another engineer's",
-    "suite-unknown-policy": "issue 22 row 22: the suite starts its first scenario (a progress "
-    "line on stderr, files in --out) before it refuses the policy; suite's parser is another "
-    "engineer's",
-}
+XFAIL_REASONS: dict[str, str] = {}
 
 
 def _files(tmp: Path) -> dict[str, str]:
