@@ -50,6 +50,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from agents.train_bounds import MAX_TORCH_THREADS, available_cores, check_torch_threads
 from rigid_env.core.config import (
     AgentIdKind,
     EstimatorConfig,
@@ -167,6 +168,8 @@ class MarlConfig:
             object.__setattr__(self, name, int(v))
         if self.seed >= 2**32:
             fail("seed", "must be below 2**32")
+        if self.torch_threads > MAX_TORCH_THREADS:
+            fail("torch_threads", f"must be at most {MAX_TORCH_THREADS}")
         if self.n_envs > 65_536:
             fail("n_envs", "must be at most 65536 (the batched env's memory grows with it)")
         for name in ("learning_rate", "clip_range", "max_grad_norm"):
@@ -484,6 +487,8 @@ def train_marl(
         raise FileNotFoundError(
             f"nothing to resume: no config.json in {out} (not a rigid-env train folder)"
         )
+    if not resume:  # a resumed run uses the CPUs here (_train_locked)
+        check_torch_threads(cfg.torch_threads)
     check_owner(out, TOOL)  # an evaluation's or a suite's folder: never replaced
     with FolderLock(out, ".train.lock", what="rigid-env train"):
         return _train_locked(
@@ -608,8 +613,8 @@ def _train_locked(
         doc["command"] = old.get("command")
     atomic_write(out / "config.json", (json.dumps(doc, indent=2) + "\n").encode())
 
-    if cfg.torch_threads:
-        torch.set_num_threads(cfg.torch_threads)
+    if cfg.torch_threads:  # resumed on a machine with fewer CPUs: those it has
+        torch.set_num_threads(min(cfg.torch_threads, available_cores()))
     done_steps = int(state["env_steps"]) if state is not None else 0
     if state is None:
         truncate_curves(out / "curves.csv", 0)

@@ -406,10 +406,10 @@ def test_train_option_checks_for_the_shared_paths() -> None:
 def test_shared_batched_and_pettingzoo_paths_train_the_same_model(tmp_path: Path) -> None:
     """The batched VecEnv and the PettingZoo copies give the same slots, so PPO with one seed
     learns the same weights on either (bit for bit), episode statistics included."""
-    runs = {
+    runs = {  # timesteps: one rollout, 64 steps x 3 copies (a larger rollout is refused)
         vec: train(
             _tiny(
-                tmp_path / vec, mode="shared", n_envs=3, timesteps=128, agent_id="onehot", vec=vec
+                tmp_path / vec, mode="shared", n_envs=3, timesteps=192, agent_id="onehot", vec=vec
             ),
             SCENARIO,
             progress=False,
