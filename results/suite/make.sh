@@ -34,10 +34,18 @@ JOBS=${JOBS:-2} # runs training at a time
 # folder (under results/suite)/name scenario mode reward seed [options], the leaderboard's runs
 # first:
 # the search task's reward ablation (3 seeds each; "error": the privileged error potential,
-# docs/method.md section 6) and one sparse-reward model per other scenario (the mismatched
-# channel, moving target, altitude and unknown-power scenarios of issue 23 included: 500,000
-# steps each); then the ablation's: the PPO tuning ablation (discount 0.995, no entropy bonus,
-# 5x the error shaping, the 3M-step wider network; one seed each) and the observation ablation.
+# docs/method.md section 6) and one sparse-reward model per other scenario of the first five
+# (500,000 steps each); then the ablation's: the PPO tuning ablation (discount 0.995, no entropy
+# bonus, 5x the error shaping, the 3M-step wider network; one seed each) and the observation
+# ablation. The four scenarios of issue 23 (mismatched channel, moving target, altitude,
+# unknown power) are on the leaderboard with the planners, random and the oracle only: their
+# learned entries come with the team-learning issue's training queue (every scenario, three
+# seeds, budgets where the curves flatten). Uncomment these lines to train one sparse-reward
+# model each at 500,000 steps (about 2 minutes each on a quiet core; not run for this board):
+# "models/RSSSearchMismatch-v0/central-sparse-s0 rigid_env/RSSSearchMismatch-v0 central sparse 0 --steps 500000"
+# "models/RSSSearchMoving-v0/central-sparse-s0 rigid_env/RSSSearchMoving-v0 central sparse 0 --steps 500000"
+# "models/RSSSearchAltitude-v0/central-sparse-s0 rigid_env/RSSSearchAltitude-v0 central sparse 0 --steps 500000"
+# "models/RSSSearchUnknownPower-v0/central-sparse-s0 rigid_env/RSSSearchUnknownPower-v0 central sparse 0 --steps 500000"
 RUNS=(
   "models/RSSSearch-v0/central-sparse-s0 $SEARCH central sparse 0"
   "models/RSSSearchHarsh-v0/central-sparse-s0 rigid_env/RSSSearchHarsh-v0 central sparse 0 --steps 500000"
@@ -54,10 +62,6 @@ RUNS=(
   "models/RSSSearch-v0/central-fim-s2 $SEARCH central fim 2"
   "models/RSSSearch-v0/central-error-s2 $SEARCH central error 2"
   "models/RSSSearchTeam-v0/shared-sparse-s0 rigid_env/RSSSearchTeam-v0 shared sparse 0 --steps 500000"
-  "models/RSSSearchMismatch-v0/central-sparse-s0 rigid_env/RSSSearchMismatch-v0 central sparse 0 --steps 500000"
-  "models/RSSSearchMoving-v0/central-sparse-s0 rigid_env/RSSSearchMoving-v0 central sparse 0 --steps 500000"
-  "models/RSSSearchAltitude-v0/central-sparse-s0 rigid_env/RSSSearchAltitude-v0 central sparse 0 --steps 500000"
-  "models/RSSSearchUnknownPower-v0/central-sparse-s0 rigid_env/RSSSearchUnknownPower-v0 central sparse 0 --steps 500000"
   "models/RSSSearch-v0/central-sparse-term-s0 $SEARCH central sparse 0 --terminate-on-success true --steps 500000"
   "models/RSSSearch-v0/central-rigidity-term-s0 $SEARCH central rigidity 0 --terminate-on-success true --steps 500000"
   "ablation/models/central-fim-g995-s0 $SEARCH central fim 0 --reward-gamma 0.995"
