@@ -20,9 +20,12 @@ The package is grouped by layer, each importing only those above it::
     evaluation/  the Monte Carlo harness (one module per concern), metrics, figures, the
                  oracle and the benchmark suite
     bench/       the benchmarks behind ``rigid-env bench ...``
+    baselines/   the planners (``make_policy``, the registry ``PLANNERS``)
+    agents/      PPO, MAPPO/IPPO (extras ``rl``, ``marl``)
 
-The module paths of the flat layout (``rigid_env.gym_env``, ``rigid_env.evaluate``, ...) still
-import, with a DeprecationWarning (:mod:`rigid_env._compat`).
+The module paths of the flat layout (``rigid_env.gym_env``, ``rigid_env.evaluate``, ...) and
+the old top-level packages ``baselines`` and ``agents`` (where no other package has those
+names) still import, with a DeprecationWarning (:mod:`rigid_env._compat`).
 """
 
 from __future__ import annotations

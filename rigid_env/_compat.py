@@ -10,6 +10,14 @@ monkeypatching and pickles see one module. A submodule of a moved package follow
 (``rigid_env.evaluate.x`` would be ``rigid_env.evaluation.x``). One warning per old name and
 process: the first import of it warns, later ones find it in ``sys.modules``.
 
+The planners and the learning agents were the top-level packages ``baselines`` and ``agents``
+until they moved into the package (``rigid_env.baselines``, ``rigid_env.agents``: one top-level
+name, see docs/method.md, "Import names"). :data:`TOP_LEVEL` keeps the old names working where
+nothing else provides them: a second finder, put *last* on :data:`sys.meta_path`, answers
+``agents`` and ``baselines`` only after every other finder (a real package of that name on
+``sys.path``, a user's ``agents/`` folder, OpenAI Baselines) has said no; their submodules
+(``baselines.fim``) then follow the package, through the first finder, as the same module objects.
+
 >>> import warnings
 >>> import rigid_env.envs.gym_env
 >>> with warnings.catch_warnings():
@@ -32,7 +40,7 @@ from collections.abc import Sequence
 from types import FrameType, ModuleType
 from typing import Any
 
-__all__ = ["MOVED", "install"]
+__all__ = ["MOVED", "TOP_LEVEL", "install"]
 
 MOVED: dict[str, str] = {
     # the simulation and its numerical layers
@@ -69,12 +77,27 @@ MOVED: dict[str, str] = {
 }
 """Old dotted module name -> the module's name now."""
 
+TOP_LEVEL: dict[str, str] = {
+    "agents": "rigid_env.agents",
+    "baselines": "rigid_env.baselines",
+}
+"""The old top-level packages -> their names now: aliases only where no other package of that
+name is found (their finder is the last one on :data:`sys.meta_path`)."""
+
+
+def _aliased(head: str) -> bool:
+    """Whether ``sys.modules[head]`` is the alias of our package (not a foreign ``agents``)."""
+    module = sys.modules.get(head)
+    return module is not None and module is sys.modules.get(TOP_LEVEL[head])
+
 
 def new_name(old: str) -> str | None:
     """The name ``old`` now has: by :data:`MOVED`, or under a moved package; None if not moved."""
     if old in MOVED:
         return MOVED[old]
     parts = old.split(".")
+    if parts[0] in TOP_LEVEL:
+        return ".".join([TOP_LEVEL[parts[0]], *parts[1:]])
     for i in range(len(parts) - 1, 1, -1):
         head = ".".join(parts[:i])
         if head in MOVED:
@@ -111,8 +134,13 @@ def _importer_stacklevel() -> int:
 
 
 def _warn(old: str, new: str) -> None:
+    since = (
+        "rigid_env was grouped into subpackages"
+        if old.startswith("rigid_env.")
+        else "the planners and agents moved into rigid_env"
+    )
     warnings.warn(
-        f"{old} is deprecated since rigid_env was grouped into subpackages: use {new}",
+        f"{old} is deprecated since {since}: use {new}",
         DeprecationWarning,
         stacklevel=_importer_stacklevel(),
     )
@@ -141,7 +169,10 @@ class _AliasLoader(importlib.abc.Loader):
 
 
 class _AliasFinder(importlib.abc.MetaPathFinder):
-    """Finds the old names of :data:`MOVED` (and names under them) and nothing else."""
+    """Finds the old names of :data:`MOVED` (and names under them), and the submodules of an
+    aliased :data:`TOP_LEVEL` package (``baselines.fim`` once ``baselines`` is our alias:
+    first, or the path finder would load ``rigid_env/baselines/fim.py`` again as a second
+    module); nothing else."""
 
     def find_spec(
         self,
@@ -149,7 +180,11 @@ class _AliasFinder(importlib.abc.MetaPathFinder):
         path: Sequence[str] | None = None,
         target: ModuleType | None = None,
     ) -> importlib.machinery.ModuleSpec | None:
-        if not fullname.startswith("rigid_env."):
+        head, dot, _ = fullname.partition(".")
+        if head in TOP_LEVEL:
+            if not dot or not _aliased(head):
+                return None  # the top-level name waits for every other finder (see below)
+        elif head != "rigid_env" or not dot:
             return None
         new = new_name(fullname)
         if new is None:
@@ -165,19 +200,42 @@ class _AliasFinder(importlib.abc.MetaPathFinder):
         return importlib.machinery.ModuleSpec(fullname, _LOADER)
 
 
+class _TopLevelAliasFinder(importlib.abc.MetaPathFinder):
+    """Finds the old top-level names of :data:`TOP_LEVEL` (``agents``, ``baselines``) and
+    nothing else; it is the last finder, so it answers only where no other finder found a
+    package of that name."""
+
+    def find_spec(
+        self,
+        fullname: str,
+        path: Sequence[str] | None = None,
+        target: ModuleType | None = None,
+    ) -> importlib.machinery.ModuleSpec | None:
+        if fullname not in TOP_LEVEL:
+            return None
+        return importlib.machinery.ModuleSpec(fullname, _LOADER, is_package=True)
+
+
 _LOADER = _AliasLoader()
 _FINDER = _AliasFinder()
+_TOP_LEVEL_FINDER = _TopLevelAliasFinder()
 
 
 def install() -> None:
-    """Put the finder first on :data:`sys.meta_path` (once), ahead of the path finders.
+    """Put the finders on :data:`sys.meta_path` (once): the old ``rigid_env.*`` names first,
+    ahead of the path finders, and the old top-level names last, after them.
 
     First, so that a stale file of the old layout left in an installed copy cannot load as a
-    second module beside the new one.
+    second module beside the new one. Last, so that a real ``agents`` or ``baselines``
+    package (a user's folder, another distribution) is found before the alias: the alias must
+    never shadow someone else's code.
     """
-    # by class name: a reloaded _compat has a new class, and one finder is enough
-    if not any(type(f).__name__ == "_AliasFinder" for f in sys.meta_path):
+    # by class name: a reloaded _compat has new classes, and one finder of each is enough
+    names = {type(f).__name__ for f in sys.meta_path}
+    if "_AliasFinder" not in names:
         sys.meta_path.insert(0, _FINDER)
+    if "_TopLevelAliasFinder" not in names:
+        sys.meta_path.append(_TOP_LEVEL_FINDER)
 
 
 def package_getattr(name: str) -> Any:

@@ -53,7 +53,7 @@ security: a PPO model (ppo:<model.zip>) is a stable-baselines3 archive, whose fo
 def _demo(ns: argparse.Namespace) -> int:
     import numpy as np
 
-    from baselines import make_policy
+    from rigid_env.baselines import make_policy
     from rigid_env.envs.gym_env import RSSLocalizationEnv
     from rigid_env.envs.render import Renderer
 
@@ -185,7 +185,7 @@ def _bench(ns: argparse.Namespace) -> int:
             "goal",
         ] + (["startup"] if "startup" in res else [])
     elif ns.what == "train":
-        from agents.bench_train import run_train_bench
+        from rigid_env.agents.bench_train import run_train_bench
 
         steps = {} if ns.steps is None else {"timesteps": ns.steps, "team_timesteps": ns.steps}
         res = run_train_bench(out, scenario=scenario, **steps)
@@ -208,10 +208,11 @@ def _bench(ns: argparse.Namespace) -> int:
 
 
 def _planner_help(indent: str = "    ") -> str:
-    """The planners of the one registry (baselines.PLANNERS), a line each, for the help."""
+    """The planners of the one registry (rigid_env.baselines.PLANNERS), a line each, for the
+    help."""
     import textwrap
 
-    from baselines import PLANNERS  # baselines depend on rigid_env: imported when needed
+    from rigid_env.baselines import PLANNERS  # the planners import the core: imported when needed
 
     width = max(len(n) for n in PLANNERS)
     lines = []
@@ -228,7 +229,7 @@ def _planner_help(indent: str = "    ") -> str:
 _EVALUATE_EPILOG = (
     """\
 policies (--policy, repeatable): [LABEL=]NAME[:KEY=VALUE,...]
-  NAME      a planner of baselines (below) or the dotted path of a factory
+  NAME      a planner (below) or the dotted path of a factory
             (package.module.callable) returning a policy
   KEY=VALUE a planner option (JSON value, 'none', or a string), e.g. rsv:prune_k=40
   LABEL     the name in tables and figures (default: the spec itself)
@@ -238,7 +239,7 @@ policies (--policy, repeatable): [LABEL=]NAME[:KEY=VALUE,...]
   Timing episodes (--timing-episodes) always use the preset's literal solver (any solver=
   option dropped); only they feed figures/decision_time.png.
 
-planners (baselines.PLANNERS):
+planners (rigid_env.baselines.PLANNERS):
 {planners}
 
 outputs (in --out): config.json, records.csv.gz (per episode and epoch), timing.csv.gz,
@@ -419,7 +420,7 @@ exit status: 0 done, 2 bad options or a taken or locked --out, 3 I/O error, 130 
 def _curves(ns: argparse.Namespace) -> int:
     import json
 
-    from agents.curves import plot_curves, summarize_curves
+    from rigid_env.agents.curves import plot_curves, summarize_curves
 
     runs: dict[str, list[str]] = {}
     for item in ns.run:
@@ -491,7 +492,7 @@ def _train(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
             file=sys.stderr,
         )
         return EXIT_USAGE
-    from agents.ppo import TrainConfig, load_run_config, train
+    from rigid_env.agents.ppo import TrainConfig, load_run_config, train
 
     command = ["rigid-env", *(argv if argv is not None else sys.argv[1:])]
     if ns.resume:
@@ -548,7 +549,7 @@ def _train(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
 
 
 def _train_marl(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
-    """``rigid-env train --algo mappo|ippo``: :func:`agents.marl.train_marl`."""
+    """``rigid-env train --algo mappo|ippo``: :func:`rigid_env.agents.marl.train_marl`."""
     import dataclasses
     import importlib.util
 
@@ -560,8 +561,8 @@ def _train_marl(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
             file=sys.stderr,
         )
         return EXIT_USAGE
-    from agents.marl import MarlConfig, load_marl_run_config, train_marl
-    from agents.ppo import TrainConfig
+    from rigid_env.agents.marl import MarlConfig, load_marl_run_config, train_marl
+    from rigid_env.agents.ppo import TrainConfig
 
     marl_fields = {f.name for f in dataclasses.fields(MarlConfig)}
     ppo_only = sorted(k for k in given_options(TrainConfig, ns) if k not in marl_fields)
@@ -640,13 +641,14 @@ def build_parser() -> argparse.ArgumentParser:
 
     d = sub.add_parser("demo", help="run one episode, print a summary, write a PNG (and GIF)")
     d.add_argument("--out", default="out/demo", help="output folder (default: out/demo)")
-    from baselines import available_policies
+    from rigid_env.baselines import available_policies
 
     d.add_argument(
         "--policy",
         default="rsv",
         metavar="{" + ",".join(available_policies()) + "}",
-        help="a planner of baselines.PLANNERS (default: rsv; see rigid-env evaluate --help)",
+        help="a planner of rigid_env.baselines.PLANNERS (default: rsv; see rigid-env evaluate "
+        "--help)",
     )
     d.add_argument("--seed", type=int, default=0, help="episode seed (default: 0)")
     d.add_argument("--no-gif", dest="gif", action="store_false", help="skip the GIF")
@@ -821,7 +823,9 @@ def build_parser() -> argparse.ArgumentParser:
     add_dataclass_options(e, EstimatorConfig, prefix="estimator_", title="estimator")
     e.set_defaults(func=_evaluate)
 
-    from agents.ppo import TrainConfig  # imports no stable-baselines3 (that waits for _train)
+    from rigid_env.agents.ppo import (
+        TrainConfig,  # imports no stable-baselines3 (that waits for _train)
+    )
 
     t = sub.add_parser(
         "train",
@@ -844,9 +848,9 @@ def build_parser() -> argparse.ArgumentParser:
         default=argparse.SUPPRESS,
         help="ppo (the default): stable-baselines3 PPO (--mode central|shared); mappo, ippo: "
         "TorchRL's PPO loss on the batched multi-agent env, one actor shared by the UAVs (extra "
-        "marl; timesteps are env steps; agents.marl.MarlConfig's defaults: 1024 envs, 32-step "
-        "rollouts, minibatches of 8192, 4 epochs, --agent-id onehot); with --resume, the run's "
-        "own",
+        "marl; timesteps are env steps; rigid_env.agents.marl.MarlConfig's defaults: 1024 envs, "
+        "32-step rollouts, minibatches of 8192, 4 epochs, --agent-id onehot); with --resume, the "
+        "run's own",
     )
     t.add_argument(
         "--critic-arch",

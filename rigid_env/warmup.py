@@ -33,7 +33,7 @@ def warm_up(*, planners: bool = True) -> float:
             sim.step(sim.headings_from_actions(np.full((batch, scen.num_uavs), 20)))
             sim.central_observations()
     if planners:
-        from baselines import available_policies, make_policy
+        from rigid_env.baselines import available_policies, make_policy
         from rigid_env.envs.gym_env import RSSLocalizationEnv
 
         env = RSSLocalizationEnv(config=scen)

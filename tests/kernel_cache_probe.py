@@ -30,7 +30,7 @@ def ref_hash() -> str:
     import numpy as np
     from gymnasium.spaces import MultiDiscrete
 
-    from baselines import make_policy
+    from rigid_env.baselines import make_policy
     from rigid_env.core.config import ScenarioConfig
     from rigid_env.envs.gym_env import RSSLocalizationEnv
     from rigid_env.envs.vector_env import RSSLocalizationVectorEnv

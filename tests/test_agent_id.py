@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from agents.observation import observation_from_state
+from rigid_env.agents.observation import observation_from_state
 from rigid_env.core.config import ObservationConfig, ScenarioConfig, estimator_for
 from rigid_env.core.observation import agent_id_features, agent_obs_bounds, agent_obs_size
 from rigid_env.envs.pettingzoo_env import RSSLocalizationParallelEnv

@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from baselines import (
+from rigid_env.baselines import (
     BasePolicy,
     DecisionRecord,
     Policy,
@@ -276,7 +276,7 @@ def test_policies_drive_both_env_apis(name: str) -> None:
 
 @pytest.mark.parametrize("name", ["fim", "rigidity"])
 def test_joint_search_refuses_sizes_it_cannot_hold(name: str) -> None:
-    from baselines.fim import MAX_JOINT_COMBINATIONS, joint_combinations
+    from rigid_env.baselines.fim import MAX_JOINT_COMBINATIONS, joint_combinations
 
     policy = make_policy(name, search="joint")
     policy.check_scenario(ScenarioConfig(num_uavs=3))  # 41^3 = 68,921 fits

@@ -1,4 +1,5 @@
-"""`rigid-env bench train`: PPO training throughput by VecEnv kind (agents.bench_train)."""
+"""`rigid-env bench train`: PPO training throughput by VecEnv kind
+(rigid_env.agents.bench_train)."""
 
 from __future__ import annotations
 
@@ -9,8 +10,8 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
-from agents.bench_train import ROLLOUT, TEAM_ROLLOUT, TEAM_RUNNERS, run_train_bench
-from agents.ppo import TrainConfig, make_vec_env
+from rigid_env.agents.bench_train import ROLLOUT, TEAM_ROLLOUT, TEAM_RUNNERS, run_train_bench
+from rigid_env.agents.ppo import TrainConfig, make_vec_env
 from rigid_env.core.config import EstimatorConfig, RewardConfig, ScenarioConfig
 
 
@@ -57,7 +58,7 @@ def test_bench_team_entries_and_their_goal(tmp_path: Path) -> None:
 
 def test_bench_marl_entries_and_their_goals(tmp_path: Path) -> None:
     """MAPPO, IPPO and the two batched envs alone, with their goals (tiny sizes)."""
-    import agents.bench_train as bt
+    import rigid_env.agents.bench_train as bt
 
     pytest.importorskip("torchrl")
     team = [("gym-vector-alone", 4), ("marl-env-alone", 4), ("mappo", 4), ("ippo", 4)]
@@ -126,7 +127,7 @@ def test_subproc_vec_env_steps_the_same_episodes_as_dummy() -> None:
 
 
 def test_auto_vec_is_the_batched_env_in_the_central_mode() -> None:
-    from agents.sb3_adapters import BatchedVecEnv, ParallelEnvVecEnv, SharedBatchedVecEnv
+    from rigid_env.agents.sb3_adapters import BatchedVecEnv, ParallelEnvVecEnv, SharedBatchedVecEnv
 
     scenario, est, rew = ScenarioConfig(horizon_epochs=5), EstimatorConfig(), RewardConfig()
     central = make_vec_env(TrainConfig(n_envs=3), scenario, est, rew)

@@ -104,7 +104,7 @@ def test_train_records_the_resolved_scenario(tmp_path: Path) -> None:
 @pytest.mark.parametrize("what", ["env", "planners", "vector", "train"])
 def test_bench_passes_the_resolved_scenario(what: str, monkeypatch: pytest.MonkeyPatch) -> None:
     """Each benchmark gets the resolved scenario, and None (its own default) without one."""
-    import agents.bench_train
+    import rigid_env.agents.bench_train
     import rigid_env.bench.env
     import rigid_env.bench.planners
     import rigid_env.bench.vector
@@ -113,7 +113,7 @@ def test_bench_passes_the_resolved_scenario(what: str, monkeypatch: pytest.Monke
         "env": (rigid_env.bench.env, "run_env_bench"),
         "planners": (rigid_env.bench.planners, "run_planner_bench"),
         "vector": (rigid_env.bench.vector, "run_vector_bench"),
-        "train": (agents.bench_train, "run_train_bench"),
+        "train": (rigid_env.agents.bench_train, "run_train_bench"),
     }[what]
     seen: list[Any] = []
 
@@ -133,7 +133,7 @@ def test_train_marl_gets_the_resolved_scenario(algo: str, monkeypatch: pytest.Mo
     pytest.importorskip("torchrl")
     import types
 
-    import agents.marl
+    import rigid_env.agents.marl
 
     seen: list[Any] = []
 
@@ -143,7 +143,7 @@ def test_train_marl_gets_the_resolved_scenario(algo: str, monkeypatch: pytest.Mo
             env_steps_total=0, env_steps=0, env_steps_per_s=0.0, model_path="m", out="o"
         )
 
-    monkeypatch.setattr(agents.marl, "train_marl", fake)
+    monkeypatch.setattr(rigid_env.agents.marl, "train_marl", fake)
     args = ["train", "--algo", algo, "--scenario", TEAM, "--shadowing-std-db", "6"]
     assert main([*args, "--out", "unused", "--no-progress"]) == 0
     ((scenario, estimator),) = seen

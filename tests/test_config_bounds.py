@@ -194,7 +194,7 @@ def test_num_threads_takes_numpy_integers() -> None:
 
 
 def test_planner_options_take_numpy_integers() -> None:
-    from baselines import make_policy
+    from rigid_env.baselines import make_policy
     from rigid_env.evaluation.oracle import OraclePolicy
 
     cfg = make_policy("rsv", prune_k=np.int64(7), power_iterations=np.int32(1)).config
@@ -209,7 +209,7 @@ def test_planner_options_take_numpy_integers() -> None:
 
 def test_run_configs_take_numpy_scalars() -> None:
     """EvaluationConfig, SuiteConfig and TrainConfig: the same numbers.Integral/Real rule."""
-    from agents.ppo import TrainConfig
+    from rigid_env.agents.ppo import TrainConfig
     from rigid_env.evaluation import EvaluationConfig
     from rigid_env.evaluation.suite import SuiteConfig
 

@@ -1,4 +1,5 @@
-"""Training curves (agents.curves) and `rigid-env curves`: files, aggregation over seeds, figure."""
+"""Training curves (rigid_env.agents.curves) and `rigid-env curves`: files, aggregation over seeds,
+figure."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from agents.curves import (
+from rigid_env.agents.curves import (
     CURVE_COLUMNS,
     aggregate,
     append_curve_row,

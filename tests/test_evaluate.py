@@ -45,7 +45,7 @@ from __future__ import annotations
 
 import time
 
-from baselines.simple import StraightPolicy
+from rigid_env.baselines.simple import StraightPolicy
 
 BAD_SEED = {bad_seed}
 

@@ -277,9 +277,10 @@ def test_the_wheel_has_one_top_level_package(tmp_path: Path) -> None:
             ignore=shutil.ignore_patterns("__pycache__", "*.pyc", "*.nbi", "*.nbc"),
         )
     t0 = time.perf_counter()
+    # no build isolation and no index: the build backend of this environment, no network
+    pip = [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "--no-index"]
     res = subprocess.run(
-        [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation"]
-        + ["--no-index", "-q", "-w", str(tmp_path / "dist"), str(src)],
+        [*pip, "-q", "-w", str(tmp_path / "dist"), str(src)],
         capture_output=True,
         text=True,
         timeout=300,

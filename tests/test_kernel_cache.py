@@ -27,7 +27,6 @@ from typing import Any
 import pytest
 from kernel_cache_probe import ref_hash
 
-import baselines
 import rigid_env
 from rigid_env.core.kernels import _cache, kernel_cache_dir
 
@@ -38,7 +37,7 @@ _SETPRIV = shutil.which("setpriv")
 
 @dataclass(frozen=True)
 class Warm:
-    src: Path  # a copy of rigid_env/ and baselines/ whose in-tree kernel cache is warm
+    src: Path  # a copy of rigid_env/ (planners included) whose in-tree kernel cache is warm
     ref: str  # ref_hash() of this process
     hit_names: list[str]  # the kernels a warm run of the rollout loads ("module.qualname")
 
@@ -46,9 +45,7 @@ class Warm:
 def _copy_package(dst: Path) -> Path:
     dst.mkdir(parents=True)
     skip = shutil.ignore_patterns("__pycache__", "*.pyc")
-    for pkg in (rigid_env, baselines):
-        assert pkg.__file__ is not None
-        shutil.copytree(Path(pkg.__file__).parent, dst / pkg.__name__, ignore=skip)
+    shutil.copytree(Path(rigid_env.__file__).parent, dst / "rigid_env", ignore=skip)
     return dst
 
 

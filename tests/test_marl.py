@@ -1,5 +1,5 @@
-"""MAPPO/IPPO training (agents.marl) and its run folder: config, curves, checkpoints, resume,
-force, pickle-free loading, and the trained actor in the evaluation harness (marl:<run>)."""
+"""MAPPO/IPPO training (rigid_env.agents.marl) and its run folder: config, curves, checkpoints,
+resume, force, pickle-free loading, and the trained actor in the evaluation harness (marl:<run>)."""
 
 from __future__ import annotations
 
@@ -13,8 +13,8 @@ import pytest
 pytest.importorskip("torchrl", reason="TorchRL is not installed (extra: marl)")
 torch = pytest.importorskip("torch")
 
-from agents.marl import MarlConfig, load_marl_actor, load_marl_run_config, train_marl  # noqa: E402
-from agents.marl_policy import MarlPolicy  # noqa: E402
+from rigid_env.agents.marl import MarlConfig, load_marl_actor, load_marl_run_config, train_marl  # noqa: E402
+from rigid_env.agents.marl_policy import MarlPolicy  # noqa: E402
 from rigid_env.cli import main  # noqa: E402
 from rigid_env.core.config import ScenarioConfig  # noqa: E402
 from rigid_env.envs.scenarios import SCENARIOS  # noqa: E402

@@ -1,11 +1,11 @@
-"""agents.observation.observation_from_state reproduces the envs' observations exactly."""
+"""rigid_env.agents.observation.observation_from_state reproduces the envs' observations exactly."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from agents.observation import observation_from_state
+from rigid_env.agents.observation import observation_from_state
 from rigid_env.core.config import EstimatorConfig, RewardConfig, ScenarioConfig
 from rigid_env.envs.gym_env import RSSLocalizationEnv
 from rigid_env.envs.pettingzoo_env import RSSLocalizationParallelEnv

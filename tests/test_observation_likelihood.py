@@ -15,7 +15,7 @@ from gymnasium.utils.env_checker import check_env
 from pettingzoo.test import parallel_api_test
 
 import rigid_env
-from agents.observation import observation_from_state
+from rigid_env.agents.observation import observation_from_state
 from rigid_env.core.config import EstimatorConfig, ObservationConfig, RewardConfig, ScenarioConfig
 from rigid_env.core.estimator import GridEstimator
 from rigid_env.core.observation import likelihood_image, obs_bounds, obs_size, pool_starts
@@ -293,7 +293,7 @@ def test_spec_json_round_trip() -> None:
 
 # ------------------------------------------------------------------ PPO
 def test_train_config_option() -> None:
-    agents_ppo = pytest.importorskip("agents.ppo")
+    agents_ppo = pytest.importorskip("rigid_env.agents.ppo")
     cfg = agents_ppo.TrainConfig()
     assert cfg.observation == "vector" and cfg.observation_config == ObservationConfig()
     with pytest.raises(ValueError, match=r"observation must be one of .*got 'grid'"):
@@ -306,8 +306,8 @@ def test_tiny_ppo_with_the_likelihood_trains_resumes_and_evaluates(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     pytest.importorskip("stable_baselines3")
-    from agents.ppo import load_run_config
-    from agents.ppo_policy import PPOPolicy
+    from rigid_env.agents.ppo import load_run_config
+    from rigid_env.agents.ppo_policy import PPOPolicy
     from rigid_env.cli import main
 
     run = tmp_path / "run"
@@ -354,7 +354,7 @@ def test_tiny_ppo_with_the_likelihood_trains_resumes_and_evaluates(
 
 
 def test_old_config_json_means_the_vector(tmp_path: Path) -> None:
-    agents_ppo = pytest.importorskip("agents.ppo")
+    agents_ppo = pytest.importorskip("rigid_env.agents.ppo")
     import dataclasses
 
     train = dataclasses.asdict(agents_ppo.TrainConfig())
@@ -372,8 +372,8 @@ def test_old_config_json_means_the_vector(tmp_path: Path) -> None:
 
 def test_tiny_shared_ppo_with_the_likelihood_acts_on_the_state(tmp_path: Path) -> None:
     pytest.importorskip("stable_baselines3")
-    from agents.ppo import TrainConfig, train
-    from agents.ppo_policy import PPOPolicy
+    from rigid_env.agents.ppo import TrainConfig, train
+    from rigid_env.agents.ppo_policy import PPOPolicy
 
     cfg = TrainConfig(
         mode="shared", timesteps=128, n_envs=1, n_steps=64, batch_size=64, n_epochs=1,

@@ -13,10 +13,16 @@ from pathlib import Path
 
 import pytest
 
-import baselines
-from baselines import PLANNERS, Planner, available_policies, make_policy, planners_markdown
-from baselines.registry import _checked
-from baselines.rigidity import PRESETS
+from rigid_env import baselines
+from rigid_env.baselines import (
+    PLANNERS,
+    Planner,
+    available_policies,
+    make_policy,
+    planners_markdown,
+)
+from rigid_env.baselines.registry import _checked
+from rigid_env.baselines.rigidity import PRESETS
 from rigid_env.cli import build_parser
 
 README = Path(__file__).resolve().parents[1] / "README.md"
@@ -67,7 +73,7 @@ def test_every_rigidity_preset_is_registered() -> None:
 
 
 def test_a_name_missing_from_the_registry_is_refused(monkeypatch: pytest.MonkeyPatch) -> None:
-    from baselines import registry
+    from rigid_env.baselines import registry
 
     table = dict(PLANNERS)
     del table["rs"]
@@ -81,7 +87,7 @@ def test_readme_planner_table_is_the_registry() -> None:
     m = re.search(r"<!-- planners: .*?-->\n(.*?)<!-- /planners -->", text, re.S)
     assert m, "README lacks the planner table between <!-- planners: ... --> markers"
     assert m.group(1) == planners_markdown(), (
-        "README's planner table is out of date; paste baselines.planners_markdown()"
+        "README's planner table is out of date; paste rigid_env.baselines.planners_markdown()"
     )
 
 

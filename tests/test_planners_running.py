@@ -1,7 +1,7 @@
 """The rigidity planner's one-call path (decide_sequential_running) against the generic path.
 
 With the exact solver, sequential search, complete edges and no pruning or the "rss" /
-"recent" priority, :class:`baselines.rigidity.RigidityPolicy` does the whole decision (the
+"recent" priority, :class:`rigid_env.baselines.rigidity.RigidityPolicy` does the whole decision (the
 pruning queue's pushes, the kept vertices, the candidate positions, the scores) in one numba
 call. It must choose the same headings from bit-identical scores as the generic path (numpy
 bookkeeping, :class:`~rigid_env.core.rigidity.PruningQueue`, ``all_candidates``, per-UAV
@@ -16,9 +16,13 @@ from typing import Any
 import numpy as np
 import pytest
 
-from baselines import make_policy
-from baselines.fim import all_candidates
-from baselines.rigidity import _SMOOTH_MIN_REL_SIGMA, RigidityPolicy, _sequential_framework
+from rigid_env.baselines import make_policy
+from rigid_env.baselines.fim import all_candidates
+from rigid_env.baselines.rigidity import (
+    _SMOOTH_MIN_REL_SIGMA,
+    RigidityPolicy,
+    _sequential_framework,
+)
 from rigid_env.bench.planners import synthetic_episode
 from rigid_env.core.config import ScenarioConfig
 from rigid_env.core.kernels import rigidity as kr

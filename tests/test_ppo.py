@@ -1,4 +1,5 @@
-"""PPO training (agents.ppo), the `rigid-env train` CLI and trained policies in the harness."""
+"""PPO training (rigid_env.agents.ppo), the `rigid-env train` CLI and trained policies in the
+harness."""
 
 from __future__ import annotations
 
@@ -14,11 +15,11 @@ pytest.importorskip("stable_baselines3")
 import torch
 from stable_baselines3 import PPO
 
-from agents.callbacks import latest_checkpoint
-from agents.curves import read_curves
-from agents.observation import observation_from_state
-from agents.ppo import TrainConfig, load_run_config, train
-from agents.ppo_policy import PPOPolicy
+from rigid_env.agents.callbacks import latest_checkpoint
+from rigid_env.agents.curves import read_curves
+from rigid_env.agents.observation import observation_from_state
+from rigid_env.agents.ppo import TrainConfig, load_run_config, train
+from rigid_env.agents.ppo_policy import PPOPolicy
 from rigid_env.cli import main
 from rigid_env.core.config import EstimatorConfig, RewardConfig, ScenarioConfig
 from rigid_env.envs.gym_env import RSSLocalizationEnv
@@ -210,7 +211,7 @@ def test_cli_train_and_resume(tmp_path: Path, capsys: pytest.CaptureFixture[str]
 def test_ppo_policy_in_the_harness(tmp_path: Path) -> None:
     run = tmp_path / "run"
     train(_tiny(run, mode="shared", timesteps=128), SCENARIO, ESTIMATOR, progress=False)
-    spec = PolicySpec.parse(f"PPO=agents.ppo_policy.PPOPolicy:path={run / 'model.zip'}")
+    spec = PolicySpec.parse(f"PPO=rigid_env.agents.ppo_policy.PPOPolicy:path={run / 'model.zip'}")
     recs = [run_episode(spec, SCENARIO, ESTIMATOR, episode=0, seed=9) for _ in range(2)]
     assert len(recs[0]["rows"]) == SCENARIO.horizon_epochs + 1
     strip = [[r[:11] + r[12:] for r in rec["rows"]] for rec in recs]  # drop the wall times
@@ -222,7 +223,7 @@ def test_ppo_policy_in_the_harness(tmp_path: Path) -> None:
     assert [r[1:11] + r[12:] for r in rec["rows"]] == [r[1:11] + r[12:] for r in recs[0]["rows"]]
     # a stochastic policy is reproducible through its own seeded Generator
     stoch = PolicySpec.parse(
-        f"agents.ppo_policy.PPOPolicy:path={run / 'model.zip'},deterministic=false"
+        f"rigid_env.agents.ppo_policy.PPOPolicy:path={run / 'model.zip'},deterministic=false"
     )
     a, b = (run_episode(stoch, SCENARIO, ESTIMATOR, episode=0, seed=9) for _ in range(2))
     assert [r[:11] for r in a["rows"]] == [r[:11] for r in b["rows"]]
@@ -255,7 +256,7 @@ def test_truncated_newest_checkpoint_falls_back_to_the_last_good_one(
 def test_checkpoint_save_is_atomic_on_a_full_disk(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    import agents.ppo as ppo_mod
+    import rigid_env.agents.ppo as ppo_mod
 
     run = tmp_path / "run"
     real = ppo_mod.atomic_write
@@ -341,7 +342,7 @@ def test_model_for_another_team_size_is_refused_before_the_run(
 def test_models_load_without_unpickling(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     import cloudpickle
 
-    import agents.ppo_policy as pp
+    import rigid_env.agents.ppo_policy as pp
 
     run = tmp_path / "run"
     train(_tiny(run, timesteps=64), SCENARIO, ESTIMATOR, progress=False)

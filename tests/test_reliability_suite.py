@@ -32,7 +32,7 @@ HELPERS = '''
 from pathlib import Path
 from typing import Any
 
-from baselines.simple import StraightPolicy
+from rigid_env.baselines.simple import StraightPolicy
 
 BAD_SEEDS = {bad_seeds}
 

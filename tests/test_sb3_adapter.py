@@ -1,4 +1,4 @@
-"""The SB3 VecEnv adapters (agents.sb3_adapters) against the envs they wrap."""
+"""The SB3 VecEnv adapters (rigid_env.agents.sb3_adapters) against the envs they wrap."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.env_checker import check_env
 from stable_baselines3.common.vec_env import DummyVecEnv, VecCheckNan
 
-from agents.sb3_adapters import BatchedVecEnv, ParallelEnvVecEnv, SharedBatchedVecEnv
+from rigid_env.agents.sb3_adapters import BatchedVecEnv, ParallelEnvVecEnv, SharedBatchedVecEnv
 from rigid_env.core.config import RewardConfig, ScenarioConfig
 from rigid_env.envs.gym_env import RSSLocalizationEnv
 from rigid_env.envs.pettingzoo_env import RSSLocalizationParallelEnv

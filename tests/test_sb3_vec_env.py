@@ -1,8 +1,8 @@
 """Issue 22 row 27: SB3 (and sbx) on the batched env, discoverable.
 
 ``PPO("MlpPolicy", gym.make_vec(id, ..., vectorization_mode="vector_entry_point"))`` fails: SB3
-takes its own ``VecEnv``, not a Gymnasium ``VectorEnv``. ``agents.make_sb3_vec_env`` gives the
-batched env behind the adapter that works, and the README shows it.
+takes its own ``VecEnv``, not a Gymnasium ``VectorEnv``. ``rigid_env.agents.make_sb3_vec_env`` gives
+the batched env behind the adapter that works, and the README shows it.
 """
 
 from __future__ import annotations
@@ -19,8 +19,8 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import VecEnv, VecMonitor
 
 import rigid_env
-from agents import make_sb3_vec_env
-from agents.sb3_adapters import BatchedVecEnv
+from rigid_env.agents import make_sb3_vec_env
+from rigid_env.agents.sb3_adapters import BatchedVecEnv
 
 README = Path(__file__).resolve().parents[1] / "README.md"
 

@@ -57,7 +57,7 @@ def test_scenarios_differ_in_what_they_name() -> None:
 
 
 def test_the_oracle_is_not_a_planner() -> None:
-    from baselines import available_policies, make_policy
+    from rigid_env.baselines import available_policies, make_policy
     from rigid_env.core.state import PlannerState
 
     assert "oracle" not in available_policies()

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 import rigid_env
-from agents.curves import CURVE_COLUMNS, append_curve_row, read_curves, summarize_curves
+from rigid_env.agents.curves import CURVE_COLUMNS, append_curve_row, read_curves, summarize_curves
 from rigid_env.cli import main
 
 

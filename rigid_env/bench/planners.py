@@ -182,7 +182,7 @@ def _time_solver(
     """
     import copy
 
-    from baselines import make_policy  # baselines depend on rigid_env, not the reverse
+    from rigid_env.baselines import make_policy  # the planners import the core, not the reverse
 
     policy = make_policy(name, **options)
     # one untimed decision first: loads (or compiles) the numba kernels of the exact solver

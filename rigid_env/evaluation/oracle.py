@@ -3,7 +3,7 @@
 **Not a baseline.** It is the suite's upper reference for the normalised score
 ``(T80_random - T80) / (T80_random - T80_oracle)`` (1 = the oracle, 0 = random flight). It
 reads the target from the simulation itself, which no policy may do; so it lives here, outside
-:func:`baselines.make_policy` and its planner-state contract (a
+:func:`rigid_env.baselines.make_policy` and its planner-state contract (a
 :class:`~rigid_env.core.state.PlannerState` has no target field), and the harness runs it through
 its own entry point (:meth:`OraclePolicy.act_privileged`), never through ``act(state)``.
 

@@ -2,8 +2,8 @@
 paper's list, :data:`PAPER_POLICIES`.
 
 A spec is what ``--policy`` parses and what ``config.json`` stores; :meth:`PolicySpec.make`
-builds the policy itself (a baseline of :func:`baselines.make_policy`, a trained PPO model,
-the suite's oracle, or any factory named by its dotted path).
+builds the policy itself (a baseline of :func:`rigid_env.baselines.make_policy`, a trained PPO
+model, the suite's oracle, or any factory named by its dotted path).
 """
 
 from __future__ import annotations
@@ -56,7 +56,7 @@ class PolicySpec:
 
     The text form (``--policy``) is ``[LABEL=]NAME[:KEY=VALUE[,KEY=VALUE...]]``, e.g. ``rsv``,
     ``rsv:prune_k=40``, ``K40=rsv:prune_k=40,priority=fisher``. ``NAME`` is a name of
-    :func:`baselines.available_policies` or the dotted path of a factory
+    :func:`rigid_env.baselines.available_policies` or the dotted path of a factory
     (``package.module.callable``) that takes the options as keywords and returns a policy.
     Values are JSON (``40``, ``0.5``, ``true``), ``none``, or else a string. The label defaults
     to the canonical text without a label (``rsv:prune_k=40``).
@@ -116,10 +116,10 @@ class PolicySpec:
     def make(self, *, literal: bool = False) -> Any:
         """Build the policy (``literal``: with the preset's literal solver)."""
         opts = self.literal_options() if literal else dict(self.options)
-        if self.name == "ppo":  # a trained PPO model (extra "rl"); see agents.ppo_policy
-            return importlib.import_module("agents.ppo_policy").PPOPolicy(**opts)
-        if self.name == "marl":  # a MAPPO/IPPO run (extra "marl"); see agents.marl_policy
-            return importlib.import_module("agents.marl_policy").MarlPolicy(**opts)
+        if self.name == "ppo":  # a trained PPO model (extra "rl"); see rigid_env.agents.ppo_policy
+            return importlib.import_module("rigid_env.agents.ppo_policy").PPOPolicy(**opts)
+        if self.name == "marl":  # a MAPPO/IPPO run (extra "marl"); see rigid_env.agents.marl_policy
+            return importlib.import_module("rigid_env.agents.marl_policy").MarlPolicy(**opts)
         if self.name == "oracle":  # the suite's cheating reference, never a planner
             from rigid_env.evaluation.oracle import OraclePolicy
 
@@ -127,7 +127,7 @@ class PolicySpec:
         if "." in self.name:
             module, _, attr = self.name.rpartition(".")
             return getattr(importlib.import_module(module), attr)(**opts)
-        from baselines import make_policy
+        from rigid_env.baselines import make_policy
 
         return make_policy(self.name, **opts)
 

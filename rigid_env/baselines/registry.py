@@ -1,9 +1,9 @@
 """The one registry of the planners: name, factory, options and help text, in one table.
 
-:func:`baselines.make_policy`, :func:`baselines.available_policies`, the planner list of
-``rigid-env demo --help`` and ``rigid-env evaluate --help``, and the planner table of the README
-(:func:`planners_markdown`; ``tests/test_planner_registry.py`` checks the README against it) all
-read :data:`PLANNERS`. A planner is added by one :class:`Planner` entry in :data:`_TABLE`; the
+:func:`rigid_env.baselines.make_policy`, :func:`rigid_env.baselines.available_policies`, the planner
+list of ``rigid-env demo --help`` and ``rigid-env evaluate --help``, and the planner table of the
+README (:func:`planners_markdown`; ``tests/test_planner_registry.py`` checks the README against it)
+all read :data:`PLANNERS`. A planner is added by one :class:`Planner` entry in :data:`_TABLE`; the
 table is checked when the module is imported, so a half-registered entry (no factory, options
 that are not a tuple of names, a rigidity preset without an entry) fails at import, not by
 building some other planner.
@@ -22,10 +22,10 @@ from dataclasses import dataclass
 from types import MappingProxyType
 from typing import Any
 
-from baselines.base import BasePolicy
-from baselines.fim import FIMPolicy
-from baselines.rigidity import PRESETS, RigidityConfig, RigidityPolicy
-from baselines.simple import RandomPolicy, StraightPolicy
+from rigid_env.baselines.base import BasePolicy
+from rigid_env.baselines.fim import FIMPolicy
+from rigid_env.baselines.rigidity import PRESETS, RigidityConfig, RigidityPolicy
+from rigid_env.baselines.simple import RandomPolicy, StraightPolicy
 
 __all__ = ["PLANNERS", "Planner", "available_policies", "make_policy", "planners_markdown"]
 
@@ -112,7 +112,7 @@ def available_policies() -> tuple[str, ...]:
 
 
 def make_policy(name: str, **options: Any) -> BasePolicy:
-    """Build a planner by name (see :func:`baselines.make_policy`)."""
+    """Build a planner by name (see :func:`rigid_env.baselines.make_policy`)."""
     entry = PLANNERS.get(name) if isinstance(name, str) else None
     if entry is None:
         known = ", ".join(available_policies())

@@ -11,8 +11,8 @@ from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
-from baselines.base import BasePolicy
 from rigid_env._types import FloatArray, IntArray
+from rigid_env.baselines.base import BasePolicy
 from rigid_env.core.fim import planner_fisher_coefficient
 from rigid_env.core.kernels import fim as kfim
 from rigid_env.core.state import PlannerState

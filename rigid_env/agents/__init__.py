@@ -3,13 +3,13 @@
 Requires the ``rl`` extra (``pip install -e ".[rl]"``); the environments and the heuristic
 planners never import this package.
 
-Modules: :mod:`agents.ppo` (``TrainConfig``, ``train``: the ``rigid-env train`` entry point),
-:mod:`agents.sb3_adapters` (SB3 ``VecEnv`` adapters of the PettingZoo env and of the batched
-vector env), :mod:`agents.callbacks` (TensorBoard episode statistics, checkpoints, progress),
-:mod:`agents.observation` (the env observation from a ``PlannerState``) and
-:mod:`agents.ppo_policy` (``PPOPolicy``: a trained model as a planner of the evaluation).
-Only :mod:`agents.observation` and the config half of :mod:`agents.ppo` import without
-stable-baselines3.
+Modules: :mod:`rigid_env.agents.ppo` (``TrainConfig``, ``train``: the ``rigid-env train`` entry
+point), :mod:`rigid_env.agents.sb3_adapters` (SB3 ``VecEnv`` adapters of the PettingZoo env and of
+the batched vector env), :mod:`rigid_env.agents.callbacks` (TensorBoard episode statistics,
+checkpoints, progress), :mod:`rigid_env.agents.observation` (the env observation from a
+``PlannerState``) and :mod:`rigid_env.agents.ppo_policy` (``PPOPolicy``: a trained model as a
+planner of the evaluation). Only :mod:`rigid_env.agents.observation` and the config half of
+:mod:`rigid_env.agents.ppo` import without stable-baselines3.
 
 :func:`make_sb3_vec_env` gives a scenario's batched env as an SB3 ``VecEnv`` (SB3 and sbx
 do not take a Gymnasium ``VectorEnv``): ``PPO("MlpPolicy", make_sb3_vec_env(id, 8))``.
@@ -34,7 +34,7 @@ def make_sb3_vec_env(
     SB3 does not take a Gymnasium ``VectorEnv``: ``PPO("MlpPolicy", gym.make_vec(id, ...,
     vectorization_mode="vector_entry_point"))`` fails with "not a Gymnasium environment". This
     makes the same batched env (``num_envs`` episodes in one numpy call) and wraps it in
-    :class:`agents.sb3_adapters.BatchedVecEnv` (SB3's same-step autoreset, the
+    :class:`rigid_env.agents.sb3_adapters.BatchedVecEnv` (SB3's same-step autoreset, the
     ``terminal_observation`` and ``TimeLimit.truncated`` infos) and, with ``monitor``, in SB3's
     ``VecMonitor`` (episode returns in SB3's logs). Needs the ``rl`` extra.
 
@@ -58,7 +58,7 @@ def make_sb3_vec_env(
     import gymnasium as gym
 
     import rigid_env  # registers the ids
-    from agents.sb3_adapters import BatchedVecEnv
+    from rigid_env.agents.sb3_adapters import BatchedVecEnv
     from rigid_env.envs.vector_env import RSSLocalizationVectorEnv
 
     if env_id not in rigid_env.SCENARIOS:

@@ -1,8 +1,8 @@
 """Training curves of ``rigid-env train`` runs: the ``curves.csv`` file and its figure.
 
 Every run folder holds ``curves.csv`` (:data:`CURVE_COLUMNS`, one row per PPO rollout, written
-by :class:`agents.callbacks.EpisodeStatsCallback`). :func:`aggregate` puts the runs of one label
-(the seeds of one configuration) on a common timestep grid; :func:`plot_curves` draws return,
+by :class:`rigid_env.agents.callbacks.EpisodeStatsCallback`). :func:`aggregate` puts the runs of one
+label (the seeds of one configuration) on a common timestep grid; :func:`plot_curves` draws return,
 success rate and mean search time against timesteps, the mean over seeds with the min-max band;
 :func:`summarize_curves` gives the numbers behind the figure (``rigid-env curves --json``).
 

@@ -39,9 +39,9 @@ from typing import Any, Literal
 
 import numpy as np
 
-from baselines.base import BasePolicy
-from baselines.fim import all_candidates, check_joint_size, joint_combinations
 from rigid_env._types import FloatArray, IntArray
+from rigid_env.baselines.base import BasePolicy
+from rigid_env.baselines.fim import all_candidates, check_joint_size, joint_combinations
 from rigid_env.core.config import ScenarioConfig
 from rigid_env.core.fim import fisher_weights, planner_fisher_coefficient
 from rigid_env.core.kernels import rigidity as kr

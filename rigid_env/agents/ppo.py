@@ -8,10 +8,10 @@ Two modes (method.md section 6):
 ``shared``
     one policy shared by every UAV, each acting on its own per-agent observation (own block
     first; ``TrainConfig.agent_id`` appends its identity); every ``(episode, UAV)`` pair is one
-    SB3 slot: of :class:`agents.sb3_adapters.SharedBatchedVecEnv` (``vec`` "auto"/"batched":
-    ``n_envs`` episodes in one batched simulation call per step) or of
-    :class:`agents.sb3_adapters.ParallelEnvVecEnv` (``vec="pettingzoo"``: ``n_envs`` copies of
-    :class:`rigid_env.envs.pettingzoo_env.RSSLocalizationParallelEnv`, the earlier path).
+    SB3 slot: of :class:`rigid_env.agents.sb3_adapters.SharedBatchedVecEnv` (``vec``
+    "auto"/"batched": ``n_envs`` episodes in one batched simulation call per step) or of
+    :class:`rigid_env.agents.sb3_adapters.ParallelEnvVecEnv` (``vec="pettingzoo"``: ``n_envs``
+    copies of :class:`rigid_env.envs.pettingzoo_env.RSSLocalizationParallelEnv`, the earlier path).
 
 ``TrainConfig.timesteps`` counts env steps (epochs of one episode) in both modes. In the shared
 mode SB3 counts one timestep per slot, ``I`` per env step, so the run asks SB3 for
@@ -261,10 +261,10 @@ def make_vec_env(
     if cfg.mode == "shared":
         kw["agent_id"] = cfg.agent_id
         if cfg.vec in ("batched", "auto"):
-            from agents.sb3_adapters import SharedBatchedVecEnv
+            from rigid_env.agents.sb3_adapters import SharedBatchedVecEnv
 
             return VecMonitor(SharedBatchedVecEnv(cfg.n_envs, scenario, **kw))
-        from agents.sb3_adapters import ParallelEnvVecEnv
+        from rigid_env.agents.sb3_adapters import ParallelEnvVecEnv
         from rigid_env.envs.pettingzoo_env import RSSLocalizationParallelEnv
 
         def make_parallel() -> RSSLocalizationParallelEnv:
@@ -272,7 +272,7 @@ def make_vec_env(
 
         return VecMonitor(ParallelEnvVecEnv([make_parallel] * cfg.n_envs))
     if cfg.vec in ("batched", "auto"):
-        from agents.sb3_adapters import BatchedVecEnv
+        from rigid_env.agents.sb3_adapters import BatchedVecEnv
         from rigid_env.envs.vector_env import RSSLocalizationVectorEnv
 
         return VecMonitor(BatchedVecEnv(RSSLocalizationVectorEnv(cfg.n_envs, scenario, **kw)))
@@ -528,7 +528,7 @@ def _remove_run(out: Path) -> None:
     """Delete what a training run writes in ``out`` (for ``force``), nothing else."""
     import shutil
 
-    from agents.callbacks import _CKPT_FILE_RE
+    from rigid_env.agents.callbacks import _CKPT_FILE_RE
 
     for name in ("config.json", "curves.csv", "model.zip"):
         (out / name).unlink(missing_ok=True)
@@ -564,14 +564,14 @@ def _train_locked(
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import CallbackList
 
-    from agents.callbacks import (
+    from rigid_env.agents.callbacks import (
         CheckpointCallback,
         EpisodeStatsCallback,
         ProgressCallback,
         complete_checkpoints,
         latest_checkpoint,
     )
-    from agents.curves import truncate_curves
+    from rigid_env.agents.curves import truncate_curves
 
     assert cfg.out is not None
     out = Path(cfg.out)

@@ -28,7 +28,7 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 from tqdm import tqdm
 
-from agents.curves import append_curve_row, last_wall_time
+from rigid_env.agents.curves import append_curve_row, last_wall_time
 from rigid_env.core.info import REWARD_TERMS, search_time
 
 __all__ = [
@@ -118,8 +118,8 @@ class EpisodeStatsCallback(BaseCallback):
     ``episode/length`` (epochs) and ``episode/count`` (episodes finished so far).
 
     With ``csv_path``, the same means go as one row per rollout into a CSV file
-    (:data:`agents.curves.CURVE_COLUMNS`; appended to, so a resumed run continues the file),
-    with the wall time and the env-step throughput of the rollout: the training curves.
+    (:data:`rigid_env.agents.curves.CURVE_COLUMNS`; appended to, so a resumed run continues the
+    file), with the wall time and the env-step throughput of the rollout: the training curves.
     """
 
     def __init__(
@@ -245,7 +245,7 @@ class CheckpointCallback(BaseCallback):
     def save_now(self) -> Path:
         """Save a checkpoint at the current timestep count; return its path."""
         self.folder.mkdir(parents=True, exist_ok=True)
-        from agents.ppo import save_model
+        from rigid_env.agents.ppo import save_model
 
         path = checkpoint_path(self.folder, self.model.num_timesteps)
         save_model(self.model, path)  # atomic: a full disk leaves the older checkpoints intact

@@ -16,13 +16,15 @@ IPPO):
 
 Timesteps count env steps (one step of one sub-env moves every UAV once), not agent steps, so
 budgets compare with the Gymnasium env's. Training episodes end on success
-(``terminate_on_success``) and the discount is the reward's ``gamma``, as in :mod:`agents.ppo`.
+(``terminate_on_success``) and the discount is the reward's ``gamma``, as in
+:mod:`rigid_env.agents.ppo`.
 
 A run folder holds::
 
     config.json          "tool": "rigid-env train", the MarlConfig ("train"), the scenario,
                          estimator and reward configs, versions, the command
-    curves.csv           one row per rollout (agents.curves.CURVE_COLUMNS; timesteps = env steps)
+    curves.csv           one row per rollout (rigid_env.agents.curves.CURVE_COLUMNS;
+                         timesteps = env steps)
     checkpoints/marl_<env steps>_steps.pt   actor, critic, optimizer, counters
     model.pt             the final actor (written when the run reaches its timesteps)
 
@@ -84,7 +86,8 @@ TOOL = "rigid-env train"
 
 @dataclass(frozen=True, kw_only=True)
 class MarlConfig:
-    """One MAPPO or IPPO run. Field names mean what they mean in :class:`agents.ppo.TrainConfig`.
+    """One MAPPO or IPPO run. Field names mean what they mean in
+    :class:`rigid_env.agents.ppo.TrainConfig`.
 
     The defaults are the hyper-parameters measured in ``rigid-env bench train`` and used by the
     team runs (docs/method.md section 6): 1,024 envs, rollouts of 32 steps per env (32,768 env
@@ -421,9 +424,9 @@ def train_marl(
     command: Sequence[str] | None = None,
 ) -> MarlResult:
     """Train MAPPO or IPPO and write the run folder ``cfg.out`` (conventions of
-    :func:`agents.ppo.train`: ``resume`` continues from the newest readable checkpoint with the
-    saved configs, only ``timesteps`` may grow; ``force`` replaces an earlier MARL run, removing
-    only the files a run writes; a lock keeps two trainers out of one folder)."""
+    :func:`rigid_env.agents.ppo.train`: ``resume`` continues from the newest readable checkpoint
+    with the saved configs, only ``timesteps`` may grow; ``force`` replaces an earlier MARL run,
+    removing only the files a run writes; a lock keeps two trainers out of one folder)."""
     if resume and force:
         raise ValueError("--resume and --force exclude each other")
     if cfg.out is None:
@@ -534,7 +537,7 @@ def _train_locked(
     from torchrl.objectives import ClipPPOLoss, ValueEstimators
     from tqdm import tqdm
 
-    from agents.curves import append_curve_row, last_wall_time, truncate_curves
+    from rigid_env.agents.curves import append_curve_row, last_wall_time, truncate_curves
     from rigid_env.envs.torchrl_env import GROUP, RSSMultiAgentEnv
 
     out = Path(str(cfg.out))

@@ -1,6 +1,6 @@
 """Heuristic planners: FIM determinant, rigidity (Full SVD, R, R+S, R+S+V), random, straight.
 
->>> from baselines import make_policy, available_policies
+>>> from rigid_env.baselines import make_policy, available_policies
 >>> available_policies()
 ('fim', 'full_svd', 'r', 'random', 'rigidity', 'rs', 'rsv', 'straight')
 >>> policy = make_policy("rsv", prune_k=20)
@@ -11,12 +11,12 @@ from __future__ import annotations
 
 from typing import Any
 
-from baselines import registry
-from baselines.base import BasePolicy, DecisionRecord, Policy, agent_names
-from baselines.fim import FIMPolicy
-from baselines.registry import PLANNERS, Planner, available_policies, planners_markdown
-from baselines.rigidity import RigidityConfig, RigidityPolicy
-from baselines.simple import RandomPolicy, StraightPolicy
+from rigid_env.baselines import registry
+from rigid_env.baselines.base import BasePolicy, DecisionRecord, Policy, agent_names
+from rigid_env.baselines.fim import FIMPolicy
+from rigid_env.baselines.registry import PLANNERS, Planner, available_policies, planners_markdown
+from rigid_env.baselines.rigidity import RigidityConfig, RigidityPolicy
+from rigid_env.baselines.simple import RandomPolicy, StraightPolicy
 
 __all__ = [
     "PLANNERS",

@@ -2,7 +2,7 @@
 
 The harness hands a policy a :class:`~rigid_env.core.state.PlannerState`, not an observation:
 :class:`PPOPolicy` rebuilds the observation the model was trained on
-(:func:`agents.observation.observation_from_state`, with the run's estimator region and
+(:func:`rigid_env.agents.observation.observation_from_state`, with the run's estimator region and
 observation option, ``TrainConfig.observation``) and maps it to one heading index per UAV. The
 mode (``central`` or ``shared``), the observation and the configs are read from the
 ``config.json`` of the run folder that holds the model (``model.zip`` in it, or a
@@ -12,7 +12,8 @@ checkpoint in its ``checkpoints/``). Usage::
     policy.reset(seed=0)
     action = policy.act(env.state)          # ndarray of shape (I,), int64
 
-and in ``rigid-env evaluate``: ``--policy PPO=agents.ppo_policy.PPOPolicy:path=<model.zip>``.
+and in ``rigid-env evaluate``: ``--policy ppo:<model.zip>`` (or the dotted form,
+``--policy PPO=rigid_env.agents.ppo_policy.PPOPolicy:path=<model.zip>``).
 """
 
 from __future__ import annotations
@@ -24,10 +25,10 @@ from typing import Any
 
 import numpy as np
 
-from agents.observation import observation_from_state
-from agents.ppo import TrainConfig, load_run_config
-from baselines.base import BasePolicy
 from rigid_env._types import IntArray
+from rigid_env.agents.observation import observation_from_state
+from rigid_env.agents.ppo import TrainConfig, load_run_config
+from rigid_env.baselines.base import BasePolicy
 from rigid_env.core.config import EstimatorConfig, RewardConfig, ScenarioConfig
 from rigid_env.core.state import PlannerState
 
@@ -50,7 +51,7 @@ def find_run_folder(model_path: str | Path) -> Path:
 def _load_model(path: str, mtime_ns: int, device: str, folder: str) -> Any:
     # One load per process and file version: the harness builds a policy for every episode.
     # load_ppo unpickles nothing from the archive (see its docstring: security).
-    from agents.ppo import load_ppo
+    from rigid_env.agents.ppo import load_ppo
 
     cfg, scenario = load_run_config(folder)[:2]
     return load_ppo(path, cfg, scenario, device=device)
@@ -87,7 +88,7 @@ class PPOPolicy(BasePolicy):
     Notes
     -----
     Security: a stable-baselines3 archive may carry pickled objects that run code when
-    unpickled. The model is loaded with :func:`agents.ppo.load_ppo`, which replaces every
+    unpickled. The model is loaded with :func:`rigid_env.agents.ppo.load_ppo`, which replaces every
     pickled entry by an object rebuilt from the run's ``config.json``; still, evaluate only
     models (and run folders) from people you trust.
     """

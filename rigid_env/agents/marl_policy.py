@@ -1,10 +1,11 @@
 """A trained MAPPO/IPPO actor as a planner of the evaluation harness (``marl:<run>``).
 
-:class:`MarlPolicy` reads the run folder's ``config.json`` (:func:`agents.marl.
-load_marl_run_config`), builds the shared actor from it, loads the weights without unpickling
-anything (``torch.load(weights_only=True)``; tensors of another shape are refused), rebuilds
-each UAV's observation from the :class:`~rigid_env.core.state.PlannerState` exactly as the env
-computes it (:func:`agents.observation.observation_from_state`, with the run's estimator region,
+:class:`MarlPolicy` reads the run folder's ``config.json``
+(:func:`rigid_env.agents.marl.load_marl_run_config`), builds the shared actor from it, loads the
+weights without unpickling anything (``torch.load(weights_only=True)``; tensors of another shape
+are refused), rebuilds each UAV's observation from the
+:class:`~rigid_env.core.state.PlannerState` exactly as the env computes it
+(:func:`rigid_env.agents.observation.observation_from_state`, with the run's estimator region,
 observation layout and agent identity) and gives every UAV the most probable heading (or a
 sample, with ``deterministic=False``)::
 
@@ -20,10 +21,10 @@ from typing import Any
 
 import numpy as np
 
-from agents.marl import MarlConfig, load_marl_actor, load_marl_run_config
-from agents.observation import observation_from_state
-from baselines.base import BasePolicy
 from rigid_env._types import IntArray
+from rigid_env.agents.marl import MarlConfig, load_marl_actor, load_marl_run_config
+from rigid_env.agents.observation import observation_from_state
+from rigid_env.baselines.base import BasePolicy
 from rigid_env.core.config import EstimatorConfig, ScenarioConfig
 from rigid_env.core.state import PlannerState
 
@@ -103,8 +104,9 @@ class MarlPolicy(BasePolicy):
             )
 
     def check_estimator(self, estimator: EstimatorConfig) -> None:
-        """As :meth:`agents.ppo_policy.PPOPolicy.check_estimator`: the likelihood image needs the
-        training grid's shape; another region only warns (off the training distribution)."""
+        """As :meth:`rigid_env.agents.ppo_policy.PPOPolicy.check_estimator`: the likelihood image
+        needs the training grid's shape; another region only warns (off the training
+        distribution)."""
         if self.train_config.observation == "likelihood":
             want, got = self.estimator.grid_shape, estimator.grid_shape
             if got != want:

@@ -1,26 +1,26 @@
 """PPO training throughput by VecEnv kind (``rigid-env bench train``).
 
-Trains PPO (``rigid-env train``'s own :func:`agents.ppo.train`, central mode, paper defaults,
-rigidity reward) for the same number of timesteps with each VecEnv: SB3's ``DummyVecEnv`` and
-``SubprocVecEnv`` of single envs, and the numpy-batched env behind
-:class:`agents.sb3_adapters.BatchedVecEnv`, at several ``n_envs``. Every case keeps the rollout
-at the same size (``n_envs * n_steps`` transitions) and the same update (minibatch, epochs), so
-the cases differ only in how the transitions are collected. Writes ``train.json`` and
+Trains PPO (``rigid-env train``'s own :func:`rigid_env.agents.ppo.train`, central mode, paper
+defaults, rigidity reward) for the same number of timesteps with each VecEnv: SB3's ``DummyVecEnv``
+and ``SubprocVecEnv`` of single envs, and the numpy-batched env behind
+:class:`rigid_env.agents.sb3_adapters.BatchedVecEnv`, at several ``n_envs``. Every case keeps the
+rollout at the same size (``n_envs * n_steps`` transitions) and the same update (minibatch, epochs),
+so the cases differ only in how the transitions are collected. Writes ``train.json`` and
 ``train.png``: env steps/s of ``model.learn`` (collection and updates; SubprocVecEnv's worker
 start-up excluded), and the goal ratio best batched / best SubprocVecEnv.
 
 The team entries (:data:`TEAM_CASES`, on ``rigid_env/RSSSearchTeam-v0``, 4 UAVs) train one
 multi-agent learner each for the same env steps, and report env steps/s (an env step is one
 epoch of the whole team: ``I`` agent samples): ``sb3-shared-pettingzoo`` (SB3 shared PPO on
-:class:`agents.sb3_adapters.ParallelEnvVecEnv` copies of the PettingZoo env: the path before
-the batched one) and ``sb3-shared-batched`` (the same PPO on
-:class:`agents.sb3_adapters.SharedBatchedVecEnv`: one batched simulation call per step), with
-the shared run's hyper-parameters of ``results/suite/make.sh`` (2,048 env steps = 8,192
+:class:`rigid_env.agents.sb3_adapters.ParallelEnvVecEnv` copies of the PettingZoo env: the path
+before the batched one) and ``sb3-shared-batched`` (the same PPO on
+:class:`rigid_env.agents.sb3_adapters.SharedBatchedVecEnv`: one batched simulation call per step),
+with the shared run's hyper-parameters of ``results/suite/make.sh`` (2,048 env steps = 8,192
 samples per rollout, minibatch 256, 10 epochs) in every entry. Each entry also reports its
 VecEnv alone (``vecenv_env_steps_per_s``: random actions, no learner), which separates the
 collection from PPO's update. MAPPO and IPPO (``mappo``, ``ippo``:
-:func:`agents.marl.train_marl` with :class:`~agents.marl.MarlConfig`'s defaults, at least
-:data:`MARL_ROLLOUTS` rollouts) and the two batched envs alone (``gym-vector-alone``: the
+:func:`rigid_env.agents.marl.train_marl` with :class:`~rigid_env.agents.marl.MarlConfig`'s defaults,
+at least :data:`MARL_ROLLOUTS` rollouts) and the two batched envs alone (``gym-vector-alone``: the
 Gymnasium vector env; ``marl-env-alone``: the TorchRL multi-agent view, stepped as a collector
 steps it) are entries too. A learner is
 one function in :data:`TEAM_RUNNERS` (name -> ``(n_envs, timesteps, scenario, reward,
@@ -104,7 +104,7 @@ def _sb3_shared(vec: str) -> Callable[..., dict[str, Any]]:
     def run(
         n_envs: int, timesteps: int, scenario: ScenarioConfig, reward: str, folder: Path
     ) -> dict[str, Any]:
-        from agents.ppo import TrainConfig, make_vec_env, train
+        from rigid_env.agents.ppo import TrainConfig, make_vec_env, train
         from rigid_env.core.config import RewardConfig, estimator_for
 
         n_steps = max(TEAM_ROLLOUT // n_envs, 2)
@@ -148,7 +148,7 @@ def _marl(algo: str) -> Callable[..., dict[str, Any]]:
     def run(
         n_envs: int, timesteps: int, scenario: ScenarioConfig, reward: str, folder: Path
     ) -> dict[str, Any]:
-        from agents.marl import MarlConfig, train_marl
+        from rigid_env.agents.marl import MarlConfig, train_marl
         from rigid_env.core.config import RewardConfig
 
         base = MarlConfig(algo=algo, n_envs=n_envs)  # type: ignore[arg-type]
@@ -307,7 +307,7 @@ def _case(
     folder: Path,
     scenario: ScenarioConfig | None = None,
 ) -> dict[str, Any]:
-    from agents.ppo import TrainConfig, train
+    from rigid_env.agents.ppo import TrainConfig, train
     from rigid_env.core.config import RewardConfig
 
     n_steps = max(ROLLOUT // n_envs, 2)

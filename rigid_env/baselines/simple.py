@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from baselines.base import BasePolicy
 from rigid_env._types import IntArray
+from rigid_env.baselines.base import BasePolicy
 from rigid_env.core.state import PlannerState
 
 __all__ = ["RandomPolicy", "StraightPolicy"]
