@@ -91,6 +91,26 @@ def _aliased(head: str) -> bool:
     return module is not None and module is sys.modules.get(TOP_LEVEL[head])
 
 
+def _leftover_folders_only(name: str) -> bool:
+    """Whether all that ``sys.path`` holds of ``name`` is folders with nothing but
+    ``__pycache__`` in them: what ``git pull`` of the move leaves of ``agents/`` and
+    ``baselines/`` in a checkout. The path finder would import them as an empty namespace
+    package ahead of the alias (then ``agents.ppo`` is not found); they are nobody's code."""
+    try:
+        spec = importlib.machinery.PathFinder.find_spec(name)
+    except (ImportError, ValueError):
+        return False
+    if spec is None or spec.origin not in (None, "namespace"):
+        return False  # nothing there, or a real module or package: it wins
+    folders = list(spec.submodule_search_locations or ())
+    try:
+        return bool(folders) and all(
+            {e.name for e in os.scandir(f)} <= {"__pycache__"} for f in folders
+        )
+    except OSError:
+        return False
+
+
 def new_name(old: str) -> str | None:
     """The name ``old`` now has: by :data:`MOVED`, or under a moved package; None if not moved."""
     if old in MOVED:
@@ -182,8 +202,14 @@ class _AliasFinder(importlib.abc.MetaPathFinder):
     ) -> importlib.machinery.ModuleSpec | None:
         head, dot, _ = fullname.partition(".")
         if head in TOP_LEVEL:
-            if not dot or not _aliased(head):
-                return None  # the top-level name waits for every other finder (see below)
+            if not dot:
+                # the top-level name waits for every other finder (_TopLevelAliasFinder), but
+                # for a leftover folder of the old layout, which is nobody's package
+                if _leftover_folders_only(fullname):
+                    return importlib.machinery.ModuleSpec(fullname, _LOADER, is_package=True)
+                return None
+            if not _aliased(head):
+                return None
         elif head != "rigid_env" or not dot:
             return None
         new = new_name(fullname)

@@ -246,10 +246,32 @@ def test_a_real_foreign_package_wins_over_the_alias(tmp_path: Path) -> None:
     assert out.strip() == "ok"
 
 
-def test_no_alias_files_and_no_old_folders() -> None:
-    """The old names live in the finder only: no ``agents/`` or ``baselines/`` beside the
-    package (they would be found first and load as second copies of the modules)."""
-    assert not (ROOT / "agents").exists() and not (ROOT / "baselines").exists()
+def test_a_leftover_old_folder_does_not_shadow_the_alias(tmp_path: Path) -> None:
+    """``git pull`` of the move leaves ``agents/__pycache__/`` in a checkout: a folder that
+    would import as an empty namespace package ahead of the alias."""
+    cache = tmp_path / "checkout" / "agents" / "__pycache__"
+    cache.mkdir(parents=True)
+    (cache / "ppo.cpython-311.pyc").write_bytes(b"")
+    out = _python(
+        """
+        import warnings
+        warnings.simplefilter("ignore", DeprecationWarning)
+        import rigid_env, rigid_env.agents.observation
+        import agents.observation
+        assert agents.observation is rigid_env.agents.observation
+        print("ok")
+        """,
+        tmp_path / "checkout",
+    )
+    assert out.strip() == "ok"
+
+
+def test_no_alias_files_and_no_old_modules() -> None:
+    """The old names live in the finder only: no modules in ``agents/`` or ``baselines/``
+    beside the package (they would be found first and load as second copies)."""
+    for old in ("agents", "baselines"):
+        left = sorted(str(p.relative_to(ROOT)) for p in ROOT.glob(f"{old}/**/*.py"))
+        assert not left, f"modules of the old layout: {left} (remove the {old}/ folder)"
     assert (ROOT / "rigid_env" / "agents" / "ppo.py").is_file()
     assert (ROOT / "rigid_env" / "baselines" / "fim.py").is_file()
 
