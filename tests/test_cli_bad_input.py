@@ -1,8 +1,8 @@
 """Issue 22, its goal: no traceback for bad input anywhere in the CLI.
 
 Every ``rigid-env`` subcommand (demo, suite, warmup, bench env/vector/planners/train, evaluate,
-curves, train) runs in-process (``rigid_env.cli.main``) with bad values: a negative count, an
-unknown choice, a value that is no number, a missing or binary file. Each must exit 2 (bad
+curves, train, export) runs in-process (``rigid_env.cli.main``) with bad values: a negative
+count, an unknown choice, a value that is no number, a missing or binary file. Each must exit 2 (bad
 input) or 3 (a missing file, an I/O error) with a one-line error and no traceback: our own
 errors are the only line on stderr; argparse's are its last line, after argparse's usage.
 Every case fails before any work starts, so the test is quick; each runs in ``tmp_path``.
@@ -74,27 +74,32 @@ CASES: list[tuple[str, str] | tuple[str, str, str]] = [
     ("train-non-number", "train --out {tmp}/t --n-envs abc"),
     ("train-nan", "train --out {tmp}/t --learning-rate nan"),
     ("train-resume-missing", "train --out {tmp}/none --resume"),
+    # train: issue 22 rows 13-17 (refused before config.json, or the folder, is written)
+    ("train-unknown-device", "train --out {tmp}/t --device tpu --timesteps 64", "device"),
+    ("train-seed-overflow", f"train --out {{tmp}}/t --seed {2**64}", "seed"),
+    ("train-too-many-envs", "train --out {tmp}/t --num-envs 10000000", "n_envs=10000000"),
+    ("train-rollout-over-budget", "train --out {tmp}/t --num-envs 100000 --timesteps 256"),
+    ("train-too-many-threads", "train --out {tmp}/t --torch-threads 100000", "torch_threads"),
+    ("train-resume-binary-config", "train --out {badcfg} --resume", "badcfg/config.json"),
+    # export (issue 22 row 26)
+    ("export-missing-model", "export --onnx {tmp}/p.onnx {tmp}/none", "none"),
+    ("export-negative-check", "export --onnx {tmp}/p.onnx {tmp}/none --check -1", "check"),
+    ("export-bad-opset", "export --onnx {tmp}/p.onnx {tmp}/none --opset 99", "opset"),
+    ("export-non-number", "export --onnx {tmp}/p.onnx {tmp}/none --check abc"),
+    ("export-not-a-model", "export --onnx {tmp}/p.onnx {bin}", "binary.dat"),
+    # the gaps once listed below, fixed: row 12 (a missing --models folder), an empty LABEL,
+    # row 22 (the suite refuses a bad policy before it writes or starts anything)
+    ("suite-missing-models", "suite --out {tmp}/s --models {tmp}/none --episodes 1", "--models"),
+    ("evaluate-empty-label", "evaluate --out {tmp}/e --policy =rsv --episodes 1", "LABEL"),
+    ("suite-unknown-policy", "suite --out {tmp}/s --policy nope --episodes 1", "nope"),
 ]
 
 # Tracebacks (or a bad value accepted) in parsers other engineers own: listed, not fixed here.
 XFAIL: dict[str, tuple[str, bool]] = {
     # id: (argv, run it): a case that would start a long run is not run
-    "train-unknown-device": ("train --out {tmp}/t --device tpu --timesteps 64", True),
-    "suite-missing-models": ("suite --out {tmp}/s --models {tmp}/none --episodes 1", False),
-    "evaluate-empty-label": ("evaluate --out {tmp}/e --policy =rsv --episodes 1", False),
-    "suite-unknown-policy": ("suite --out {tmp}/s --policy nope --episodes 1", True),
+    # none left: the last (train-unknown-device, row 13) is a plain case above
 }
-XFAIL_REASONS = {
-    "train-unknown-device": "issue 22 row 13: --device tpu is torch's RuntimeError traceback "
-    "(after config.json is written); train's parser is another engineer's",
-    "suite-missing-models": "issue 22 row 12: a missing --models folder is accepted and the "
-    "whole suite runs (exit 0); suite's parser is another engineer's",
-    "evaluate-empty-label": "evaluate's --policy parser accepts an empty LABEL ('=rsv') and "
-    "runs; the evaluate parser (rows 8/12) is another engineer's",
-    "suite-unknown-policy": "issue 22 row 22: the suite starts its first scenario (a progress "
-    "line on stderr, files in --out) before it refuses the policy; suite's parser is another "
-    "engineer's",
-}
+XFAIL_REASONS: dict[str, str] = {}
 
 
 def _files(tmp: Path) -> dict[str, str]:
