@@ -74,7 +74,7 @@ for _id, _scenario in SCENARIOS.items():
             entry_point="rigid_env.envs.gym_env:RSSLocalizationEnv",
             vector_entry_point="rigid_env.envs.vector_env:RSSLocalizationVectorEnv",
             max_episode_steps=_scenario.config().horizon_epochs,
-            kwargs=dict(_scenario.kwargs),
+            kwargs=_scenario.registry_kwargs(),
         )
 
 

@@ -60,7 +60,7 @@ def _demo(ns: argparse.Namespace) -> int:
     if ns.seed < 0:  # numpy's own message ("expected non-negative integer") names no option
         raise ValueError(f"--seed must be an integer >= 0, got {ns.seed}")
     scenario = scenario_from_options(ns)
-    env = RSSLocalizationEnv(scenario)
+    env = RSSLocalizationEnv(scenario, estimator=_estimator_from_options(ns, scenario))
     policy = make_policy(ns.policy)
     out = Path(ns.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -154,7 +154,7 @@ def _warmup(ns: argparse.Namespace) -> int:
     return 0
 
 
-def _bench(ns: argparse.Namespace) -> int:
+def _bench(ns: argparse.Namespace, argv: Sequence[str] | None = None) -> int:
     import dataclasses
 
     out = Path(ns.out)
@@ -164,7 +164,19 @@ def _bench(ns: argparse.Namespace) -> int:
     asked = hasattr(ns, "scenario") or any(
         hasattr(ns, f.name) for f in dataclasses.fields(ScenarioConfig)
     )
+    if ns.what == "compare":
+        return _bench_compare(ns, out, asked, argv)
     scenario = scenario_from_options(ns) if asked else None
+    # the scenario's own estimator where it sets one (the unknown power); else the benchmark's
+    estimator = None
+    if scenario is not None and scenario_estimator_fields(ns):
+        estimator = _estimator_from_options(ns, scenario)
+    if estimator is not None and ns.what in ("planners", "train"):
+        raise ValueError(
+            f"bench {ns.what} times the estimator's default model; --scenario {ns.scenario} "
+            f"sets the estimator's {sorted(scenario_estimator_fields(ns))} (bench env and bench "
+            "vector take it)"
+        )
     if ns.what == "env":
         from rigid_env.bench.env import run_env_bench
 
@@ -174,6 +186,7 @@ def _bench(ns: argparse.Namespace) -> int:
             accuracy_episodes=ns.accuracy_episodes,
             startup=ns.startup,
             scenario=scenario,
+            estimator=estimator,
             **steps,
         )
         keys = [
@@ -193,7 +206,7 @@ def _bench(ns: argparse.Namespace) -> int:
     elif ns.what == "vector":
         from rigid_env.bench.vector import run_vector_bench
 
-        res = run_vector_bench(out, scenario=scenario)
+        res = run_vector_bench(out, scenario=scenario, estimator=estimator)
         keys = ["goal"] if "goal" in res else []
     else:
         from rigid_env.bench.planners import run_planner_bench
@@ -204,6 +217,32 @@ def _bench(ns: argparse.Namespace) -> int:
         v = res[k]
         print(f"{k:32s} {v:.1f}" if isinstance(v, float) else f"{k:32s} {v}")
     print(f"wrote {out}")
+    return 0
+
+
+def _bench_compare(
+    ns: argparse.Namespace, out: Path, scenario_asked: bool, argv: Sequence[str] | None
+) -> int:
+    from rigid_env.bench.compare import MEASURES, run_compare_bench
+
+    if ns.base is None:
+        raise ValueError("bench compare needs --base REV, the git revision to time against")
+    if scenario_asked:
+        raise ValueError("bench compare times the paper scenario; it takes no scenario options")
+    steps = {} if ns.steps is None else {"steps": ns.steps}
+    res = run_compare_bench(
+        out,
+        base=ns.base,
+        rounds=ns.rounds,
+        num_envs=ns.compare_num_envs,
+        command=["rigid-env", *(argv if argv is not None else sys.argv[1:])],
+        **steps,
+    )
+    for m in MEASURES:
+        r = res["ratio_new_to_old"][m]
+        print(f"{m:20s} new/old median {r['median']:.3f} (min {r['min']:.3f}, max {r['max']:.3f})")
+    print(f"goal (every median >= {res['goal']['at_least']:.2f}): {res['goal']['met']}")
+    print(f"wrote {out / 'compare.json'}")
     return 0
 
 
@@ -288,10 +327,21 @@ def scenario_from_options(ns: argparse.Namespace) -> ScenarioConfig:
     return dataclasses.replace(base, **given) if given else base
 
 
+def scenario_estimator_fields(ns: argparse.Namespace) -> dict[str, Any]:
+    """The EstimatorConfig fields that ``--scenario``'s scenario sets (its
+    :attr:`~rigid_env.envs.scenarios.Scenario.estimator`, e.g. the transmit power unknown);
+    none without ``--scenario``. Call after :func:`scenario_from_options` (which refuses an
+    unknown id)."""
+    return dict(SCENARIOS[ns.scenario].estimator) if hasattr(ns, "scenario") else {}
+
+
 def _estimator_from_options(ns: argparse.Namespace, scenario: ScenarioConfig) -> EstimatorConfig:
-    """The ``--estimator-*`` options given, the region (if not given) the scenario's own
+    """The estimator of ``scenario``: ``--scenario``'s estimator fields, each ``--estimator-*``
+    option given replacing its field, the region (if not given) the scenario's own
     (:func:`~rigid_env.core.config.estimator_for`)."""
-    return estimator_for(scenario, given_options(EstimatorConfig, ns, prefix="estimator_"))
+    fields = scenario_estimator_fields(ns)
+    fields.update(given_options(EstimatorConfig, ns, prefix="estimator_"))
+    return estimator_for(scenario, fields)
 
 
 def _resumed_experiment(ns: argparse.Namespace, out: Path, given: dict[str, Any]) -> Any:
@@ -314,7 +364,11 @@ def _resumed_experiment(ns: argparse.Namespace, out: Path, given: dict[str, Any]
         if hasattr(ns, "scenario")
         else dataclasses.replace(stored.scenario, **given_options(ScenarioConfig, ns)),
         estimator=dataclasses.replace(
-            stored.estimator, **given_options(EstimatorConfig, ns, prefix="estimator_")
+            stored.estimator,
+            **{
+                **scenario_estimator_fields(ns),
+                **given_options(EstimatorConfig, ns, prefix="estimator_"),
+            },
         ),
         **given,
     )
@@ -790,7 +844,7 @@ def build_parser() -> argparse.ArgumentParser:
     w.set_defaults(func=_warmup)
 
     b = sub.add_parser("bench", help="benchmarks that write their figures to files")
-    b.add_argument("what", choices=["env", "planners", "vector", "train"])
+    b.add_argument("what", choices=["env", "planners", "vector", "train", "compare"])
     b.add_argument(
         "--out",
         default="out/bench",
@@ -807,6 +861,18 @@ def build_parser() -> argparse.ArgumentParser:
         "--accuracy-episodes", type=int, default=5, help="episodes for the estimator check (env)"
     )
     b.add_argument("--quick", action="store_true", help="a small, fast run (planners)")
+    b.add_argument(
+        "--base",
+        help="compare: the git revision to time against this checkout (required by compare)",
+    )
+    b.add_argument("--rounds", type=int, default=7, help="compare: alternating rounds (default: 7)")
+    b.add_argument(
+        "--num-envs-compare",
+        dest="compare_num_envs",
+        type=int,
+        default=1024,
+        help="compare: the batched env's size (default: 1024)",
+    )
     b.add_argument(
         "--no-startup",
         dest="startup",
@@ -990,6 +1056,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _train(ns, argv)
         if ns.func is _suite:
             return _suite(ns, argv)
+        if ns.func is _bench:
+            return _bench(ns, argv)
         return int(ns.func(ns))
     except (ValueError, FileExistsError) as exc:
         # bad config values, a taken or locked folder: one clear line, not a traceback

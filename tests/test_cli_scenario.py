@@ -149,3 +149,79 @@ def test_train_marl_gets_the_resolved_scenario(algo: str, monkeypatch: pytest.Mo
     ((scenario, estimator),) = seen
     assert scenario == dataclasses.replace(SCENARIOS[TEAM].config(), shadowing_std_db=6.0)
     assert estimator.region_m == (-400.0, 400.0, -400.0, 400.0)
+
+
+UNKNOWN = "rigid_env/RSSSearchUnknownPower-v0"
+ESTIMATOR_COMMANDS = [["demo"], ["evaluate"], ["train"], ["bench", "env"], ["bench", "vector"]]
+
+
+@pytest.mark.parametrize("cmd", ESTIMATOR_COMMANDS, ids=[" ".join(c) for c in ESTIMATOR_COMMANDS])
+def test_scenario_carries_its_estimator_fields(cmd: list[str]) -> None:
+    """--scenario of a scenario that sets estimator fields (the power unknown): its estimator,
+    each --estimator-* option given replacing a field; other scenarios set none."""
+    from rigid_env.cli import _estimator_from_options
+
+    ns = build_parser().parse_args([*cmd, "--scenario", UNKNOWN])
+    est = _estimator_from_options(ns, scenario_from_options(ns))
+    assert est == SCENARIOS[UNKNOWN].estimator_config() and est.transmit_power == "unknown"
+    if cmd != ["demo"] and cmd[0] != "bench":  # the commands with --estimator-* options
+        args = [*cmd, "--scenario", UNKNOWN, "--estimator-transmit-power", "known"]
+        ns = build_parser().parse_args(args)
+        assert _estimator_from_options(ns, scenario_from_options(ns)).transmit_power == "known"
+    ns = build_parser().parse_args([*cmd, "--scenario", "rigid_env/RSSSearch-v0"])
+    assert _estimator_from_options(ns, scenario_from_options(ns)).transmit_power == "known"
+
+
+def test_evaluate_records_the_scenario_estimator(tmp_path: Path) -> None:
+    out = tmp_path / "eval"
+    args = ["evaluate", "--scenario", UNKNOWN, "--horizon-epochs", "4", "--policy", "fim"]
+    args += ["--episodes", "1", "--timing-episodes", "0", "--bootstrap-samples", "10"]
+    assert main([*args, "--workers", "1", "--no-progress", "--out", str(out)]) == 0
+    doc = json.loads((out / "config.json").read_text())
+    assert doc["experiment"]["estimator"]["transmit_power"] == "unknown"
+    assert doc["experiment"]["scenario"]["tx_power_range_dbm"] == [-7.0, 13.0]
+    again = ["evaluate", "--resume", "--workers", "1", "--no-progress", "--out", str(out)]
+    assert main([*again, "--scenario", UNKNOWN, "--horizon-epochs", "4"]) == 0
+
+
+def test_demo_runs_the_scenario_estimator(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    import rigid_env.envs.gym_env
+
+    seen: list[Any] = []
+    real = rigid_env.envs.gym_env.RSSLocalizationEnv
+
+    def spy(*args: Any, **kw: Any) -> Any:
+        env = real(*args, **kw)
+        seen.append(env.sim.estimator_config)
+        return env
+
+    monkeypatch.setattr(rigid_env.envs.gym_env, "RSSLocalizationEnv", spy)
+    args = ["demo", "--scenario", UNKNOWN, "--horizon-epochs", "3", "--policy", "straight"]
+    assert main([*args, "--no-gif", "--out", str(tmp_path / "d")]) == 0
+    assert [e.transmit_power for e in seen] == ["unknown"]
+
+
+@pytest.mark.parametrize("what", ["env", "vector", "planners", "train"])
+def test_bench_gets_the_scenario_estimator(
+    what: str, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """bench env and vector time the scenario's estimator; planners and train, which time the
+    default model, refuse such a scenario in one line."""
+    import rigid_env.bench.env
+    import rigid_env.bench.vector
+
+    seen: list[Any] = []
+
+    def fake(out: Path, **kw: Any) -> dict[str, Any]:
+        seen.append(kw["estimator"])
+        return collections.defaultdict(float)
+
+    monkeypatch.setattr(rigid_env.bench.env, "run_env_bench", fake)
+    monkeypatch.setattr(rigid_env.bench.vector, "run_vector_bench", fake)
+    code = main(["bench", what, "--out", "unused", "--scenario", UNKNOWN])
+    if what in ("env", "vector"):
+        assert code == 0 and seen == [SCENARIOS[UNKNOWN].estimator_config()]
+        assert main(["bench", what, "--out", "unused", "--scenario", TEAM]) == 0
+        assert seen[1] is None  # a scenario without estimator fields: the benchmark's default
+    else:
+        assert code == 2 and "transmit_power" in capsys.readouterr().err

@@ -25,7 +25,7 @@ import numba
 import numpy as np
 
 from rigid_env.bench.planners import blas_threads
-from rigid_env.core.config import ScenarioConfig
+from rigid_env.core.config import EstimatorConfig, ScenarioConfig
 from rigid_env.core.kernels import numba_threads_available
 from rigid_env.fileio import atomic_write
 
@@ -57,7 +57,12 @@ def _episode_calls(scenario: ScenarioConfig | None = None) -> int:
 
 
 def _batched(
-    n: int, kind: str, min_env_steps: int, threads: int, scenario: ScenarioConfig | None = None
+    n: int,
+    kind: str,
+    min_env_steps: int,
+    threads: int,
+    scenario: ScenarioConfig | None = None,
+    estimator: EstimatorConfig | None = None,
 ) -> float:
     from rigid_env.core.config import RewardConfig
     from rigid_env.envs.vector_env import RSSLocalizationVectorEnv
@@ -65,6 +70,7 @@ def _batched(
     env = RSSLocalizationVectorEnv(
         num_envs=n,
         config=scenario,
+        estimator=estimator,
         reward=RewardConfig(kind=kind),  # type: ignore[arg-type]
         num_threads=threads,
     )
@@ -79,12 +85,23 @@ def _batched(
     )
 
 
-def _sync(n: int, min_env_steps: int, scenario: ScenarioConfig | None = None) -> float:
+def _sync(
+    n: int,
+    min_env_steps: int,
+    scenario: ScenarioConfig | None = None,
+    estimator: EstimatorConfig | None = None,
+) -> float:
     import gymnasium as gym
 
     import rigid_env
 
-    envs = gym.make_vec(rigid_env.ENV_ID, num_envs=n, vectorization_mode="sync", config=scenario)
+    envs = gym.make_vec(
+        rigid_env.ENV_ID,
+        num_envs=n,
+        vectorization_mode="sync",
+        config=scenario,
+        estimator=estimator,
+    )
     envs.reset(seed=0)
     envs.action_space.seed(0)
     return _rate(
@@ -163,6 +180,7 @@ def step_breakdown(
     warm_calls: int = 100,
     calls: int = 20,
     scenario: ScenarioConfig | None = None,
+    estimator: EstimatorConfig | None = None,
 ) -> dict[str, Any]:
     """Where one step call of the batched env (rigidity reward) spends its time.
 
@@ -176,7 +194,7 @@ def step_breakdown(
     """
     from rigid_env.envs.vector_env import RSSLocalizationVectorEnv
 
-    env = RSSLocalizationVectorEnv(num_envs=num_envs, config=scenario)
+    env = RSSLocalizationVectorEnv(num_envs=num_envs, config=scenario, estimator=estimator)
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     nvec = env.single_action_space.nvec  # type: ignore[attr-defined]
@@ -236,11 +254,13 @@ def run_vector_bench(
     min_env_steps: int = 4096,
     threads: Sequence[int] | None = None,
     scenario: ScenarioConfig | None = None,
+    estimator: EstimatorConfig | None = None,
 ) -> dict[str, Any]:
     """Measure, write ``out_dir / "vector.json"`` and ``vector.png``; return the figures.
 
     ``threads``: the kernel (and VMAS torch) thread counts to measure, default 1 and every
-    count up to the cores numba sees (2 here). ``scenario``: our envs' (default: the paper's).
+    count up to the cores numba sees (2 here). ``scenario``: our envs' (default: the paper's);
+    ``estimator``: our envs' (default: the scenario's).
     """
     if not sizes or any(int(n) < 1 for n in sizes):
         raise ValueError(f"sizes must be integers >= 1, got {tuple(sizes)!r}")
@@ -253,7 +273,7 @@ def run_vector_bench(
     out_dir.mkdir(parents=True, exist_ok=True)
     sizes = [int(n) for n in sizes]
     with blas_threads(1) as blas:
-        res = _measure(sizes, sync_max, min_env_steps, threads, top, scenario)
+        res = _measure(sizes, sync_max, min_env_steps, threads, top, scenario, estimator)
     res["machine"]["blas_threads"] = blas
     atomic_write(out_dir / "vector.json", (json.dumps(res, indent=2) + "\n").encode())
     _plot(res, out_dir / "vector.png")
@@ -267,6 +287,7 @@ def _measure(
     threads: tuple[int, ...],
     top: int,
     scenario: ScenarioConfig | None = None,
+    estimator: EstimatorConfig | None = None,
 ) -> dict[str, Any]:
     res: dict[str, Any] = {
         "command": "rigid-env bench vector",
@@ -280,6 +301,7 @@ def _measure(
         "threads": list(threads),
         "min_env_steps": min_env_steps,
         "scenario": None if scenario is None else dataclasses.asdict(scenario),
+        "estimator": None if estimator is None else dataclasses.asdict(estimator),
         "rigid_env_calls_per_rate": (
             f"at least {_episode_calls(scenario)} (a whole episode of every sub-env and its "
             "autoreset)"
@@ -287,18 +309,21 @@ def _measure(
     }
     for kind in ("rigidity", "sparse"):
         per = {
-            str(t): [_batched(n, kind, min_env_steps, t, scenario) for n in sizes] for t in threads
+            str(t): [_batched(n, kind, min_env_steps, t, scenario, estimator) for n in sizes]
+            for t in threads
         }
         res[f"batched_{kind}_by_threads"] = per
         res[f"batched_{kind}"] = _best(per)
     res["sync_num_envs"] = [n for n in sizes if n <= sync_max]
-    res["sync"] = [_sync(n, min_env_steps, scenario) for n in res["sync_num_envs"]]
+    res["sync"] = [_sync(n, min_env_steps, scenario, estimator) for n in res["sync_num_envs"]]
     res["mpe_simple_spread_single"] = mpe_simple_spread_rate(min_env_steps)
     vm = _vmas_rates(sizes, min_env_steps, threads)
     res["vmas_simple_spread_by_threads"] = vm
     res["vmas_simple_spread"] = vm if "error" in vm else _best(vm)
     goal_n = 1024
-    res["step_breakdown"] = step_breakdown(min(goal_n, max(sizes)), scenario=scenario)
+    res["step_breakdown"] = step_breakdown(
+        min(goal_n, max(sizes)), scenario=scenario, estimator=estimator
+    )
     if goal_n in sizes:
         i = sizes.index(goal_n)
         ours = res["batched_rigidity"][i]

@@ -34,6 +34,7 @@ __all__ = [
     "check_observation",
     "coerce_config",
     "estimator_for",
+    "model_height_m",
     "resolve_env_configs",
     "split_overrides",
 ]
@@ -220,6 +221,34 @@ class ScenarioConfig:
     horizon_epochs: int = 200
     """epochs per episode before truncation, in [1, 1e6], with ``num_uavs * (horizon_epochs +
     1)`` at most 1e7 measurements"""
+    path_loss_exponent_range: tuple[float, float] | None = None
+    """the true ``beta`` of each episode, drawn uniformly from (low, high) at reset, each in
+    [0.1, 10]; the estimator still assumes ``path_loss_exponent`` (a mismatched channel). None:
+    the true ``beta`` is ``path_loss_exponent``"""
+    shadowing_std_range_db: tuple[float, float] | None = None
+    """the true shadowing std of each episode [dB], drawn uniformly from (low, high) at reset,
+    each in [0, 100]; the estimator still assumes ``shadowing_std_db``. None: it is
+    ``shadowing_std_db``"""
+    tx_power_range_dbm: tuple[float, float] | None = None
+    """the true ``P0`` of each episode [dBm], drawn uniformly from (low, high) at reset, each in
+    [-300, 300] (a phone's power set by its network); the estimator's model takes
+    ``tx_power_dbm`` as known unless ``EstimatorConfig.transmit_power == "unknown"``. None: it
+    is ``tx_power_dbm``"""
+    uav_altitude_m: float = 0.0
+    """height of every UAV above ground [m], in [-1e6, 1e6]; the channel uses the 3-D range"""
+    target_altitude_m: float = 0.0
+    """height of the target above ground [m], in [-1e6, 1e6]"""
+    target_motion: str = "static"
+    """how the target moves: a name in :data:`rigid_env.core.motion.TARGET_MOTIONS`
+    ("static", "random_walk", "waypoints"); the estimator assumes a static target"""
+    target_speed_mps: float = 1.4
+    """the moving target's walking speed [m/s], in [1e-3, 1e3] ("random_walk",
+    "waypoints")"""
+    target_turn_std_deg: float = 30.0
+    """std of the random walk's heading change per epoch [deg], in [0, 360]
+    ("random_walk")"""
+    target_waypoints_m: tuple[tuple[float, float], ...] = ()
+    """the points the target walks through in turn from its start [m] ("waypoints")"""
 
     def __post_init__(self) -> None:
         n = _store(self, "num_uavs", _int_at_least("num_uavs", self.num_uavs, 1, MAX_UAVS))
@@ -286,6 +315,46 @@ class ScenarioConfig:
                 f"measurements per episode (the episode's arrays must fit in memory), got "
                 f"num_uavs={n} and horizon_epochs={t}"
             )
+        for name, lo, hi, unit in (
+            ("path_loss_exponent_range", 0.1, 10.0, ""),
+            ("shadowing_std_range_db", 0.0, 100.0, "dB"),
+            ("tx_power_range_dbm", -300.0, 300.0, "dBm"),
+        ):
+            rng = getattr(self, name)
+            if rng is not None:
+                try:
+                    lo_v, hi_v = rng
+                except (TypeError, ValueError):
+                    _fail(name, rng, "must be None or a pair (low, high)")
+                pair = (
+                    _in_range(f"{name}[0]", lo_v, lo, hi, unit),
+                    _in_range(f"{name}[1]", hi_v, lo, hi, unit),
+                )
+                if pair[0] > pair[1]:
+                    _fail(name, rng, "must have low <= high")
+                object.__setattr__(self, name, pair)
+        _store(self, "uav_altitude_m", _coord("uav_altitude_m", self.uav_altitude_m))
+        _store(self, "target_altitude_m", _coord("target_altitude_m", self.target_altitude_m))
+        from rigid_env.core.motion import TARGET_MOTIONS  # the registry imports no config
+
+        _choice("target_motion", self.target_motion, sorted(TARGET_MOTIONS))
+        _store(
+            self,
+            "target_speed_mps",
+            _in_range("target_speed_mps", self.target_speed_mps, 1e-3, 1e3, "m/s"),
+        )
+        _store(
+            self,
+            "target_turn_std_deg",
+            _in_range("target_turn_std_deg", self.target_turn_std_deg, 0.0, 360.0, "deg"),
+        )
+        wps = self.target_waypoints_m
+        if not isinstance(wps, Sequence):
+            _fail("target_waypoints_m", wps, "must be a sequence of (x, y) points")
+        pts = tuple(_point(f"target_waypoints_m[{i}]", p) for i, p in enumerate(wps))
+        object.__setattr__(self, "target_waypoints_m", pts)
+        if self.target_motion == "waypoints" and not pts:
+            _fail("target_waypoints_m", wps, 'must hold at least one point with "waypoints"')
 
     def starts(self) -> tuple[tuple[float, float], ...]:
         """The start position of every UAV [m] (resolves the single-base default)."""
@@ -324,6 +393,14 @@ class EstimatorConfig:
     """std of the weak isotropic prior added to the Fisher information so that the covariance
     stays finite with fewer than two independent bearings [m], in [1e-3, 1e7]; None: the
     region's half-diagonal"""
+    transmit_power: Literal["known", "unknown"] = "known"
+    """"known": the model's ``P0`` is the scenario's ``tx_power_dbm``; "unknown": ``P0`` is
+    estimated with the position (the ML estimate over position and power, profiled per grid
+    cell; the Cramer-Rao bound of the three-parameter model; method.md section 2)"""
+    height_difference_m: float | None = None
+    """known height ``dz`` of the UAVs above the target that the model assumes [m], in
+    [0, 2e6]: the range is ``sqrt(dx^2 + dy^2 + dz^2)``; None: the scenario's
+    (:func:`model_height_m`)"""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "region_m", _region("region_m", self.region_m))
@@ -349,6 +426,20 @@ class EstimatorConfig:
         )
         if self.prior_std_m is not None:
             _store(self, "prior_std_m", _in_range("prior_std_m", self.prior_std_m, 1e-3, 1e7, "m"))
+        _choice("transmit_power", self.transmit_power, ("known", "unknown"))
+        if self.height_difference_m is not None:
+            _store(
+                self,
+                "height_difference_m",
+                _in_range(
+                    "height_difference_m", self.height_difference_m, 0.0, 2 * COORD_LIMIT_M, "m"
+                ),
+            )
+
+    @property
+    def power_unknown(self) -> bool:
+        """Whether the model estimates the transmit power (``transmit_power == "unknown"``)."""
+        return self.transmit_power == "unknown"
 
     @property
     def grid_shape(self) -> tuple[int, int]:
@@ -481,6 +572,26 @@ class ObservationConfig:
         return {"none": 0, "onehot": num_uavs, "index": 1}[self.agent_id]
 
 
+def model_height_m(scenario: ScenarioConfig, estimator: EstimatorConfig | None) -> float:
+    """The height ``dz`` of the UAVs above the target that the estimator's model assumes [m].
+
+    ``estimator.height_difference_m`` where given; else the scenario's true one,
+    ``|uav_altitude_m - target_altitude_m|`` (0 by default: the paper's 2-D range). The
+    estimator (:class:`~rigid_env.core.estimator.GridEstimator`), the epoch kernel and the
+    planners (:func:`rigid_env.core.fim.planner_model`) all read ``dz`` from here.
+
+    >>> model_height_m(ScenarioConfig(), EstimatorConfig(height_difference_m=60.0))
+    60.0
+    >>> model_height_m(ScenarioConfig(), None)
+    0.0
+    >>> model_height_m(ScenarioConfig(uav_altitude_m=60.0, target_altitude_m=1.5), None)
+    58.5
+    """
+    if estimator is not None and estimator.height_difference_m is not None:
+        return float(estimator.height_difference_m)
+    return abs(float(scenario.uav_altitude_m) - float(scenario.target_altitude_m))
+
+
 def check_observation(observation: ObservationConfig, estimator: EstimatorConfig) -> None:
     """Raise ``ValueError`` when the likelihood image does not fit the estimator's grid.
 
@@ -527,12 +638,26 @@ def check_compatible(scenario: ScenarioConfig, estimator: EstimatorConfig) -> No
                 f"EstimatorConfig.region_m must contain every UAV start, got region_m="
                 f"{estimator.region_m!r} and start_positions_m[{i}]={p!r}"
             )
-    if scenario.target_sampling == "uniform":
+    if scenario.target_sampling == "uniform" or scenario.target_motion == "random_walk":
         r, g = scenario.target_region_m, estimator.region_m
         if not (_inside(g, (r[0], r[2])) and _inside(g, (r[1], r[3]))):
             raise ValueError(
-                f"EstimatorConfig.region_m must contain target_region_m, got region_m={g!r} "
-                f"and target_region_m={r!r}"
+                f"EstimatorConfig.region_m must contain target_region_m (where the target is "
+                f"drawn or walks), got region_m={g!r} and target_region_m={r!r}"
+            )
+    walks = scenario.target_motion == "random_walk" and scenario.target_sampling == "fixed"
+    if walks and not _inside(scenario.target_region_m, scenario.target_position_m):
+        raise ValueError(
+            f"ScenarioConfig.target_region_m must contain target_position_m (the random "
+            f"walk stays in the region), got target_region_m={scenario.target_region_m!r} "
+            f"and target_position_m={scenario.target_position_m!r}"
+        )
+    for i, w in enumerate(scenario.target_waypoints_m if scenario.target_motion == "waypoints"
+                          else ()):  # fmt: skip
+        if not _inside(estimator.region_m, w):
+            raise ValueError(
+                f"EstimatorConfig.region_m must contain every waypoint of the target, got "
+                f"region_m={estimator.region_m!r} and target_waypoints_m[{i}]={w!r}"
             )
 
 

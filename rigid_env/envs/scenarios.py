@@ -14,6 +14,10 @@ id                                     what it tests
 ``rigid_env/RSSSearchHarsh-v0``        the search under 8 dB shadowing
 ``rigid_env/RSSSearchTeam-v0``         four UAVs, the target anywhere in an 800 m square
 ``rigid_env/RSSSearchSeparated-v0``    the search from two bases 250 m apart
+``rigid_env/RSSSearchMismatch-v0``     the search when the true channel is not the assumed one
+``rigid_env/RSSSearchMoving-v0``       the search for a target walking at 1.4 m/s
+``rigid_env/RSSSearchAltitude-v0``     the search with the UAVs flying 60 m above ground
+``rigid_env/RSSSearchUnknownPower-v0`` the search for a target of unknown transmit power
 =====================================  ===================================================
 
 >>> sorted(SCENARIOS)[:2]
@@ -29,7 +33,7 @@ from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any
 
-from rigid_env.core.config import ScenarioConfig
+from rigid_env.core.config import EstimatorConfig, ScenarioConfig, estimator_for
 
 __all__ = ["SCENARIOS", "Scenario", "scenario_slug"]
 
@@ -46,15 +50,33 @@ class Scenario:
     """what the scenario tests, and why policies should differ on it"""
     kwargs: Mapping[str, Any] = field(default_factory=dict)
     """the ScenarioConfig fields it sets (the registry's kwargs)"""
+    estimator: Mapping[str, Any] = field(default_factory=dict)
+    """the EstimatorConfig fields it sets: the model the searcher assumes, where the scenario
+    is about it (the registry passes them as the env's ``estimator`` keyword; the region stays
+    :func:`~rigid_env.core.config.estimator_for`'s)"""
 
     def config(self) -> ScenarioConfig:
         """The scenario's :class:`~rigid_env.core.config.ScenarioConfig`."""
         return ScenarioConfig(**dict(self.kwargs))
 
+    def estimator_config(self) -> EstimatorConfig:
+        """The scenario's estimator: :attr:`estimator`'s fields, the region resolved."""
+        return estimator_for(self.config(), dict(self.estimator))
+
+    def registry_kwargs(self) -> dict[str, Any]:
+        """The keywords Gymnasium's registry passes to the env: :attr:`kwargs`, and
+        ``estimator`` where the scenario sets estimator fields."""
+        out = dict(self.kwargs)
+        if self.estimator:
+            out["estimator"] = dict(self.estimator)
+        return out
+
     def parallel_env(self, **kwargs: Any) -> Any:
         """The scenario as a PettingZoo parallel env (kwargs: as ``rigid_env.parallel_env``)."""
         from rigid_env.envs.pettingzoo_env import parallel_env
 
+        if self.estimator:  # a dict: its region resolved against the overridden config
+            kwargs.setdefault("estimator", dict(self.estimator))
         return parallel_env(config=self.config(), **kwargs)
 
 
@@ -110,6 +132,55 @@ _SCENARIOS = (
             "target_sampling": "uniform",
             "start_positions_m": ((-125.0, -125.0), (125.0, -125.0)),
         },
+    ),
+    Scenario(
+        id="rigid_env/RSSSearchMismatch-v0",
+        title="mismatched channel",
+        tests="The search when the channel is not the one the estimator and the planners "
+        "assume: each episode's true path-loss exponent is drawn from 1.5-4.1 and its "
+        "shadowing std from 2.2-5.3 dB (the ranges of air-to-ground measurement campaigns), "
+        "while the estimator's likelihood, its Cramer-Rao bound and the FIM and rigidity "
+        "planners keep the nominal exponent 2 and 5 dB. It tests which policies survive a "
+        "biased range model: an exponent above 2 makes every range look longer, and the "
+        "estimate's CRLB no longer bounds its error.",
+        kwargs={
+            "target_sampling": "uniform",
+            "path_loss_exponent_range": (1.5, 4.1),
+            "shadowing_std_range_db": (2.2, 5.3),
+        },
+    ),
+    Scenario(
+        id="rigid_env/RSSSearchMoving-v0",
+        title="moving target",
+        tests="The search for a person walking at 1.4 m/s, a correlated random walk whose "
+        "heading turns by 30 deg (std) per epoch, kept in the 500 m square, while the estimator "
+        "assumes a static target (docs/method.md section 1: old measurements are not "
+        "down-weighted). It tests whether a policy keeps the estimate within 50 m of a target "
+        "that walks about 70 m in a 50 s search: early measurements mislead, and a policy that "
+        "keeps measuring near the target tracks it.",
+        kwargs={"target_sampling": "uniform", "target_motion": "random_walk"},
+    ),
+    Scenario(
+        id="rigid_env/RSSSearchAltitude-v0",
+        title="altitude 60 m",
+        tests="The search with the UAVs 60 m above a target on the ground: the channel uses the "
+        "3-D range (the estimator, its bound and the planners know the height), so within ~60 m "
+        "of the target the RSS hardly changes with the ground distance, and flying over the "
+        "target, which the oracle and near-field geometry rely on, tells little. It tests "
+        "which policies still locate the target to 50 m when the closest range is 60 m.",
+        kwargs={"target_sampling": "uniform", "uav_altitude_m": 60.0},
+    ),
+    Scenario(
+        id="rigid_env/RSSSearchUnknownPower-v0",
+        title="unknown transmit power",
+        tests="The search for a phone whose transmit power its network's power control sets: "
+        "each episode's true P0 is drawn from -7 to 13 dBm (the nominal 3 dBm +- 10 dB) and the "
+        "estimator fits it with the position (the ML estimate over position and power, the "
+        "three-parameter Cramer-Rao bound; the FIM and rigidity planners on the same model). "
+        "Without the power one RSS says nothing about the range, only differences between "
+        "measurements do: it tests which policies gather informative differences fastest.",
+        kwargs={"target_sampling": "uniform", "tx_power_range_dbm": (-7.0, 13.0)},
+        estimator={"transmit_power": "unknown"},
     ),
 )
 

@@ -78,17 +78,22 @@ GROUP = "agents"
 
 def _scenario_config(
     scenario: str | ScenarioConfig | Mapping[str, Any] | None,
-) -> ScenarioConfig | Mapping[str, Any] | None:
-    """A registered id's config; a config or a mapping as it is."""
+    estimator: EstimatorConfig | Mapping[str, Any] | None,
+) -> tuple[ScenarioConfig | Mapping[str, Any] | None, EstimatorConfig | Mapping[str, Any] | None]:
+    """A registered id's config and (where ``estimator`` is None) its estimator fields, as
+    Gymnasium's registry passes them; a config or a mapping as it is."""
     if not isinstance(scenario, str):
-        return scenario
+        return scenario, estimator
     from rigid_env.envs.scenarios import SCENARIOS
 
     if scenario not in SCENARIOS:
         raise ValueError(
             f"scenario must be a registered id, one of {sorted(SCENARIOS)}; got {scenario!r}"
         )
-    return SCENARIOS[scenario].config()
+    sc = SCENARIOS[scenario]
+    if estimator is None and sc.estimator:
+        estimator = dict(sc.estimator)
+    return sc.config(), estimator
 
 
 class RSSMultiAgentEnv(EnvBase):
@@ -97,7 +102,8 @@ class RSSMultiAgentEnv(EnvBase):
     Parameters
     ----------
     scenario : str, ScenarioConfig, mapping or None
-        A registered id (``rigid_env.SCENARIOS``, e.g. ``"rigid_env/RSSSearchTeam-v0"``), a
+        A registered id (``rigid_env.SCENARIOS``, e.g. ``"rigid_env/RSSSearchTeam-v0"``: its
+        config, and its estimator fields unless ``estimator`` is given), a
         :class:`~rigid_env.core.config.ScenarioConfig` or its fields; None: the paper's.
     num_envs : int
         Sub-envs stepped together (the batch dimension), >= 1.
@@ -138,8 +144,9 @@ class RSSMultiAgentEnv(EnvBase):
         if num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
         self.num_threads = check_num_threads(num_threads)
+        scenario_base, estimator = _scenario_config(scenario, estimator)
         scenario_cfg, estimator_cfg, reward_cfg = resolve_env_configs(
-            "RSSMultiAgentEnv.__init__", _scenario_config(scenario), estimator, reward, overrides
+            "RSSMultiAgentEnv.__init__", scenario_base, estimator, reward, overrides
         )
         obs_cfg = ObservationConfig(
             observation=observation, likelihood_cells=likelihood_cells, agent_id=agent_id

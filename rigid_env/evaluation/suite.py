@@ -313,6 +313,7 @@ def run_suite(
                 base_seed=config.base_seed,
                 timing_episodes=0,
                 scenario=SCENARIOS[sid].config(),
+                estimator=SCENARIOS[sid].estimator_config(),
                 bootstrap_samples=config.bootstrap_samples,
             )
             try:

@@ -132,6 +132,45 @@ def test_registry_ids_and_configs_are_accepted() -> None:
     assert RSSMultiAgentEnv(rigid_env.ENV_ID).n_agents == 2
 
 
+ISSUE23 = [
+    "rigid_env/RSSSearchMismatch-v0",
+    "rigid_env/RSSSearchMoving-v0",
+    "rigid_env/RSSSearchAltitude-v0",
+    "rigid_env/RSSSearchUnknownPower-v0",
+]
+
+
+@pytest.mark.parametrize("scenario_id", ISSUE23)
+def test_a_scenario_id_gives_the_gym_views_configs_and_episodes(scenario_id: str) -> None:
+    """An id: its config and its estimator (the unknown power's too), as Gymnasium's registry
+    gives them; the episodes (true channel, moving target) equal the PettingZoo env's."""
+    import gymnasium as gym
+
+    env = RSSMultiAgentEnv(scenario_id, num_envs=2, horizon_epochs=6)
+    sim = gym.make(scenario_id, horizon_epochs=6).unwrapped.sim
+    assert env.sim.scenario == sim.scenario
+    assert env.sim.estimator_config == sim.estimator_config
+    given = RSSMultiAgentEnv(scenario_id, estimator={"grid_spacing_m": 25.0})
+    assert given.sim.estimator_config.transmit_power == "known"  # a given estimator replaces
+    env.set_seed(3)
+    rng = np.random.default_rng(1)
+    actions = rng.integers(0, env.config.num_headings, size=(6, 2, env.n_agents))
+    td = env.reset()
+    got = []
+    for t in range(6):
+        td[GROUP, "action"] = torch.from_numpy(actions[t])
+        full, td = env.step_and_maybe_reset(td)
+        got.append(full["next"])
+    for b in range(2):
+        penv = SCENARIOS[scenario_id].parallel_env(horizon_epochs=6)
+        penv.reset(seed=3 + b)
+        for t in range(6):
+            obs, rew, *_ = penv.step({f"uav_{i}": int(x) for i, x in enumerate(actions[t, b])})
+            want = np.stack([obs[f"uav_{i}"] for i in range(env.n_agents)])
+            np.testing.assert_array_equal(got[t][GROUP, "observation"][b].numpy(), want)
+            assert got[t][GROUP, "reward"][b, 0, 0].item() == np.float32(rew["uav_0"])
+
+
 benchmarl = pytest.importorskip("benchmarl", reason="BenchMARL is not installed (extra: marl)")
 
 
@@ -146,6 +185,10 @@ def test_benchmarl_tasks_match_the_registry() -> None:
     assert task.max_steps(env) == 200
     assert "state" in task.state_spec(env)
     assert "state" not in task.observation_spec(env)
+    # the unknown-power task's env estimates the power (the scenario's estimator fields)
+    unknown = RigidEnvTask[task_name("rigid_env/RSSSearchUnknownPower-v0")].get_task()
+    env = unknown.get_env_fun(num_envs=1, continuous_actions=False, seed=0, device="cpu")()
+    assert env.sim.estimator_config.transmit_power == "unknown"
 
 
 @pytest.mark.parametrize("algo", ["mappo", "ippo"])
