@@ -46,6 +46,11 @@ CASES: list[tuple[str, str] | tuple[str, str, str]] = [
     ("bench-train-non-number", "bench train --out {tmp}/b --steps abc"),
     ("bench-vector-out-under-a-file", "bench vector --out {bin}/b"),
     ("bench-planners-out-under-a-file", "bench planners --out {bin}/b --quick"),
+    ("bench-compare-no-base", "bench compare --out {tmp}/b", "--base"),
+    ("bench-compare-unknown-base", "bench compare --base nope-rev --out {tmp}/b", "nope-rev"),
+    ("bench-compare-zero-rounds", "bench compare --base HEAD --rounds 0 --out {tmp}/b", "rounds"),
+    ("bench-compare-non-number", "bench compare --base HEAD --rounds abc --out {tmp}/b"),
+    ("bench-compare-scenario", "bench compare --base HEAD --num-uavs 3 --out {tmp}/b", "scenario"),
     # evaluate
     ("evaluate-negative-episodes", "evaluate --out {tmp}/e --episodes -1"),
     ("evaluate-negative-workers", "evaluate --out {tmp}/e --workers -3 --episodes 1"),
