@@ -53,6 +53,9 @@ if want bench; then
   rigid-env bench planners --out results/bench
   rigid-env bench vector --out results/bench
   rigid-env bench train --out results/bench
+  # issue 23's speed check: the paper scenario's env and batched-env rates against main before
+  # the stages landed (16821be), both trees timed side by side in alternating rounds
+  rigid-env bench compare --base 16821be --rounds 15 --out results/bench
 fi
 if want demo; then
   rigid-env demo --out results/demo --policy rsv --seed 0 > results/demo/summary.txt
