@@ -1,9 +1,10 @@
 """Issue 22, its goal: no traceback for bad input anywhere in the CLI.
 
-Every ``rigid-env`` subcommand (demo, suite, warmup, bench env/vector/planners/train, evaluate,
-curves, train, export) runs in-process (``rigid_env.cli.main``) with bad values: a negative
-count, an unknown choice, a value that is no number, a missing or binary file. Each must exit 2 (bad
-input) or 3 (a missing file, an I/O error) with a one-line error and no traceback: our own
+Every ``rigid-env`` subcommand (demo, suite, warmup, bench env/vector/planners/train/compare,
+evaluate, curves, train, export) runs in-process (``rigid_env.cli.main``) with bad values: a
+negative count, an unknown choice, a value that is no number, a missing or binary file. Each
+must exit 2 (bad input) or 3 (a missing file, an I/O error) with a one-line error and no
+traceback: our own
 errors are the only line on stderr; argparse's are its last line, after argparse's usage.
 Every case fails before any work starts, so the test is quick; each runs in ``tmp_path``.
 """
@@ -46,6 +47,14 @@ CASES: list[tuple[str, str] | tuple[str, str, str]] = [
     ("bench-train-non-number", "bench train --out {tmp}/b --steps abc"),
     ("bench-vector-out-under-a-file", "bench vector --out {bin}/b"),
     ("bench-planners-out-under-a-file", "bench planners --out {bin}/b --quick"),
+    ("bench-compare-no-base", "bench compare --out {tmp}/b", "--base"),
+    ("bench-compare-zero-rounds", "bench compare --out {tmp}/b --base HEAD --rounds 0", "rounds"),
+    ("bench-compare-non-number", "bench compare --out {tmp}/b --base HEAD --rounds abc"),
+    (
+        "bench-compare-unknown-rev",
+        "bench compare --out {tmp}/b --base no-such-rev-x",
+        "no-such-rev-x",
+    ),
     # evaluate
     ("evaluate-negative-episodes", "evaluate --out {tmp}/e --episodes -1"),
     ("evaluate-negative-workers", "evaluate --out {tmp}/e --workers -3 --episodes 1"),

@@ -53,7 +53,9 @@ class Scenario:
     estimator: Mapping[str, Any] = field(default_factory=dict)
     """the EstimatorConfig fields it sets: the model the searcher assumes, where the scenario
     is about it (the registry passes them as the env's ``estimator`` keyword; the region stays
-    :func:`~rigid_env.core.config.estimator_for`'s)"""
+    :func:`~rigid_env.core.config.estimator_for`'s). An ``estimator`` given to ``gym.make``,
+    :meth:`parallel_env` or ``RSSMultiAgentEnv`` replaces them whole (Gymnasium merges the
+    keywords shallowly); the CLI's ``--estimator-*`` options replace them field by field"""
 
     def config(self) -> ScenarioConfig:
         """The scenario's :class:`~rigid_env.core.config.ScenarioConfig`."""
