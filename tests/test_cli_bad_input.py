@@ -4,9 +4,9 @@ Every ``rigid-env`` subcommand (demo, suite, warmup, bench env/vector/planners/t
 evaluate, curves, train, export) runs in-process (``rigid_env.cli.main``) with bad values: a
 negative count, an unknown choice, a value that is no number, a missing or binary file. Each
 must exit 2 (bad input) or 3 (a missing file, an I/O error) with a one-line error and no
-traceback: our own
-errors are the only line on stderr; argparse's are its last line, after argparse's usage.
-Every case fails before any work starts, so the test is quick; each runs in ``tmp_path``.
+traceback: our own errors are the only line on stderr; argparse's are its last line, after
+argparse's usage. Every case fails before any work starts, so the test is quick; each runs in
+``tmp_path``.
 """
 
 from __future__ import annotations
