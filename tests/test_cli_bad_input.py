@@ -100,13 +100,6 @@ CASES: list[tuple[str, str] | tuple[str, str, str]] = [
     ("suite-unknown-policy", "suite --out {tmp}/s --policy nope --episodes 1", "nope"),
 ]
 
-# Tracebacks (or a bad value accepted) in parsers other engineers own: listed, not fixed here.
-XFAIL: dict[str, tuple[str, bool]] = {
-    # id: (argv, run it): a case that would start a long run is not run
-    # none left: the last (train-unknown-device, row 13) is a plain case above
-}
-XFAIL_REASONS: dict[str, str] = {}
-
 
 def _files(tmp: Path) -> dict[str, str]:
     binary = tmp / "binary.dat"
@@ -158,25 +151,6 @@ def test_bad_input_is_one_line_and_exit_2_or_3(
     rc, last = _run(argv, tmp_path, capsys)
     assert rc in (2, 3), (rc, last)
     assert expect in last  # the option or the file at fault is named
-
-
-@pytest.mark.parametrize(
-    "argv",
-    [
-        pytest.param(
-            argv,
-            marks=pytest.mark.xfail(strict=False, run=run, reason=XFAIL_REASONS[case]),
-            id=case,
-        )
-        for case, (argv, run) in XFAIL.items()
-    ],
-)
-def test_known_gaps_in_other_parsers(
-    argv: str, tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
-) -> None:
-    monkeypatch.chdir(tmp_path)
-    rc, _ = _run(argv, tmp_path, capsys)
-    assert rc in (2, 3)
 
 
 def test_every_subcommand_is_covered() -> None:
