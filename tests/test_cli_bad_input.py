@@ -1,11 +1,12 @@
 """Issue 22, its goal: no traceback for bad input anywhere in the CLI.
 
-Every ``rigid-env`` subcommand (demo, suite, warmup, bench env/vector/planners/train, evaluate,
-curves, train, export) runs in-process (``rigid_env.cli.main``) with bad values: a negative
-count, an unknown choice, a value that is no number, a missing or binary file. Each must exit 2 (bad
-input) or 3 (a missing file, an I/O error) with a one-line error and no traceback: our own
-errors are the only line on stderr; argparse's are its last line, after argparse's usage.
-Every case fails before any work starts, so the test is quick; each runs in ``tmp_path``.
+Every ``rigid-env`` subcommand (demo, suite, warmup, bench env/vector/planners/train/compare,
+evaluate, curves, train, export) runs in-process (``rigid_env.cli.main``) with bad values: a
+negative count, an unknown choice, a value that is no number, a missing or binary file. Each
+must exit 2 (bad input) or 3 (a missing file, an I/O error) with a one-line error and no
+traceback: our own errors are the only line on stderr; argparse's are its last line, after
+argparse's usage. Every case fails before any work starts, so the test is quick; each runs in
+``tmp_path``.
 """
 
 from __future__ import annotations
@@ -46,6 +47,11 @@ CASES: list[tuple[str, str] | tuple[str, str, str]] = [
     ("bench-train-non-number", "bench train --out {tmp}/b --steps abc"),
     ("bench-vector-out-under-a-file", "bench vector --out {bin}/b"),
     ("bench-planners-out-under-a-file", "bench planners --out {bin}/b --quick"),
+    ("bench-compare-no-base", "bench compare --out {tmp}/b", "--base"),
+    ("bench-compare-unknown-base", "bench compare --base nope-rev --out {tmp}/b", "nope-rev"),
+    ("bench-compare-zero-rounds", "bench compare --base HEAD --rounds 0 --out {tmp}/b", "rounds"),
+    ("bench-compare-non-number", "bench compare --base HEAD --rounds abc --out {tmp}/b"),
+    ("bench-compare-scenario", "bench compare --base HEAD --num-uavs 3 --out {tmp}/b", "scenario"),
     # evaluate
     ("evaluate-negative-episodes", "evaluate --out {tmp}/e --episodes -1"),
     ("evaluate-negative-workers", "evaluate --out {tmp}/e --workers -3 --episodes 1"),
@@ -93,13 +99,6 @@ CASES: list[tuple[str, str] | tuple[str, str, str]] = [
     ("evaluate-empty-label", "evaluate --out {tmp}/e --policy =rsv --episodes 1", "LABEL"),
     ("suite-unknown-policy", "suite --out {tmp}/s --policy nope --episodes 1", "nope"),
 ]
-
-# Tracebacks (or a bad value accepted) in parsers other engineers own: listed, not fixed here.
-XFAIL: dict[str, tuple[str, bool]] = {
-    # id: (argv, run it): a case that would start a long run is not run
-    # none left: the last (train-unknown-device, row 13) is a plain case above
-}
-XFAIL_REASONS: dict[str, str] = {}
 
 
 def _files(tmp: Path) -> dict[str, str]:
@@ -152,25 +151,6 @@ def test_bad_input_is_one_line_and_exit_2_or_3(
     rc, last = _run(argv, tmp_path, capsys)
     assert rc in (2, 3), (rc, last)
     assert expect in last  # the option or the file at fault is named
-
-
-@pytest.mark.parametrize(
-    "argv",
-    [
-        pytest.param(
-            argv,
-            marks=pytest.mark.xfail(strict=False, run=run, reason=XFAIL_REASONS[case]),
-            id=case,
-        )
-        for case, (argv, run) in XFAIL.items()
-    ],
-)
-def test_known_gaps_in_other_parsers(
-    argv: str, tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
-) -> None:
-    monkeypatch.chdir(tmp_path)
-    rc, _ = _run(argv, tmp_path, capsys)
-    assert rc in (2, 3)
 
 
 def test_every_subcommand_is_covered() -> None:

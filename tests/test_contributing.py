@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 import rigid_env
-from baselines import available_policies
 from rigid_env import SCENARIOS
+from rigid_env.baselines import available_policies
 from rigid_env.cli import build_parser
 from rigid_env.core.config import REWARD_KINDS, ScenarioConfig
 from rigid_env.core.motion import TARGET_MOTIONS, register_target_motion
@@ -59,7 +59,7 @@ def _option(parser: argparse.ArgumentParser, flag: str) -> argparse.Action:
 
 def test_the_cli_help_lists_are_the_registries() -> None:
     epilog = _subparser("evaluate").epilog or ""
-    block = epilog.split("planners (baselines.PLANNERS):\n", 1)[1].split("\n\n", 1)[0]
+    block = epilog.split("planners (rigid_env.baselines.PLANNERS):\n", 1)[1].split("\n\n", 1)[0]
     listed = [ln.split()[0] for ln in block.splitlines() if re.match(r"    \S", ln)]
     assert sorted(listed) == sorted(available_policies())
     assert sorted(_option(_subparser("suite"), "--scenario").choices) == sorted(SCENARIOS)  # type: ignore[arg-type]

@@ -18,8 +18,8 @@ pytest.importorskip("stable_baselines3")
 
 import torch
 
-from agents.ppo import TrainConfig, load_run_config, train
-from agents.ppo_policy import PPOPolicy
+from rigid_env.agents.ppo import TrainConfig, load_run_config, train
+from rigid_env.agents.ppo_policy import PPOPolicy
 from rigid_env.cli import main
 from rigid_env.core.config import ScenarioConfig
 
@@ -117,7 +117,7 @@ def test_one_rollout_larger_than_the_run_is_refused(
 
 
 def test_memory_estimate_and_its_cap() -> None:
-    from agents.train_bounds import check_resources, memory_estimate
+    from rigid_env.agents.train_bounds import check_resources, memory_estimate
 
     default = memory_estimate(TrainConfig(), SCENARIO)
     assert 0 < default["total"] < 2**30  # the default run fits well below 1 GiB
@@ -340,11 +340,12 @@ def test_torch_threads_are_bounded(tmp_path: Path, capsys: pytest.CaptureFixture
 
 
 def test_marl_torch_threads_are_bounded(tmp_path: Path) -> None:
-    """The same bound for --algo mappo|ippo (agents.marl), checked before the folder exists."""
+    """The same bound for --algo mappo|ippo (rigid_env.agents.marl), checked before the folder
+    exists."""
     import os
 
     pytest.importorskip("torchrl")
-    from agents.marl import MarlConfig, train_marl
+    from rigid_env.agents.marl import MarlConfig, train_marl
 
     with pytest.raises(ValueError, match="torch_threads"):
         MarlConfig(torch_threads=100_000)

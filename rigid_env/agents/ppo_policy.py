@@ -2,7 +2,7 @@
 
 The harness hands a policy a :class:`~rigid_env.core.state.PlannerState`, not an observation:
 :class:`PPOPolicy` rebuilds the observation the model was trained on
-(:func:`agents.observation.observation_from_state`, with the run's estimator region and
+(:func:`rigid_env.agents.observation.observation_from_state`, with the run's estimator region and
 observation option, ``TrainConfig.observation``) and maps it to one heading index per UAV. The
 mode (``central`` or ``shared``), the observation and the configs are read from the
 ``config.json`` of the run folder that holds the model (``model.zip`` in it, or a
@@ -12,7 +12,8 @@ checkpoint in its ``checkpoints/``). Usage::
     policy.reset(seed=0)
     action = policy.act(env.state)          # ndarray of shape (I,), int64
 
-and in ``rigid-env evaluate``: ``--policy PPO=agents.ppo_policy.PPOPolicy:path=<model.zip>``.
+and in ``rigid-env evaluate``: ``--policy ppo:<model.zip>`` (or the dotted form,
+``--policy PPO=rigid_env.agents.ppo_policy.PPOPolicy:path=<model.zip>``).
 """
 
 from __future__ import annotations
@@ -25,11 +26,11 @@ from typing import Any
 
 import numpy as np
 
-from agents.observation import observation_from_state
-from agents.ppo import TrainConfig, check_device, load_run_config
-from agents.train_bounds import available_cores
-from baselines.base import BasePolicy
 from rigid_env._types import IntArray
+from rigid_env.agents.observation import observation_from_state
+from rigid_env.agents.ppo import TrainConfig, check_device, load_run_config
+from rigid_env.agents.train_bounds import available_cores
+from rigid_env.baselines.base import BasePolicy
 from rigid_env.core.config import EstimatorConfig, RewardConfig, ScenarioConfig
 from rigid_env.core.state import PlannerState
 
@@ -52,7 +53,7 @@ def find_run_folder(model_path: str | Path) -> Path:
 def _load_model(path: str, mtime_ns: int, device: str, folder: str) -> Any:
     # One load per process and file version: the harness builds a policy for every episode.
     # load_ppo unpickles nothing from the archive (see its docstring: security).
-    from agents.ppo import load_ppo
+    from rigid_env.agents.ppo import load_ppo
 
     cfg, scenario, _, reward = load_run_config(folder)
     return load_ppo(path, cfg, scenario, gamma=reward.gamma, device=device)
@@ -78,24 +79,23 @@ class PPOPolicy(BasePolicy):
     Raises
     ------
     ValueError
-        At construction, one line naming the file: a ``config.json`` that is not a train
-        run's (:func:`agents.ppo.load_run_config`), a model archive that is not this run's or
-        holds pickled objects (:func:`agents.ppo.load_ppo`); a bad ``device`` or
-        ``torch_threads``. In :meth:`check_scenario` (the evaluation calls it before its
-        first episode) and at the first decision, when the scenario has another number of
-        UAVs or of candidate headings than the training scenario (the observation or action
-        would not fit). Other
-        scenario differences (target sampling, horizon, channel) are allowed: the evaluation
-        may test a policy off its training distribution. In :meth:`check_estimator`, for a
-        model trained on the likelihood observation, when the estimator's grid has another
+        At construction, one line naming the file: a ``config.json`` that is not a train run's
+        (:func:`rigid_env.agents.ppo.load_run_config`), a model archive that is not this run's
+        or holds pickled objects (:func:`rigid_env.agents.ppo.load_ppo`); a bad ``device`` or
+        ``torch_threads``. In :meth:`check_scenario` (the evaluation calls it before its first
+        episode) and at the first decision, when the scenario has another number of UAVs or of
+        candidate headings than the training scenario (the observation or action would not fit).
+        Other scenario differences (target sampling, horizon, channel) are allowed: the
+        evaluation may test a policy off its training distribution. In :meth:`check_estimator`,
+        for a model trained on the likelihood observation, when the estimator's grid has another
         shape than in training.
 
     Notes
     -----
     Security: a stable-baselines3 archive may carry pickled objects that run code when
-    unpickled. The model is loaded with :func:`agents.ppo.load_ppo`, which unpickles nothing
-    (weights through ``torch.load(weights_only=True)``, every pickled entry rebuilt from the
-    run's ``config.json``) and builds the network with config.json's architecture, never the
+    unpickled. The model is loaded with :func:`rigid_env.agents.ppo.load_ppo`, which unpickles
+    nothing (weights through ``torch.load(weights_only=True)``, every pickled entry rebuilt from
+    the run's ``config.json``) and builds the network with config.json's architecture, never the
     archive's; still, evaluate only models (and run folders) from people you trust.
     """
 

@@ -21,7 +21,7 @@ from rigid_env.core.config import EstimatorConfig, ScenarioConfig, estimator_for
 from rigid_env.core.observation import agent_obs_bounds, obs_bounds
 
 if TYPE_CHECKING:
-    from agents.ppo import TrainConfig
+    from rigid_env.agents.ppo import TrainConfig
 
 __all__ = [
     "ENV_COPY_BASE_BYTES",

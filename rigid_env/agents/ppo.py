@@ -8,10 +8,10 @@ Two modes (method.md section 6):
 ``shared``
     one policy shared by every UAV, each acting on its own per-agent observation (own block
     first; ``TrainConfig.agent_id`` appends its identity); every ``(episode, UAV)`` pair is one
-    SB3 slot: of :class:`agents.sb3_adapters.SharedBatchedVecEnv` (``vec`` "auto"/"batched":
-    ``n_envs`` episodes in one batched simulation call per step) or of
-    :class:`agents.sb3_adapters.ParallelEnvVecEnv` (``vec="pettingzoo"``: ``n_envs`` copies of
-    :class:`rigid_env.envs.pettingzoo_env.RSSLocalizationParallelEnv`, the earlier path).
+    SB3 slot: of :class:`rigid_env.agents.sb3_adapters.SharedBatchedVecEnv` (``vec``
+    "auto"/"batched": ``n_envs`` episodes in one batched simulation call per step) or of
+    :class:`rigid_env.agents.sb3_adapters.ParallelEnvVecEnv` (``vec="pettingzoo"``: ``n_envs``
+    copies of :class:`rigid_env.envs.pettingzoo_env.RSSLocalizationParallelEnv`, the earlier path).
 
 ``TrainConfig.timesteps`` counts env steps (epochs of one episode) in both modes. In the shared
 mode SB3 counts one timestep per slot, ``I`` per env step, so the run asks SB3 for
@@ -56,7 +56,7 @@ from typing import Any, Literal, NoReturn
 
 import numpy as np
 
-from agents.train_bounds import MAX_TORCH_THREADS, available_cores, check_resources
+from rigid_env.agents.train_bounds import MAX_TORCH_THREADS, available_cores, check_resources
 from rigid_env.core.config import (
     AgentIdKind,
     EstimatorConfig,
@@ -174,7 +174,7 @@ class TrainConfig:
     most the CPUs the process may use (and MAX_TORCH_THREADS)"""
     max_memory_gib: float | None = None
     """refuse a run whose estimated memory (rollout buffer, envs, network, subprocesses;
-    agents.train_bounds.memory_estimate) exceeds this [GiB] (None: the machine's physical
+    rigid_env.agents.train_bounds.memory_estimate) exceeds this [GiB] (None: the machine's physical
     memory)"""
 
     def __post_init__(self) -> None:
@@ -307,10 +307,10 @@ def make_vec_env(
     if cfg.mode == "shared":
         kw["agent_id"] = cfg.agent_id
         if cfg.vec in ("batched", "auto"):
-            from agents.sb3_adapters import SharedBatchedVecEnv
+            from rigid_env.agents.sb3_adapters import SharedBatchedVecEnv
 
             return VecMonitor(SharedBatchedVecEnv(cfg.n_envs, scenario, **kw))
-        from agents.sb3_adapters import ParallelEnvVecEnv
+        from rigid_env.agents.sb3_adapters import ParallelEnvVecEnv
         from rigid_env.envs.pettingzoo_env import RSSLocalizationParallelEnv
 
         def make_parallel() -> RSSLocalizationParallelEnv:
@@ -318,7 +318,7 @@ def make_vec_env(
 
         return VecMonitor(ParallelEnvVecEnv([make_parallel] * cfg.n_envs))
     if cfg.vec in ("batched", "auto"):
-        from agents.sb3_adapters import BatchedVecEnv
+        from rigid_env.agents.sb3_adapters import BatchedVecEnv
         from rigid_env.envs.vector_env import RSSLocalizationVectorEnv
 
         return VecMonitor(BatchedVecEnv(RSSLocalizationVectorEnv(cfg.n_envs, scenario, **kw)))
@@ -520,7 +520,7 @@ def load_ppo(
     The network is built with ``cfg``'s architecture (config.json's), never the archive's
     ``policy_kwargs`` or sizes; the weights are read with ``torch.load(weights_only=True)`` and
     their shapes checked against that architecture before loading; nothing is unpickled
-    (:func:`agents.model_file.sanitized_archive`). ``gamma``: the discount (the run's
+    (:func:`rigid_env.agents.model_file.sanitized_archive`). ``gamma``: the discount (the run's
     ``RewardConfig.gamma``; default the reward's default). Still load only models you trust:
     the policy network computes whatever its weights say.
 
@@ -534,7 +534,7 @@ def load_ppo(
     """
     from stable_baselines3 import PPO
 
-    from agents.model_file import sanitized_archive
+    from rigid_env.agents.model_file import sanitized_archive
 
     check_device("device", device)
     path = Path(path)
@@ -655,7 +655,7 @@ def train(
 
 
 def _holds_run(out: Path) -> bool:
-    from agents.callbacks import latest_checkpoint
+    from rigid_env.agents.callbacks import latest_checkpoint
 
     return (out / "config.json").exists() or latest_checkpoint(out / "checkpoints") is not None
 
@@ -676,7 +676,7 @@ def _remove_run(out: Path) -> None:
     """Delete what a training run writes in ``out`` (for ``force``), nothing else."""
     import shutil
 
-    from agents.callbacks import _CKPT_FILE_RE
+    from rigid_env.agents.callbacks import _CKPT_FILE_RE
 
     for name in ("config.json", "curves.csv", "model.zip"):
         (out / name).unlink(missing_ok=True)
@@ -710,7 +710,7 @@ def _train_locked(
 ) -> TrainResult:
     import torch
 
-    from agents.callbacks import complete_checkpoints
+    from rigid_env.agents.callbacks import complete_checkpoints
 
     assert cfg.out is not None
     out = Path(cfg.out)
@@ -752,7 +752,7 @@ def _train_locked(
                 file=sys.stderr,
             )
         else:  # refuse a checkpoint that is not this run's before config.json is rewritten
-            from agents.model_file import sanitized_archive
+            from rigid_env.agents.model_file import sanitized_archive
 
             objects = _safe_objects(cfg, scenario)
             sanitized_archive(last[0], cfg, scenario, gamma=reward.gamma, custom_objects=objects)
@@ -822,8 +822,12 @@ def _learn(
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import CallbackList
 
-    from agents.callbacks import CheckpointCallback, EpisodeStatsCallback, ProgressCallback
-    from agents.curves import truncate_curves
+    from rigid_env.agents.callbacks import (
+        CheckpointCallback,
+        EpisodeStatsCallback,
+        ProgressCallback,
+    )
+    from rigid_env.agents.curves import truncate_curves
 
     assert cfg.out is not None
     out = Path(cfg.out)

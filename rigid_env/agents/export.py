@@ -150,9 +150,9 @@ def export_onnx(
 
     import torch
 
-    from agents.ppo import load_ppo, load_run_config
-    from agents.ppo_policy import find_run_folder
     from rigid_env import __version__
+    from rigid_env.agents.ppo import load_ppo, load_run_config
+    from rigid_env.agents.ppo_policy import find_run_folder
     from rigid_env.core.observation import agent_obs_bounds, obs_bounds
 
     if isinstance(check, bool) or not isinstance(check, int) or not 0 <= check <= MAX_CHECK:

@@ -10,7 +10,8 @@ for ``net_arch=[200000, 200000]`` allocates 160 GB. :func:`sanitized_archive` in
    before reading it;
 2. reads the torch files with ``torch.load(weights_only=True)`` only (a file with pickled
    objects is refused in one line, never unpickled) and checks every tensor's shape against
-   the architecture of ``config.json`` (:func:`agents.train_bounds.expected_state_shapes`);
+   the architecture of ``config.json``
+   (:func:`rigid_env.agents.train_bounds.expected_state_shapes`);
 3. writes a new archive in memory whose ``data`` holds only the run's own hyperparameters
    (from ``config.json``), a few validated counters (timesteps, updates) and placeholders for
    the pickled entries, which ``custom_objects`` replaces by objects rebuilt from the configs.
@@ -29,11 +30,11 @@ import zipfile
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from agents.train_bounds import expected_state_shapes, param_count
+from rigid_env.agents.train_bounds import expected_state_shapes, param_count
 from rigid_env.core.config import ScenarioConfig
 
 if TYPE_CHECKING:
-    from agents.ppo import TrainConfig
+    from rigid_env.agents.ppo import TrainConfig
 
 __all__ = ["sanitized_archive"]
 
