@@ -527,8 +527,42 @@ def _stored_algo(folder: str) -> str | None:
     return algo if isinstance(algo, str) else None
 
 
-def _train(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
+def _train_configs(ns: argparse.Namespace, cfg_cls: type, load: Any) -> tuple[Any, ...] | None:
+    """``train``'s four configs: with ``--resume``, ``load(out)``'s run config (only
+    ``--timesteps`` may change; None, reported, when there is nothing to resume) and None for
+    the rest (the run's saved ones); else ``cfg_cls`` and the scenario, estimator and reward
+    from the options."""
     import dataclasses
+
+    if not ns.resume:
+        scenario = scenario_from_options(ns)
+        return (
+            dataclass_from_options(cfg_cls, ns),
+            scenario,
+            _estimator_from_options(ns, scenario),
+            dataclass_from_options(RewardConfig, ns, prefix="reward_"),
+        )
+    if not hasattr(ns, "out"):
+        raise ValueError("--resume needs --out, the folder of the run to continue")
+    allowed = {"out", "timesteps", "func", "command", "algo", *_TRAIN_RUN_OPTIONS}
+    extra = sorted(k for k in vars(ns) if k not in allowed)
+    if extra:
+        flags = ", ".join("--" + k.replace("_", "-") for k in extra)
+        raise ValueError(
+            f"with --resume the saved config.json is used; only --timesteps may change, got {flags}"
+        )
+    try:
+        saved = load(ns.out)
+    except FileNotFoundError as exc:  # nothing to resume: a usage error
+        print(f"rigid-env: error: {exc}", file=sys.stderr)
+        return None
+    cfg = dataclasses.replace(
+        saved, out=ns.out, timesteps=getattr(ns, "timesteps", saved.timesteps)
+    )
+    return cfg, None, None, None
+
+
+def _train(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
 
     if not hasattr(ns, "algo") and getattr(ns, "resume", False) and hasattr(ns, "out"):
         stored = _stored_algo(ns.out)  # --resume without --algo: the run's own
@@ -551,31 +585,10 @@ def _train(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
     from rigid_env.agents.ppo import TrainConfig, load_run_config, train
 
     command = ["rigid-env", *(argv if argv is not None else sys.argv[1:])]
-    if ns.resume:
-        if not hasattr(ns, "out"):
-            raise ValueError("--resume needs --out, the folder of the run to continue")
-        allowed = {"out", "timesteps", "func", "command", "algo", *_TRAIN_RUN_OPTIONS}
-        extra = sorted(k for k in vars(ns) if k not in allowed)
-        if extra:
-            flags = ", ".join("--" + k.replace("_", "-") for k in extra)
-            raise ValueError(
-                f"with --resume the saved config.json is used; only --timesteps may change, "
-                f"got {flags}"
-            )
-        try:
-            saved = load_run_config(ns.out)[0]
-        except FileNotFoundError as exc:  # nothing to resume: a usage error
-            print(f"rigid-env: error: {exc}", file=sys.stderr)
-            return EXIT_USAGE
-        cfg = dataclasses.replace(
-            saved, out=ns.out, timesteps=getattr(ns, "timesteps", saved.timesteps)
-        )
-        scenario = estimator = reward = None
-    else:
-        cfg = dataclass_from_options(TrainConfig, ns)
-        scenario = scenario_from_options(ns)
-        estimator = _estimator_from_options(ns, scenario)
-        reward = dataclass_from_options(RewardConfig, ns, prefix="reward_")
+    configs = _train_configs(ns, TrainConfig, lambda out: load_run_config(out)[0])
+    if configs is None:
+        return EXIT_USAGE
+    cfg, scenario, estimator, reward = configs
     try:
         res = train(
             cfg,
@@ -626,33 +639,17 @@ def _train_marl(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
         flags = ", ".join("--" + k.replace("_", "-") for k in ppo_only)
         raise ValueError(f"{flags}: option(s) of --algo ppo, not of --algo {ns.algo}")
     command = ["rigid-env", *(argv if argv is not None else sys.argv[1:])]
-    if ns.resume:
-        if not hasattr(ns, "out"):
-            raise ValueError("--resume needs --out, the folder of the run to continue")
-        allowed = {"out", "timesteps", "func", "command", "algo", *_TRAIN_RUN_OPTIONS}
-        extra = sorted(k for k in vars(ns) if k not in allowed)
-        if extra:
-            flags = ", ".join("--" + k.replace("_", "-") for k in extra)
-            raise ValueError(
-                f"with --resume the saved config.json is used; only --timesteps may change, "
-                f"got {flags}"
-            )
-        try:
-            saved = load_marl_run_config(ns.out)[0]
-        except FileNotFoundError as exc:
-            print(f"rigid-env: error: {exc}", file=sys.stderr)
-            return EXIT_USAGE
+
+    def load(out: str) -> Any:
+        saved = load_marl_run_config(out)[0]
         if saved.algo != ns.algo:
-            raise ValueError(f"the run in {ns.out} is --algo {saved.algo}, not {ns.algo}")
-        cfg = dataclasses.replace(
-            saved, out=ns.out, timesteps=getattr(ns, "timesteps", saved.timesteps)
-        )
-        scenario = estimator = reward = None
-    else:
-        cfg = dataclass_from_options(MarlConfig, ns)
-        scenario = scenario_from_options(ns)
-        estimator = _estimator_from_options(ns, scenario)
-        reward = dataclass_from_options(RewardConfig, ns, prefix="reward_")
+            raise ValueError(f"the run in {out} is --algo {saved.algo}, not {ns.algo}")
+        return saved
+
+    configs = _train_configs(ns, MarlConfig, load)
+    if configs is None:
+        return EXIT_USAGE
+    cfg, scenario, estimator, reward = configs
     try:
         res = train_marl(
             cfg,
