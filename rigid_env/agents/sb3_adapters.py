@@ -54,7 +54,7 @@ from rigid_env.core.config import (
 from rigid_env.core.kernels import check_num_threads, kernel_threads
 from rigid_env.core.observation import agent_obs_bounds
 from rigid_env.core.simulation import build_simulation
-from rigid_env.envs.gym_env import check_action, check_flag
+from rigid_env.envs.gym_env import check_action, check_flag, check_num_envs
 from rigid_env.envs.vector_env import RSSLocalizationVectorEnv
 
 __all__ = ["BatchedVecEnv", "ParallelEnvVecEnv", "SharedBatchedVecEnv"]
@@ -346,10 +346,7 @@ class SharedBatchedVecEnv(VecEnv):
         num_threads: int | None = None,
         **overrides: Any,
     ) -> None:
-        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)):
-            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
-        if num_envs < 1:
-            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        check_num_envs(num_envs)
         self.num_threads = check_num_threads(num_threads)
         scenario, est, rew = resolve_env_configs(
             "SharedBatchedVecEnv.__init__", config, estimator, reward, overrides

@@ -75,6 +75,13 @@ def check_flag(name: str, value: Any) -> bool:
     return bool(value)
 
 
+def check_num_envs(num_envs: Any) -> int:
+    """``num_envs`` of a batched env as an int >= 1, or ``ValueError`` naming it."""
+    if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+        raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+    return int(num_envs)
+
+
 def check_seed(seed: Any) -> Any:
     """A numpy integer seed as a Python int (Gymnasium's seeding takes only ``int``); any other
     value unchanged, for Gymnasium's own check (None, a negative or a non-integer seed)."""

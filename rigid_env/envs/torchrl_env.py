@@ -68,7 +68,7 @@ from rigid_env.core.info import INFO_KEYS
 from rigid_env.core.kernels import check_num_threads, kernel_threads
 from rigid_env.core.observation import agent_obs_bounds, obs_bounds
 from rigid_env.core.simulation import build_simulation
-from rigid_env.envs.gym_env import check_flag
+from rigid_env.envs.gym_env import check_flag, check_num_envs
 
 __all__ = ["GROUP", "RSSMultiAgentEnv"]
 
@@ -139,10 +139,7 @@ class RSSMultiAgentEnv(EnvBase):
         num_threads: int | None = None,
         **overrides: Any,
     ) -> None:
-        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)):
-            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
-        if num_envs < 1:
-            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        check_num_envs(num_envs)
         self.num_threads = check_num_threads(num_threads)
         scenario_base, estimator = _scenario_config(scenario, estimator)
         scenario_cfg, estimator_cfg, reward_cfg = resolve_env_configs(

@@ -53,7 +53,7 @@ from rigid_env.core.kernels import check_num_threads, kernel_threads
 from rigid_env.core.observation import obs_bounds
 from rigid_env.core.simulation import build_simulation
 from rigid_env.core.state import PlannerState
-from rigid_env.envs.gym_env import check_action, check_flag, check_seed
+from rigid_env.envs.gym_env import check_action, check_flag, check_num_envs, check_seed
 
 __all__ = ["RSSLocalizationVectorEnv"]
 
@@ -109,10 +109,7 @@ class RSSLocalizationVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         **overrides: Any,
     ) -> None:
         self.num_threads = check_num_threads(num_threads)
-        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)):
-            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
-        if num_envs < 1:
-            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        check_num_envs(num_envs)
         try:
             self.autoreset_mode = AutoresetMode(autoreset_mode)
         except ValueError:
