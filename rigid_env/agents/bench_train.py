@@ -120,6 +120,14 @@ def _sb3_shared(vec: str) -> Callable[..., dict[str, Any]]:
         )
         rew = RewardConfig(kind=reward)  # type: ignore[arg-type]
         res = train(cfg, scenario, reward=rew, progress=False)
+        # the update alone, on the last rollout still in the buffer: the rate this PPO's
+        # hyper-parameters allow with an env that costs nothing (the floor of the learner)
+        import time
+
+        assert res.model is not None
+        t0 = time.perf_counter()
+        res.model.train()
+        update_s = time.perf_counter() - t0
         venv = make_vec_env(cfg, scenario, estimator_for(scenario), rew)
         alone = _vecenv_rate(venv, min(timesteps, 8192), scenario.num_uavs)
         venv.close()
@@ -132,6 +140,8 @@ def _sb3_shared(vec: str) -> Callable[..., dict[str, Any]]:
             "wall_s": res.wall_time_s,
             "env_steps_per_s": res.env_steps_per_s,
             "vecenv_env_steps_per_s": alone,
+            "update_s": update_s,
+            "update_bound_env_steps_per_s": n_envs * n_steps / update_s,
         }
 
     return run
@@ -259,6 +269,12 @@ def _team_goal(rows: list[dict[str, Any]]) -> dict[str, Any] | None:
         / ref["vecenv_env_steps_per_s"],
         "target": 3.0,
     }
+    if all("update_bound_env_steps_per_s" in r for r in new):
+        # SB3's update alone caps any VecEnv at this rate with these hyper-parameters: a ratio
+        # below the target means no env, however fast, meets it with the same PPO settings
+        bound = max(r["update_bound_env_steps_per_s"] for r in new)
+        out["update_bound_env_steps_per_s"] = bound
+        out["update_bound_over_pettingzoo"] = bound / ref["env_steps_per_s"]
     if same:
         out["batched_over_pettingzoo_same_n_envs"] = (
             same[0]["env_steps_per_s"] / ref["env_steps_per_s"]

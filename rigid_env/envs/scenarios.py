@@ -13,6 +13,7 @@ id                                     what it tests
 ``rigid_env/RSSSearch-v0``             search: the target drawn uniformly in a 500 m square
 ``rigid_env/RSSSearchHarsh-v0``        the search under 8 dB shadowing
 ``rigid_env/RSSSearchTeam-v0``         four UAVs, the target anywhere in an 800 m square
+``rigid_env/RSSSearchTeam8-v0``        eight UAVs, the target anywhere in a 1,200 m square
 ``rigid_env/RSSSearchSeparated-v0``    the search from two bases 250 m apart
 ``rigid_env/RSSSearchMismatch-v0``     the search when the true channel is not the assumed one
 ``rigid_env/RSSSearchMoving-v0``       the search for a target walking at 1.4 m/s
@@ -121,6 +122,19 @@ _SCENARIOS = (
             "num_uavs": 4,
             "target_sampling": "uniform",
             "target_region_m": (-400.0, 400.0, -400.0, 400.0),
+        },
+    ),
+    Scenario(
+        id="rigid_env/RSSSearchTeam8-v0",
+        title="team of 8, wider area",
+        tests="Eight UAVs from one base, the target anywhere in a 1,200 m square (2.25 times the "
+        "team of 4's area for twice the UAVs): a team large enough to cover the area in "
+        "spread-out directions before it has a bearing, where sequential planners weigh 8 x 41 "
+        "candidates per decision and a shared policy must tell eight identical starts apart.",
+        kwargs={
+            "num_uavs": 8,
+            "target_sampling": "uniform",
+            "target_region_m": (-600.0, 600.0, -600.0, 600.0),
         },
     ),
     Scenario(
