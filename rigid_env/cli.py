@@ -981,8 +981,10 @@ def build_parser() -> argparse.ArgumentParser:
         default=argparse.SUPPRESS,
         help="ppo (the default): stable-baselines3 PPO (--mode central|shared); mappo, ippo: "
         "TorchRL's PPO loss on the batched multi-agent env, one actor shared by the UAVs (extra "
-        "marl; timesteps are env steps; rigid_env.agents.marl.MarlConfig's defaults: 1024 envs, "
-        "32-step rollouts, minibatches of 8192, 4 epochs, --agent-id onehot); with --resume, the "
+        "marl; timesteps are env steps; rigid_env.agents.marl.MarlConfig's defaults: 512 envs, "
+        "32-step rollouts, minibatches of 2048, 10 epochs, learning rate 5e-4, --agent-id onehot, "
+        "episodes that run the horizon; with --reward sparse they learn the team of 4, "
+        "docs/method.md section 8b); with --resume, the "
         "run's own",
     )
     t.add_argument(

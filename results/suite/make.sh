@@ -64,6 +64,26 @@ RUNS=(
   "models/RSSSearchTeam-v0/shared-sparse-s0 rigid_env/RSSSearchTeam-v0 shared sparse 0 --steps 500000"
   "models/RSSSearch-v0/central-sparse-term-s0 $SEARCH central sparse 0 --terminate-on-success true --steps 500000"
   "models/RSSSearch-v0/central-rigidity-term-s0 $SEARCH central rigidity 0 --terminate-on-success true --steps 500000"
+  # issue 21's training queue, in the order it runs (a session's budget may stop it part-way:
+  # the runs done are the ones on the leaderboard): MAPPO on both teams (seed 0), MAPPO once on
+  # every two-UAV scenario but the paper's, IPPO on the team of 4, then the other seeds. The
+  # teams at 5M env steps, the others at 3M (mode mappo|ippo: rigid-env train --algo).
+  "models/RSSSearchTeam-v0/mappo-sparse-s0 rigid_env/RSSSearchTeam-v0 mappo sparse 0 --steps 5000000"
+  "models/RSSSearchTeam8-v0/mappo-sparse-s0 rigid_env/RSSSearchTeam8-v0 mappo sparse 0 --steps 5000000"
+  "models/RSSSearch-v0/mappo-sparse-s0 $SEARCH mappo sparse 0 --steps 3000000"
+  "models/RSSSearchHarsh-v0/mappo-sparse-s0 rigid_env/RSSSearchHarsh-v0 mappo sparse 0 --steps 3000000"
+  "models/RSSSearchSeparated-v0/mappo-sparse-s0 rigid_env/RSSSearchSeparated-v0 mappo sparse 0 --steps 3000000"
+  "models/RSSSearchMismatch-v0/mappo-sparse-s0 rigid_env/RSSSearchMismatch-v0 mappo sparse 0 --steps 3000000"
+  "models/RSSSearchMoving-v0/mappo-sparse-s0 rigid_env/RSSSearchMoving-v0 mappo sparse 0 --steps 3000000"
+  "models/RSSSearchAltitude-v0/mappo-sparse-s0 rigid_env/RSSSearchAltitude-v0 mappo sparse 0 --steps 3000000"
+  "models/RSSSearchUnknownPower-v0/mappo-sparse-s0 rigid_env/RSSSearchUnknownPower-v0 mappo sparse 0 --steps 3000000"
+  "models/RSSSearchTeam-v0/ippo-sparse-s0 rigid_env/RSSSearchTeam-v0 ippo sparse 0 --steps 5000000"
+  "models/RSSSearchTeam-v0/mappo-sparse-s1 rigid_env/RSSSearchTeam-v0 mappo sparse 1 --steps 5000000"
+  "models/RSSSearchTeam-v0/mappo-sparse-s2 rigid_env/RSSSearchTeam-v0 mappo sparse 2 --steps 5000000"
+  "models/RSSSearchTeam8-v0/mappo-sparse-s1 rigid_env/RSSSearchTeam8-v0 mappo sparse 1 --steps 5000000"
+  "models/RSSSearchTeam8-v0/mappo-sparse-s2 rigid_env/RSSSearchTeam8-v0 mappo sparse 2 --steps 5000000"
+  "models/RSSSearchTeam-v0/ippo-sparse-s1 rigid_env/RSSSearchTeam-v0 ippo sparse 1 --steps 5000000"
+  "models/RSSSearchTeam-v0/ippo-sparse-s2 rigid_env/RSSSearchTeam-v0 ippo sparse 2 --steps 5000000"
   "ablation/models/central-fim-g995-s0 $SEARCH central fim 0 --reward-gamma 0.995"
   "ablation/models/central-fim-ent0-s0 $SEARCH central fim 0 --ent-coef 0.0"
   "ablation/models/central-error-w5-s0 $SEARCH central error 0 --reward-w-shaping 5"
@@ -75,7 +95,7 @@ RUNS=(
 train_one() {
   local name=$1 scenario=$2 mode=$3 reward=$4 seed=$5 dir=$OUT/$1
   shift 5
-  if [[ -f $dir/model.zip ]]; then echo "done: $name"; return; fi
+  if [[ -f $dir/model.zip || -f $dir/model.pt ]]; then echo "done: $name"; return; fi
   mkdir -p "$(dirname "$dir")"
   local steps=$STEPS args=()
   while [[ $# -gt 0 ]]; do # --steps N: this run's env steps (default STEPS)
@@ -85,6 +105,11 @@ train_one() {
   # its model here was trained, by the earlier CLI, with --timesteps 2000000 in SB3's count)
   if [[ -f $dir/config.json ]]; then
     rigid-env train --out "$dir" --resume --timesteps "$steps" --no-progress
+  elif [[ $mode == mappo || $mode == ippo ]]; then
+    # MAPPO/IPPO (extra marl) with MarlConfig's defaults (512 envs x 32 steps, 10 epochs of
+    # minibatches of 2,048, Adam 5e-4, episodes that run the horizon; docs/method.md 8b)
+    rigid-env train --algo "$mode" --scenario "$scenario" --reward "$reward" --seed "$seed" \
+      --timesteps "$steps" --checkpoint-every 500000 --out "$dir" --no-progress "${args[@]}"
   else
     rigid-env train --scenario "$scenario" --mode "$mode" --reward "$reward" --seed "$seed" --timesteps "$steps" \
       --n-envs 16 --n-steps 128 --checkpoint-every 200000 --terminate-on-success false \
@@ -98,7 +123,9 @@ if [[ $stage == train || $stage == all ]]; then
   printf '%s\n' "${RUNS[@]}" | xargs -P "$JOBS" -L 1 bash -c 'train_one "$@"' _
 fi
 if [[ $stage == evaluate || $stage == all ]]; then
-  if [[ -f $OUT/suite.json ]]; then resume=(--resume); else resume=(); fi
+  # resumed: only what is missing runs (a model trained since is appended to its scenario's
+  # policies); FORCE=1 starts afresh (needed when a scenario was added to rigid_env.SCENARIOS)
+  if [[ -f $OUT/suite.json && -z ${FORCE:-} ]]; then resume=(--resume); else resume=(--force); fi
   rigid-env suite --out $OUT --models $MODELS --episodes 250 --workers 2 --no-progress "${resume[@]}"
 fi
 if [[ $stage == ablation || $stage == all ]]; then

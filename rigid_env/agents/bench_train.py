@@ -67,8 +67,8 @@ TEAM_ROLLOUT = 2048
 TEAM_CASES: tuple[tuple[str, int], ...] = (
     ("gym-vector-alone", 1024),
     ("marl-env-alone", 1024),
-    ("mappo", 1024),
-    ("ippo", 1024),
+    ("mappo", 512),
+    ("ippo", 512),
     ("sb3-shared-pettingzoo", 16),
     ("sb3-shared-batched", 16),
     ("sb3-shared-batched", 64),
@@ -149,7 +149,7 @@ def _sb3_shared(vec: str) -> Callable[..., dict[str, Any]]:
 
 MARL_ROLLOUTS = 3
 """Rollouts that each MAPPO/IPPO entry trains at least (its rollout is ``n_envs x 32`` env
-steps, 32,768 at 1,024 envs: far more than the SB3 entries')."""
+steps, 16,384 at the default 512 envs: far more than the SB3 entries')."""
 
 
 def _marl(algo: str) -> Callable[..., dict[str, Any]]:

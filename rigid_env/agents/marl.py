@@ -90,9 +90,10 @@ class MarlConfig:
     """One MAPPO or IPPO run. Field names mean what they mean in
     :class:`rigid_env.agents.ppo.TrainConfig`.
 
-    The defaults are the hyper-parameters measured in ``rigid-env bench train`` and used by the
-    team runs (docs/method.md section 6): 1,024 envs, rollouts of 32 steps per env (32,768 env
-    steps), 4 epochs over minibatches of 8,192 env steps.
+    The defaults are the hyper-parameters that learn on the team of 4 (docs/method.md section
+    8b), measured in ``rigid-env bench train`` and used by the suite's team runs: 512 envs,
+    rollouts of 32 steps per env (16,384 env steps), 10 epochs over minibatches of 2,048 env
+    steps (80 Adam steps per rollout), Adam 5e-4, training episodes that run the horizon.
     """
 
     algo: MarlAlgo = "mappo"
@@ -103,15 +104,15 @@ class MarlConfig:
     """seed of torch and of the training envs (derived: never the evaluation's seeds 0, 1, ...)"""
     out: str | None = None
     """run folder (default: a new out/train-<date>-<time>)"""
-    n_envs: int = 1024
+    n_envs: int = 512
     """sub-envs of the batched env"""
     n_steps: int = 32
     """steps per sub-env and rollout (a rollout holds n_envs x n_steps env steps)"""
-    batch_size: int = 8192
+    batch_size: int = 2048
     """minibatch size in env steps (each holds I agent samples)"""
-    n_epochs: int = 4
+    n_epochs: int = 10
     """passes over each rollout"""
-    learning_rate: float = 3e-4
+    learning_rate: float = 5e-4
     """Adam step size"""
     gae_lambda: float = 0.95
     """GAE lambda"""
@@ -139,8 +140,9 @@ class MarlConfig:
     """the per-UAV observation layout ("vector" or "likelihood")"""
     likelihood_cells: int = 10
     """cells per side of the likelihood image (observation "likelihood" only)"""
-    terminate_on_success: bool = True
-    """end a training episode at its first success"""
+    terminate_on_success: bool = False
+    """end a training episode at its first success (default: run the horizon, so the success
+    term pays for every epoch with the estimate within the radius: what T80 measures)"""
     checkpoint_every: int = 1_000_000
     """env steps between checkpoints (0: only at the end)"""
     device: str = "cpu"

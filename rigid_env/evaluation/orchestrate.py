@@ -17,6 +17,7 @@ modules (policies, config, runner, store, executors, report); none of them impor
 
 from __future__ import annotations
 
+import dataclasses
 import datetime
 import json
 import os
@@ -185,6 +186,20 @@ MAX_CLUSTER_WORKERS = 4096
 """Most parallel tasks on a Ray cluster (``ray_address``), whose cores are not this machine's."""
 
 
+def added_policies(old: EvaluationConfig, new: EvaluationConfig) -> tuple[str, ...]:
+    """The labels of the policies that ``new`` appends to ``old``'s, when that is all that
+    differs (else ``()``): a resumed evaluation may grow by policies given after the stored
+    ones (a model trained since), whose episodes then run while the stored ones' files stay
+    valid (an episode file is named by its policy's position and label, so only appended
+    policies keep the others' names)."""
+    n = len(old.policies)
+    if len(new.policies) <= n or tuple(new.policies[:n]) != tuple(old.policies):
+        return ()
+    if dataclasses.replace(new, policies=old.policies) != old:
+        return ()
+    return tuple(p.label for p in new.policies[n:])
+
+
 def check_workers(workers: int | None, backend: str, ray_address: str | None = None) -> int:
     """The number of workers, or ``ValueError`` naming the option and its bound.
 
@@ -263,7 +278,7 @@ def _run_locked(
     stored = _prepare_out(out, resume=resume, force=force)
     if stored is not None:
         old = EvaluationConfig.from_json(stored["experiment"])
-        if config is not None and config != old:
+        if config is not None and config != old and not added_policies(old, config):
             diff = _diff(old.to_json(), config.to_json())
             raise ValueError(
                 f"--resume: the options differ from the run stored in {str(out)!r} in "
@@ -271,7 +286,9 @@ def _run_locked(
             )
         if config is None:
             refuse_stored_factories(old, out)
-        config = old
+            config = old
+        elif not added_policies(old, config):
+            config = old
         _remove_partial_writes(out)
     if config is None:
         config = EvaluationConfig()
@@ -286,6 +303,10 @@ def _run_locked(
         "backend": backend,
         "resumed": stored is not None,
     }
+    if stored is not None:
+        grown = added_policies(EvaluationConfig.from_json(stored["experiment"]), config)
+        if grown:
+            run_info["added_policies"] = list(grown)
     exact_mc = [p.label for p in config.policies if dict(p.options).get("solver") == "exact"]
     doc = {
         TOOL_KEY: store.TOOL,

@@ -33,6 +33,7 @@ stored options (:func:`resume_config`).
 from __future__ import annotations
 
 import csv
+import dataclasses
 import gzip
 import json
 import math
@@ -316,11 +317,14 @@ def run_suite(
                 estimator=SCENARIOS[sid].estimator_config(),
                 bootstrap_samples=config.bootstrap_samples,
             )
+            sub = out / scenario_slug(sid)
+            if resume and (sub / "config.json").exists():
+                cfg = _stored_order(cfg, sub)
             try:
                 check_policies(cfg)  # a bad --policy or model: refused before any file
             except ValueError as exc:
                 raise ValueError(f"{sid}: {exc}") from exc
-            plans.append((sid, out / scenario_slug(sid), cfg))
+            plans.append((sid, sub, cfg))
         meta = {
             TOOL_KEY: TOOL,
             **config.to_json(),
@@ -344,6 +348,25 @@ def run_suite(
             )
         board = build_leaderboard(out, config.scenarios, samples=config.bootstrap_samples)
     return board
+
+
+def _stored_order(cfg: EvaluationConfig, sub: Path) -> EvaluationConfig:
+    """``cfg`` with the policies of the scenario's stored evaluation first, in their stored
+    order, and the others (models trained since) after them: a resumed suite then evaluates
+    only the new models (:func:`~rigid_env.evaluation.orchestrate.added_policies`). A stored
+    policy that is gone (a model removed) leaves the order as it is, and the evaluation's
+    resume refuses the changed set."""
+    try:
+        stored = json.loads((sub / "config.json").read_text())["experiment"]["policies"]
+        labels = [PolicySpec.from_json(p).label for p in stored]
+    except (OSError, ValueError, KeyError, TypeError):
+        return cfg
+    by_label = {p.label: p for p in cfg.policies}
+    if not all(lb in by_label for lb in labels):
+        return cfg
+    first = [by_label[lb] for lb in labels]
+    rest = [p for p in cfg.policies if p.label not in set(labels)]
+    return dataclasses.replace(cfg, policies=(*first, *rest))
 
 
 # --------------------------------------------------------------------------- the leaderboard
