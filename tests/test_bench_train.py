@@ -36,7 +36,11 @@ def test_bench_writes_every_case_and_the_goal_ratio(tmp_path: Path) -> None:
 def test_bench_team_entries_and_their_goal(tmp_path: Path) -> None:
     """The two SB3 shared entries on the team of 4: the same env steps and PPO settings, the
     goal ratio of the batched kernel over the PettingZoo copies, the VecEnv-alone rates."""
-    team = [("sb3-shared-pettingzoo", 2), ("sb3-shared-batched", 2)]
+    team = [
+        ("sb3-shared-pettingzoo", 2),
+        ("sb3-shared-batched", 2),
+        ("sb3-shared-batched-b2048", 2),
+    ]
     res = run_train_bench(tmp_path, cases=[], team_cases=team, team_timesteps=TEAM_ROLLOUT)
     doc = json.loads((tmp_path / "train.json").read_text())
     assert doc == json.loads(json.dumps(res))
@@ -46,9 +50,20 @@ def test_bench_team_entries_and_their_goal(tmp_path: Path) -> None:
     for r in rows:
         assert r["env_steps"] == TEAM_ROLLOUT and r["sb3_timesteps"] == 4 * TEAM_ROLLOUT
         assert r["n_envs"] * r["n_steps"] == TEAM_ROLLOUT
-        assert (r["batch_size"], r["n_epochs"]) == (256, 10)
+        batch = 2048 if r["entry"].endswith("b2048") else 256
+        assert (r["batch_size"], r["n_epochs"]) == (batch, 10)
         assert r["env_steps_per_s"] > 0 and r["vecenv_env_steps_per_s"] > r["env_steps_per_s"]
+        # the update alone is part of the training wall time: its bound lies above the rate
+        assert 0 < r["update_s"] < r["wall_s"]
+        assert r["update_bound_env_steps_per_s"] > r["env_steps_per_s"]
     goal = doc["goal_sb3_shared"]
+    assert goal["update_bound_env_steps_per_s"] == pytest.approx(
+        rows[1]["update_bound_env_steps_per_s"]
+    )
+    assert goal["variant_batch_size"] == 2048
+    assert goal["variant_over_pettingzoo"] == pytest.approx(
+        rows[2]["env_steps_per_s"] / rows[0]["env_steps_per_s"]
+    )
     assert goal["batched_over_pettingzoo"] == pytest.approx(
         rows[1]["env_steps_per_s"] / rows[0]["env_steps_per_s"]
     )

@@ -18,8 +18,12 @@ before the batched one) and ``sb3-shared-batched`` (the same PPO on
 with the shared run's hyper-parameters of ``results/suite/make.sh`` (2,048 env steps = 8,192
 samples per rollout, minibatch 256, 10 epochs) in every entry. Each entry also reports its
 VecEnv alone (``vecenv_env_steps_per_s``: random actions, no learner), which separates the
-collection from PPO's update. MAPPO and IPPO (``mappo``, ``ippo``:
-:func:`rigid_env.agents.marl.train_marl` with :class:`~rigid_env.agents.marl.MarlConfig`'s defaults,
+collection from PPO's update, and PPO's update alone (``update_s``: one ``model.train()`` on the
+last rollout; ``update_bound_env_steps_per_s``: the rate those hyper-parameters allow with an env
+that costs nothing). ``sb3-shared-batched-b2048`` is the batched entry with a minibatch of
+:data:`SB3_LARGE_BATCH` (the goal's intent with other hyper-parameters). MAPPO and IPPO
+(``mappo``, ``ippo``: :func:`rigid_env.agents.marl.train_marl` with
+:class:`~rigid_env.agents.marl.MarlConfig`'s defaults,
 at least :data:`MARL_ROLLOUTS` rollouts) and the two batched envs alone (``gym-vector-alone``: the
 Gymnasium vector env; ``marl-env-alone``: the TorchRL multi-agent view, stepped as a collector
 steps it) are entries too. A learner is
@@ -73,6 +77,7 @@ TEAM_CASES: tuple[tuple[str, int], ...] = (
     ("sb3-shared-batched", 16),
     ("sb3-shared-batched", 64),
     ("sb3-shared-batched", 256),
+    ("sb3-shared-batched-b2048", 256),
 )
 """``(entry, n_envs)`` of the default run's team entries (``n_steps = TEAM_ROLLOUT // n_envs``;
 16 is ``results/suite/make.sh``'s)."""
@@ -98,8 +103,14 @@ def _vecenv_rate(venv: Any, env_steps: int, num_agents: int) -> float:
     return calls * venv.num_envs / num_agents / (time.perf_counter() - t0)
 
 
-def _sb3_shared(vec: str) -> Callable[..., dict[str, Any]]:
-    """The runner of SB3 shared PPO with ``vec`` ("batched" or "pettingzoo")."""
+SB3_LARGE_BATCH = 2048
+"""Minibatch (agent samples) of the ``sb3-shared-batched-b2048`` entry: the same rollout and
+epochs with 8x the minibatch of the suite's shared runs, so 8x fewer Adam steps per sample."""
+
+
+def _sb3_shared(vec: str, batch_size: int | None = None) -> Callable[..., dict[str, Any]]:
+    """The runner of SB3 shared PPO with ``vec`` ("batched" or "pettingzoo"), with
+    TrainConfig's minibatch or ``batch_size``."""
 
     def run(
         n_envs: int, timesteps: int, scenario: ScenarioConfig, reward: str, folder: Path
@@ -116,7 +127,8 @@ def _sb3_shared(vec: str) -> Callable[..., dict[str, Any]]:
             timesteps=timesteps,
             checkpoint_every=0,
             seed=0,
-            out=str(folder / f"shared-{vec}-{n_envs}-{reward}"),
+            out=str(folder / f"shared-{vec}-{n_envs}-{reward}-b{batch_size or 'default'}"),
+            **({"batch_size": batch_size} if batch_size else {}),
         )
         rew = RewardConfig(kind=reward)  # type: ignore[arg-type]
         res = train(cfg, scenario, reward=rew, progress=False)
@@ -243,6 +255,7 @@ TEAM_RUNNERS: dict[str, Callable[..., dict[str, Any]]] = {
     "ippo": _marl("ippo"),
     "sb3-shared-pettingzoo": _sb3_shared("pettingzoo"),
     "sb3-shared-batched": _sb3_shared("batched"),
+    "sb3-shared-batched-b2048": _sb3_shared("batched", SB3_LARGE_BATCH),
 }
 """The team entries: name -> ``(n_envs, timesteps, scenario, reward, folder) -> row`` (the
 row holds at least ``env_steps_per_s``)."""
@@ -280,6 +293,14 @@ def _team_goal(rows: list[dict[str, Any]]) -> dict[str, Any] | None:
             same[0]["env_steps_per_s"] / ref["env_steps_per_s"]
         )
     out["met"] = bool(out["batched_over_pettingzoo"] >= 3.0)
+    large = [r for r in rows if r["entry"] == "sb3-shared-batched-b2048"]
+    if large:
+        # the goal's intent with other hyper-parameters: the batched kernel with a minibatch
+        # the update can keep up with (not the literal goal, which fixes the hyper-parameters)
+        top = max(large, key=lambda r: r["env_steps_per_s"])
+        out["variant_batch_size"] = top["batch_size"]
+        out["variant_steps_per_s"] = top["env_steps_per_s"]
+        out["variant_over_pettingzoo"] = top["env_steps_per_s"] / ref["env_steps_per_s"]
     return out
 
 
