@@ -1,5 +1,5 @@
 """The ``rigid-env`` command line: ``demo``, ``bench env``, ``bench planners``, ``evaluate``,
-``train``.
+``train``, ``suite``, ``select``.
 
 Exit codes (:data:`EXIT_CODES`, also in ``rigid-env --help``): 0 success, 1 an evaluation
 episode failed, 2 bad input (options, a config value, a folder that is taken, locked or holds
@@ -36,7 +36,7 @@ __all__ = ["EXIT_CODES", "main"]
 EXIT_OK, EXIT_EPISODE_FAILED, EXIT_USAGE, EXIT_IO, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 EXIT_CODES: dict[int, str] = {
     EXIT_OK: "success",
-    EXIT_EPISODE_FAILED: "evaluate or suite: some episode failed (its seed in the message)",
+    EXIT_EPISODE_FAILED: "evaluate, suite or select: some episode failed (its seed in the message)",
     EXIT_USAGE: "bad input: an option or config value, a taken or locked --out, nothing to resume",
     EXIT_IO: "I/O error or missing file: read-only or full disk, a missing model or folder",
     EXIT_INTERRUPTED: "interrupted (Ctrl-C); --resume continues",
@@ -113,6 +113,7 @@ def _suite(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
         "scenarios": tuple(ns.scenario) if ns.scenario else None,
         "policies": REFERENCE_POLICIES + tuple(ns.policy) if ns.policy else None,
         "models": ns.models,
+        "selection": ns.selection,
         "episodes": ns.episodes,
         "base_seed": ns.seed,
     }
@@ -141,6 +142,66 @@ def _suite(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
             + (" ..." if len(failed) > 20 else "")
             + f" (tracebacks in {ns.out}/<scenario>/evaluate.log; those policies' numbers use "
             "their complete episodes; once the cause is fixed, rerun with --resume)",
+            file=sys.stderr,
+        )
+        return EXIT_EPISODE_FAILED
+    return EXIT_OK
+
+
+def _select(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
+    from rigid_env.evaluation.selection import (
+        SelectionConfig,
+        resume_selection_config,
+        run_selection,
+    )
+
+    given: dict[str, Any] = {
+        "models": ns.models,
+        "scenarios": tuple(ns.scenario) if ns.scenario else None,
+        "episodes": ns.episodes,
+    }
+    given = {k: v for k, v in given.items() if v is not None}
+    if ns.resume:  # the stored options; a given one that differs is refused
+        config = resume_selection_config(ns.out, **given)
+    elif ns.models is None:
+        raise ValueError("--models is required: the folder of trained runs <scenario>/<run>/")
+    else:
+        config = SelectionConfig(**given)
+    command = ["rigid-env", *(argv if argv is not None else sys.argv[1:])]
+    docs = run_selection(
+        config,
+        ns.out,
+        workers=ns.workers,
+        resume=ns.resume,
+        force=ns.force,
+        progress=not ns.no_progress,
+        command=command,
+    )
+    failed = []
+    for sid, doc in docs.items():
+        h = doc["horizon_s"]
+
+        def t80(v: float | None, h: float = h) -> str:
+            return "-" if v is None else f"> {h:g}" if v > h else f"{v:.0f}"
+
+        print(
+            f"{sid}: picked {doc['picked']} ({doc['episodes']} validation episodes, base seed "
+            f"{doc['base_seed']})"
+        )
+        for label, run in doc["runs"].items():
+            print(f"  {label:40s} T80 {t80(run['t80_s']):>6s} s")
+            failed += [(sid, label, sd) for sd in run["failed_seeds"]]
+        for name, m in doc["methods"].items():
+            std = "" if m["std_t80_s"] is None else f" ± {m['std_t80_s']:.1f}"
+            print(f"  method {name}: {len(m['runs'])} seeds, T80 {m['mean_t80_s']:.1f}{std} s")
+    print(f"wrote {ns.out}")
+    if failed:
+        print(
+            f"rigid-env: {len(failed)} episode(s) failed: "
+            + ", ".join(f"{s} {p} seed {sd}" for s, p, sd in failed[:20])
+            + (" ..." if len(failed) > 20 else "")
+            + f" (tracebacks in {ns.out}/<scenario>/evaluate.log; those runs' numbers use their "
+            "complete episodes; once the cause is fixed, rerun with --resume)",
             file=sys.stderr,
         )
         return EXIT_EPISODE_FAILED
@@ -806,6 +867,11 @@ def build_parser() -> argparse.ArgumentParser:
         "(security: loading a model file from someone else can run code; see README)",
     )
     su.add_argument(
+        "--selection",
+        help="folder of rigid-env select: a scenario's learned entry is the run picked there on "
+        "validation episodes, not the best on the leaderboard's own",
+    )
+    su.add_argument(
         "--episodes", type=int, help="episodes per policy (default 250; at most 1,000,000)"
     )
     su.add_argument("--seed", type=int, help="base seed of the episodes (default 0)")
@@ -831,6 +897,54 @@ def build_parser() -> argparse.ArgumentParser:
     )
     su.add_argument("--no-progress", action="store_true", help="no progress bar")
     su.set_defaults(func=_suite)
+
+    # the base seeds are rigid_env/evaluation/config.py's *_BASE_SEED (not imported here: that
+    # loads the harness in every command; tests/test_selection.py checks the text)
+    se = sub.add_parser(
+        "select",
+        help="pick each scenario's learned run on validation episodes (for suite --selection)",
+        description="Evaluate every trained run under --models (MODELS/<scenario>/<run>/"
+        "model.zip as ppo-<run>, model.pt as marl-<run>) on validation episodes (base seed "
+        "2: neither the leaderboard's 0 nor the held-out's 1), one rigid-env evaluate per "
+        "scenario into OUT/<scenario>/, and write OUT/<scenario>/selection.json: each run's "
+        "validation T80, the picked run (the lowest T80; ties: the higher success rate at "
+        "60 s, then the label) and per method (the label without -s<seed>) the mean and std "
+        "over its seeds. rigid-env suite --selection OUT then puts the picked run on the "
+        "leaderboard.",
+    )
+    se.add_argument(
+        "--models",
+        help="folder of trained runs MODELS/<scenario>/<run>/model.zip (required unless "
+        "--resume; security: loading a model file from someone else can run code; see README)",
+    )
+    se.add_argument("--out", default="out/select", help="output folder (default: out/select)")
+    se.add_argument(
+        "--scenario",
+        action="append",
+        choices=sorted(SCENARIOS),
+        help="a scenario id (repeatable; default: every one with a run under --models)",
+    )
+    se.add_argument(
+        "--episodes", type=int, help="validation episodes per run (default 100; at most 1,000,000)"
+    )
+    se.add_argument(
+        "--workers",
+        type=int,
+        help="parallel episodes (default: os.cpu_count(); never more than a scenario's episodes; "
+        "at most 4 per core)",
+    )
+    se.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the selection in --out with its stored options (a different one is refused)",
+    )
+    se.add_argument(
+        "--force",
+        action="store_true",
+        help="replace the selection in --out (only a folder that rigid-env select wrote)",
+    )
+    se.add_argument("--no-progress", action="store_true", help="no progress bar")
+    se.set_defaults(func=_select)
 
     w = sub.add_parser(
         "warmup",
@@ -1053,6 +1167,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _train(ns, argv)
         if ns.func is _suite:
             return _suite(ns, argv)
+        if ns.func is _select:
+            return _select(ns, argv)
         if ns.func is _bench:
             return _bench(ns, argv)
         return int(ns.func(ns))
@@ -1063,7 +1179,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except OSError as exc:  # read-only or full disk, a missing file: not "an episode failed"
         hint = ""
         missing = isinstance(exc, (FileNotFoundError, ConnectionError))  # nothing written
-        if ns.func in (_evaluate, _train, _suite) and getattr(ns, "out", None) and not missing:
+        if (
+            ns.func in (_evaluate, _train, _suite, _select)
+            and getattr(ns, "out", None)
+            and not missing
+        ):
             hint = f" (once fixed, continue with --resume --out {ns.out})"
         print(f"rigid-env: error: {exc}{hint}", file=sys.stderr)
         return EXIT_IO

@@ -5,8 +5,8 @@ over the target, so that the target is always either its old content or the new,
 (a ``kill -9`` or a full disk leaves at worst a ``.tmp-*`` file, never a truncated target).
 :class:`FolderLock` keeps a second run out of a folder that a first run is writing to.
 :func:`folder_owner` tells which command wrote a folder (the ``"tool"`` entry of its
-``config.json`` or ``suite.json``), so that ``--force`` replaces only a folder of its own
-command (:func:`check_owner`).
+``config.json``, ``suite.json`` or ``select.json``), so that ``--force`` replaces only a folder
+of its own command (:func:`check_owner`).
 """
 
 from __future__ import annotations
@@ -19,6 +19,7 @@ from pathlib import Path
 from types import TracebackType
 
 __all__ = [
+    "MARKER_NAMES",
     "TOOL_KEY",
     "FolderBusyError",
     "FolderLock",
@@ -29,10 +30,13 @@ __all__ = [
 ]
 
 TOOL_KEY = "tool"
-"""The entry of ``config.json`` / ``suite.json`` naming the command that wrote the folder:
-``"rigid-env evaluate"``, ``"rigid-env train"`` or ``"rigid-env suite"``."""
+"""The entry of ``config.json`` / ``suite.json`` / ``select.json`` naming the command that
+wrote the folder: ``"rigid-env evaluate"``, ``"rigid-env train"``, ``"rigid-env suite"`` or
+``"rigid-env select"``."""
 
-LOCK_NAMES = (".evaluate.lock", ".train.lock", ".suite.lock")
+MARKER_NAMES = ("suite.json", "select.json", "config.json")
+"""The files that mark a command's folder, in the order :func:`folder_owner` reads them."""
+LOCK_NAMES = (".evaluate.lock", ".train.lock", ".suite.lock", ".select.lock")
 """The commands' lock files: they alone do not make a folder non-empty."""
 
 
@@ -160,7 +164,7 @@ class FolderLock:
 
 
 def _tool_of(path: Path) -> str:
-    """The command that wrote ``path`` (a ``config.json`` or ``suite.json``), or ``"other"``.
+    """The command that wrote ``path`` (a file of :data:`MARKER_NAMES`), or ``"other"``.
 
     Folders written before the ``"tool"`` entry existed are told by their sections: an
     evaluation's ``config.json`` holds ``"experiment"``, a training run's ``"train"``; a
@@ -177,6 +181,8 @@ def _tool_of(path: Path) -> str:
         return tool
     if path.name == "suite.json":
         return "rigid-env suite" if "scenarios" in doc else "other"
+    if path.name != "config.json":  # select.json has always had its "tool" entry
+        return "other"
     if "experiment" in doc:
         return "rigid-env evaluate"
     if "train" in doc:
@@ -190,17 +196,17 @@ def folder_owner(folder: str | Path) -> str | None:
     Returns
     -------
     str or None
-        ``"rigid-env evaluate"``, ``"rigid-env train"`` or ``"rigid-env suite"``; ``"other"``
-        when it holds a ``config.json`` / ``suite.json`` that none of them wrote; ``"files"``
-        when it holds other files only; None when it is missing or empty (lock files aside).
+        ``"rigid-env evaluate"``, ``"rigid-env train"``, ``"rigid-env suite"`` or
+        ``"rigid-env select"``; ``"other"`` when it holds a file of :data:`MARKER_NAMES` that
+        none of them wrote; ``"files"`` when it holds other files only; None when it is
+        missing or empty (lock files aside).
     """
     folder = Path(folder)
     if not folder.is_dir():
         return None
-    if (folder / "suite.json").exists():
-        return _tool_of(folder / "suite.json")
-    if (folder / "config.json").exists():
-        return _tool_of(folder / "config.json")
+    for name in MARKER_NAMES:
+        if (folder / name).exists():
+            return _tool_of(folder / name)
     if any(p.name not in LOCK_NAMES for p in folder.iterdir()):
         return "files"
     return None
@@ -224,7 +230,7 @@ def check_owner(folder: str | Path, tool: str, *, foreign_files: bool = True) ->
     if owner == "files":
         what = "files that rigid-env did not write"
     elif owner == "other":
-        name = "suite.json" if (Path(folder) / "suite.json").exists() else "config.json"
+        name = next(n for n in MARKER_NAMES if (Path(folder) / n).exists())
         what = f"a {name} that rigid-env did not write"
     else:
         what = f"the output of {owner}"

@@ -1,12 +1,12 @@
 """Issue 22, its goal: no traceback for bad input anywhere in the CLI.
 
-Every ``rigid-env`` subcommand (demo, suite, warmup, bench env/vector/planners/train/compare,
-evaluate, curves, train, export) runs in-process (``rigid_env.cli.main``) with bad values: a
-negative count, an unknown choice, a value that is no number, a missing or binary file. Each
-must exit 2 (bad input) or 3 (a missing file, an I/O error) with a one-line error and no
-traceback: our own errors are the only line on stderr; argparse's are its last line, after
-argparse's usage. Every case fails before any work starts, so the test is quick; each runs in
-``tmp_path``.
+Every ``rigid-env`` subcommand (demo, suite, select, warmup, bench
+env/vector/planners/train/compare, evaluate, curves, train, export) runs in-process
+(``rigid_env.cli.main``) with bad values: a negative count, an unknown choice, a value that
+is no number, a missing or binary file. Each must exit 2 (bad input) or 3 (a missing file, an
+I/O error) with a one-line error and no traceback: our own errors are the only line on
+stderr; argparse's are its last line, after argparse's usage. Every case fails before any
+work starts, so the test is quick; each runs in ``tmp_path``.
 """
 
 from __future__ import annotations
@@ -36,6 +36,18 @@ CASES: list[tuple[str, str] | tuple[str, str, str]] = [
     ("suite-unknown-scenario", "suite --out {tmp}/s --scenario nope"),
     ("suite-unknown-backend", "suite --out {tmp}/s --backend nope"),
     ("suite-non-number", "suite --out {tmp}/s --workers abc"),
+    ("suite-missing-selection", "suite --out {tmp}/s --selection {tmp}/none", "--selection"),
+    # select
+    ("select-no-models", "select --out {tmp}/x", "--models"),
+    ("select-missing-models", "select --out {tmp}/x --models {tmp}/none", "--models"),
+    ("select-models-a-file", "select --out {tmp}/x --models {bin}", "binary.dat"),
+    ("select-no-runs", "select --out {tmp}/x --models {tmp}", "no trained run"),
+    ("select-negative-episodes", "select --out {tmp}/x --models {tmp} --episodes -1", "episodes"),
+    ("select-negative-workers", "select --out {tmp}/x --models {tmp} --workers -2", "--workers"),
+    ("select-unknown-scenario", "select --out {tmp}/x --models {tmp} --scenario nope"),
+    ("select-non-number", "select --out {tmp}/x --models {tmp} --episodes abc"),
+    ("select-resume-missing", "select --out {tmp}/none --resume", "nothing to resume"),
+    ("select-out-under-a-file", "select --out {bin}/x --models {tmp}"),
     # warmup (it takes no option)
     ("warmup-unknown-option", "warmup --bogus"),
     # bench

@@ -1,7 +1,12 @@
 #!/usr/bin/env bash
-# Reproduce results/suite: train the suite's PPO models, then evaluate every reference policy
-# and the models on every scenario and write the leaderboard (rigid-env suite).
-# Usage: bash results/suite/make.sh [train|evaluate|ablation|heldout|all]   (default: all)
+# Reproduce results/suite: train the suite's PPO models, pick each scenario's learned entry on
+# validation episodes (rigid-env select), then evaluate every reference policy and the models on
+# every scenario and write the leaderboard (rigid-env suite).
+# Usage: bash results/suite/make.sh [train|select|evaluate|ablation|heldout|all]   (default: all)
+# Episode sets (base seeds, rigid_env/evaluation/config.py): the leaderboard's 0
+# (LEADERBOARD_BASE_SEED), the held-out check's 1 (HELDOUT_BASE_SEED), the selection's
+# validation episodes 2 (VALIDATION_BASE_SEED); their episode seeds are disjoint
+# (tests/test_selection.py).
 # Resumable: a finished run is skipped, an interrupted one continues from its last checkpoint;
 # the suite continues from its per-episode files (--resume).
 # Budget: STEPS (default 1,000,000) env steps per run on the search task, half of it on the
@@ -16,6 +21,7 @@ cd "$(dirname "$0")/../.."
 export OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 NUMBA_NUM_THREADS=1
 OUT=results/suite
 MODELS=$OUT/models
+SELECTION=$OUT/selection
 STEPS=${STEPS:-1000000}
 stage=${1:-all}
 # each run's scenario is a registered one (--scenario, rigid_env.SCENARIOS): its config, and the
@@ -97,8 +103,16 @@ export OUT STEPS
 if [[ $stage == train || $stage == all ]]; then
   printf '%s\n' "${RUNS[@]}" | xargs -P "$JOBS" -L 1 bash -c 'train_one "$@"' _
 fi
+if [[ $stage == select || $stage == all ]]; then
+  # every run of each scenario on 100 validation episodes (base seed 2, none of the leaderboard's):
+  # the run of the lowest validation T80 is the scenario's learned entry on the leaderboard
+  if [[ -f $SELECTION/select.json ]]; then sel=(--resume); else sel=(--models $MODELS); fi
+  rigid-env select --out $SELECTION --episodes 100 --workers 2 --no-progress "${sel[@]}"
+fi
 if [[ $stage == evaluate || $stage == all ]]; then
   if [[ -f $OUT/suite.json ]]; then resume=(--resume); else resume=(); fi
+  # --selection may be added on --resume (it changes the comparison, no episode)
+  if [[ -d $SELECTION ]]; then resume+=(--selection $SELECTION); fi
   rigid-env suite --out $OUT --models $MODELS --episodes 250 --workers 2 --no-progress "${resume[@]}"
 fi
 if [[ $stage == ablation || $stage == all ]]; then
@@ -120,9 +134,10 @@ if [[ $stage == ablation || $stage == all ]]; then
   fi
 fi
 if [[ $stage == heldout || $stage == all ]]; then
-  # the leaderboard picks the best of 14 search-task runs on its own episodes, which favours the
-  # pick: the three runs tied best there (T80 45 s), the oracle and the best planner (FIM) again
-  # on 250 other episodes (base seed 1), to see how much of the lead survives
+  # the leaderboard without a selection picks the best of 14 search-task runs on its own episodes,
+  # which favours the pick: the three runs tied best there (T80 45 s), the oracle and the best
+  # planner (FIM) again on 250 other episodes (base seed 1, HELDOUT_BASE_SEED), to see how much
+  # of the lead survives
   HELDOUT=$OUT/heldout
   if [[ -d $HELDOUT/episodes ]]; then
     rigid-env evaluate --resume --out "$HELDOUT" --no-progress

@@ -23,8 +23,9 @@ The harness, one module per concern (each imports only those above it):
 
 Beside it: :mod:`~rigid_env.evaluation.metrics` (rates, censored search times, intervals),
 :mod:`~rigid_env.evaluation.figures`, :mod:`~rigid_env.evaluation.oracle` (the suite's
-cheating reference policy) and :mod:`~rigid_env.evaluation.suite` (every reference policy on
-every scenario, and the leaderboard).
+cheating reference policy), :mod:`~rigid_env.evaluation.suite` (every reference policy on
+every scenario, and the leaderboard) and :mod:`~rigid_env.evaluation.selection` (each
+scenario's learned run picked on validation episodes, for the leaderboard).
 """
 
 from __future__ import annotations

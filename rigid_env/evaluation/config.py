@@ -25,9 +25,12 @@ from rigid_env.core.config import (
 from rigid_env.evaluation.policies import PAPER_POLICIES, PolicySpec
 
 __all__ = [
+    "HELDOUT_BASE_SEED",
+    "LEADERBOARD_BASE_SEED",
     "MAX_BOOTSTRAP_DRAWS",
     "MAX_EPISODES",
     "MAX_RECORD_ROWS",
+    "VALIDATION_BASE_SEED",
     "EvaluationConfig",
     "Phase",
     "episode_seed",
@@ -46,6 +49,18 @@ MAX_BOOTSTRAP_DRAWS = 10**8
 
 Phase = Literal["mc", "timing"]
 """The two phases of an experiment: Monte Carlo accuracy episodes and literal-solver timing."""
+
+
+LEADERBOARD_BASE_SEED = 0
+"""The base seed of the leaderboard's episodes (``rigid-env suite``'s default ``--seed``)."""
+HELDOUT_BASE_SEED = 1
+"""The base seed of the held-out check (``results/suite/make.sh heldout``): runs picked on the
+leaderboard's episodes, again on other episodes."""
+VALIDATION_BASE_SEED = 2
+"""The base seed of the validation episodes on which ``rigid-env select`` picks each
+scenario's learned run (:mod:`~rigid_env.evaluation.selection`): neither the leaderboard's
+nor the held-out's, so that the pick is made on episodes that the leaderboard does not
+score."""
 
 
 def episode_seed(base_seed: int, episode: int) -> int:

@@ -15,6 +15,16 @@ The policies are the references (:data:`REFERENCE_POLICIES`: the cheating ``orac
 found under ``<models>/<scenario>/<run>/model.zip`` (as ``ppo-<run>``) and MAPPO/IPPO runs
 under ``<models>/<scenario>/<run>/model.pt`` (as ``marl-<run>``).
 
+The learned entry: per scenario, the leaderboard compares one learned run with the best planner
+(:func:`best_learned_vs_planner`). With ``--selection`` (the folder of ``rigid-env select``,
+:mod:`~rigid_env.evaluation.selection`) it is the run picked on validation episodes (base seed
+:data:`~rigid_env.evaluation.config.VALIDATION_BASE_SEED`, never the leaderboard's); without, the
+best run on the leaderboard's own episodes, which favours it (``"picked_on"`` says which). Each
+scenario's ``methods`` give every method's (a run label without its ``-s<seed>``) T80 per seed,
+with the mean and spread over its seeds. The episode sets: the leaderboard's base seed
+:data:`~rigid_env.evaluation.config.LEADERBOARD_BASE_SEED` (0), the held-out check's
+:data:`~rigid_env.evaluation.config.HELDOUT_BASE_SEED` (1), the validation's (2).
+
 Score intervals: a paired percentile bootstrap over episodes (the episodes are common random
 numbers: episode ``e`` has the same target and noise for every policy), resampling the same
 episodes for the policy, random and the oracle, matched by episode and seed. A policy whose
@@ -27,7 +37,8 @@ print such a T80 as ``> horizon``. The score and its interval are given together
 The folder: ``suite.json`` (the options, ``"tool": "rigid-env suite"``) marks it; the suite
 writes only into an empty folder or its own (:func:`rigid_env.fileio.check_owner`), checks
 every option, policy and model before it writes a file, and ``--resume`` continues with the
-stored options (:func:`resume_config`).
+stored options (:func:`resume_config`; ``--selection`` alone may change, as it changes the
+leaderboard and no episode).
 """
 
 from __future__ import annotations
@@ -37,16 +48,23 @@ import gzip
 import json
 import math
 import numbers
+import re
 import sys
-from collections.abc import Sequence
-from dataclasses import dataclass, field, fields
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any, TextIO
 
 import numpy as np
 
 from rigid_env.envs.scenarios import SCENARIOS, scenario_slug
-from rigid_env.evaluation.config import MAX_EPISODES, EvaluationConfig
+from rigid_env.evaluation.config import (
+    HELDOUT_BASE_SEED,
+    LEADERBOARD_BASE_SEED,
+    MAX_EPISODES,
+    EvaluationConfig,
+    episode_seed,
+)
 from rigid_env.evaluation.metrics import censored_quantile, first_time_at_least
 from rigid_env.evaluation.orchestrate import check_policies, check_workers, run_evaluation
 from rigid_env.evaluation.policies import LEARNED_POLICIES, PolicySpec
@@ -54,9 +72,15 @@ from rigid_env.fileio import TOOL_KEY, FolderLock, atomic_write, check_owner
 
 __all__ = [
     "REFERENCE_POLICIES",
+    "SELECTION_FILE",
     "SuiteConfig",
     "best_learned_vs_planner",
     "build_leaderboard",
+    "capped_t80s",
+    "method_of",
+    "method_stats",
+    "model_policies",
+    "read_selection",
     "resume_config",
     "run_suite",
 ]
@@ -81,6 +105,73 @@ MIN_DEFINED_RESAMPLES = 0.95
 episodes (random slower than the oracle) and on at least this fraction of the bootstrap
 resamples (else a 95 % percentile interval cannot be told; with few episodes random and the
 oracle often tie)."""
+RESUMABLE_OPTIONS = ("selection",)
+"""The options that ``--resume`` may change: they change the leaderboard, not an episode."""
+SELECTION_FILE = "selection.json"
+"""Each scenario's pick in a ``rigid-env select`` folder: ``<selection>/<scenario slug>/``."""
+_SEED_SUFFIX = re.compile(r"-s\d+$")
+
+
+def model_policies(models: str | Path, scenario_id: str) -> tuple[PolicySpec, ...]:
+    """The trained runs of one scenario: ``<models>/<slug>/<run>/model.zip`` as ``ppo-<run>``,
+    then ``<models>/<slug>/<run>/model.pt`` (MAPPO/IPPO, extra ``marl``) as ``marl-<run>``."""
+    folder = Path(models) / scenario_slug(scenario_id)
+    specs = []
+    for model in sorted(folder.glob("*/model.zip")):
+        # built, not parsed: a run folder may be named lr=3e-4, a,b or v1:final
+        specs.append(
+            PolicySpec(
+                name="ppo",
+                options=(("path", str(model)),),
+                label=f"ppo-{model.parent.name}",
+            )
+        )
+    for model in sorted(folder.glob("*/model.pt")):  # MAPPO/IPPO runs (extra marl)
+        specs.append(
+            PolicySpec(
+                name="marl",
+                options=(("path", str(model.parent)),),
+                label=f"marl-{model.parent.name}",
+            )
+        )
+    return tuple(specs)
+
+
+def method_of(label: str) -> str:
+    """The method of a run: its label without a trailing ``-s<digits>`` (its training seed).
+
+    >>> method_of("ppo-central-sparse-s2"), method_of("marl-mappo-s10"), method_of("fim")
+    ('ppo-central-sparse', 'marl-mappo', 'fim')
+    """
+    return _SEED_SUFFIX.sub("", label)
+
+
+def method_stats(t80: Mapping[str, float]) -> dict[str, dict[str, Any]]:
+    """Per method (:func:`method_of`), its runs' T80 and their mean, spread, min and max.
+
+    ``t80`` holds one T80 per run (a T80 not reached counting as the horizon plus one epoch,
+    as for the score). The spread is the sample standard deviation over the runs (``ddof=1``;
+    None for a method of one run).
+
+    >>> m = method_stats({"ppo-a-s0": 40.0, "ppo-a-s1": 44.0, "ppo-b-s0": 50.0})
+    >>> m["ppo-a"]["mean_t80_s"], round(m["ppo-a"]["std_t80_s"], 3), m["ppo-b"]["std_t80_s"]
+    (42.0, 2.828, None)
+    """
+    groups: dict[str, list[str]] = {}
+    for label in sorted(t80):
+        groups.setdefault(method_of(label), []).append(label)
+    out: dict[str, dict[str, Any]] = {}
+    for method, runs in groups.items():
+        v = np.array([t80[r] for r in runs], dtype=np.float64)
+        out[method] = {
+            "runs": runs,
+            "t80_s": {r: float(t80[r]) for r in runs},
+            "mean_t80_s": float(v.mean()),
+            "std_t80_s": float(v.std(ddof=1)) if v.size > 1 else None,
+            "min_t80_s": float(v.min()),
+            "max_t80_s": float(v.max()),
+        }
+    return out
 
 
 @dataclass(frozen=True)
@@ -93,9 +184,12 @@ class SuiteConfig:
     """the reference policies (``--policy`` forms), run on every scenario"""
     models: str | None = None
     """folder of trained models ``<models>/<scenario slug>/<run>/model.zip`` (None: none)"""
+    selection: str | None = None
+    """folder of ``rigid-env select``: each scenario's learned entry is the run it picked on
+    validation episodes (None, or a scenario without a pick: the best run on these episodes)"""
     episodes: int = 250
     """episodes per policy and scenario"""
-    base_seed: int = 0
+    base_seed: int = LEADERBOARD_BASE_SEED
     """episode e of every scenario uses episode_seed(base_seed, e)"""
     bootstrap_samples: int = 2000
     """resamples of the score intervals"""
@@ -132,24 +226,7 @@ class SuiteConfig:
         specs = [PolicySpec.parse(p) for p in self.policies]
         specs += [PolicySpec.parse(p) for p in self.extra.get(scenario_id, ())]
         if self.models is not None:
-            folder = Path(self.models) / scenario_slug(scenario_id)
-            for model in sorted(folder.glob("*/model.zip")):
-                # built, not parsed: a run folder may be named lr=3e-4, a,b or v1:final
-                specs.append(
-                    PolicySpec(
-                        name="ppo",
-                        options=(("path", str(model)),),
-                        label=f"ppo-{model.parent.name}",
-                    )
-                )
-            for model in sorted(folder.glob("*/model.pt")):  # MAPPO/IPPO runs (extra marl)
-                specs.append(
-                    PolicySpec(
-                        name="marl",
-                        options=(("path", str(model.parent)),),
-                        label=f"marl-{model.parent.name}",
-                    )
-                )
+            specs += model_policies(self.models, scenario_id)
         return tuple(specs)
 
     def to_json(self) -> dict[str, Any]:
@@ -157,6 +234,7 @@ class SuiteConfig:
             "scenarios": list(self.scenarios),
             "policies": list(self.policies),
             "models": self.models,
+            "selection": self.selection,
             "episodes": self.episodes,
             "base_seed": self.base_seed,
             "bootstrap_samples": self.bootstrap_samples,
@@ -190,12 +268,15 @@ def resume_config(out: str | Path, **given: Any) -> SuiteConfig:
     """``suite --resume``: the stored suite, refused when ``given`` changes one of its options.
 
     ``given`` holds only the options the user gave (``SuiteConfig`` fields). Stored dotted-path
-    factories run only when ``policies`` names them again.
+    factories run only when ``policies`` names them again. ``selection`` alone may change: it
+    changes which run the leaderboard compares, no episode (:data:`RESUMABLE_OPTIONS`).
     """
     out = Path(out)
     _check_resumable(out)
     stored = _read_suite(out)
-    changed = [k for k, v in given.items() if getattr(stored, k) != v]
+    changed = [
+        k for k, v in given.items() if k not in RESUMABLE_OPTIONS and getattr(stored, k) != v
+    ]
     if changed:
         flag = {"scenarios": "--scenario", "policies": "--policy", "base_seed": "--seed"}
         flags = ", ".join(flag.get(k, "--" + k) for k in changed)
@@ -206,7 +287,7 @@ def resume_config(out: str | Path, **given: Any) -> SuiteConfig:
         )
     if "policies" not in given:
         _refuse_stored_factories(stored, out)
-    return stored
+    return replace(stored, **{k: v for k, v in given.items() if k in RESUMABLE_OPTIONS})
 
 
 def _refuse_stored_factories(config: SuiteConfig, out: Path) -> None:
@@ -236,6 +317,76 @@ def _check_models(config: SuiteConfig) -> None:
         raise FileNotFoundError(
             f"--models {config.models!r} {what} (a folder of <scenario>/<run>/model.zip)"
         )
+    if config.selection is not None and not Path(config.selection).is_dir():
+        what = "is not a folder" if Path(config.selection).exists() else "does not exist"
+        raise FileNotFoundError(
+            f"--selection {config.selection!r} {what} (a folder of rigid-env select, with "
+            f"<scenario>/{SELECTION_FILE})"
+        )
+
+
+def read_selection(
+    selection: str | Path,
+    scenario_id: str,
+    *,
+    base_seed: int | None,
+    seeds: Iterable[int],
+    runs: Iterable[str],
+) -> dict[str, Any] | None:
+    """The pick of ``rigid-env select`` for one scenario, checked against the leaderboard's.
+
+    Reads ``<selection>/<scenario slug>/selection.json`` (None when the scenario has none) and
+    refuses it, naming the file, when it was made on the leaderboard's base seed
+    ``base_seed`` (None: unknown) or the held-out check's (:data:`~rigid_env.evaluation.config.
+    HELDOUT_BASE_SEED`), when one of its validation episodes' seeds is one of the
+    leaderboard's ``seeds``, or when its runs are not the leaderboard's learned ``runs`` of
+    the scenario (a pick among other runs is no pick of these).
+
+    Raises
+    ------
+    ValueError
+        An unreadable ``selection.json`` or one refused for the reasons above.
+    """
+    path = Path(selection) / scenario_slug(scenario_id) / SELECTION_FILE
+    if not path.is_file():
+        return None
+    try:
+        doc = json.loads(path.read_bytes())
+        sel_seed, sel_episodes = doc["base_seed"], doc["episodes"]
+        picked, sel_runs = doc["picked"], doc["runs"]
+        if not (isinstance(sel_seed, int) and isinstance(sel_episodes, int)):
+            raise TypeError(f"base_seed and episodes must be integers, got {sel_seed!r}")
+        if sel_seed < 0 or not 1 <= sel_episodes <= MAX_EPISODES:
+            raise ValueError(f"base_seed {sel_seed} or episodes {sel_episodes} out of range")
+        if not (isinstance(sel_runs, dict) and isinstance(doc["methods"], dict)):
+            raise TypeError("runs and methods must be objects")
+    except (OSError, ValueError, TypeError, KeyError, UnicodeDecodeError) as exc:
+        raise ValueError(
+            f"--selection: {path} is not the {SELECTION_FILE} of rigid-env select "
+            f"({type(exc).__name__}: {exc})"
+        ) from exc
+    for seed, what in ((base_seed, "the leaderboard's"), (HELDOUT_BASE_SEED, "the held-out's")):
+        if sel_seed == seed:
+            raise ValueError(
+                f"--selection: {path} was made on base seed {sel_seed}, {what} base seed: a "
+                f"run picked on the episodes that score it is favoured by them; run "
+                "rigid-env select with its own (validation) base seed"
+            )
+    shared = sorted({episode_seed(sel_seed, e) for e in range(sel_episodes)} & set(seeds))
+    if shared:
+        raise ValueError(
+            f"--selection: {path}: {len(shared)} of its validation episodes have the seeds of "
+            f"leaderboard episodes ({shared[:5]}); the pick must use no leaderboard episode"
+        )
+    if picked not in sel_runs:
+        raise ValueError(f"--selection: {path} picks {picked!r}, which is none of its runs")
+    if set(sel_runs) != set(runs):
+        raise ValueError(
+            f"--selection: {path} picked among the runs {sorted(sel_runs)}, but the leaderboard "
+            f"of {scenario_id} has the learned runs {sorted(runs)}; run rigid-env select on the "
+            "suite's --models"
+        )
+    return dict(doc)
 
 
 def run_suite(
@@ -255,21 +406,22 @@ def run_suite(
 
     ``resume`` continues each scenario's evaluation from its episode files (a scenario not yet
     started starts) with the stored options (``config`` None: as stored; else it must equal
-    the stored one); ``force`` replaces an earlier suite (only its own files). Every option,
-    policy and model is checked before a file is written, so a refused start leaves nothing
-    behind. Returns the leaderboard (as written to ``leaderboard.json``); its
-    ``failed_episodes`` lists the episodes that did not run (their policies' numbers use
-    their complete episodes only).
+    the stored one, but for :data:`RESUMABLE_OPTIONS`); ``force`` replaces an earlier suite
+    (only its own files). Every option, policy, model and selection is checked before a file
+    is written, so a refused start leaves nothing behind. Returns the leaderboard (as written
+    to ``leaderboard.json``); its ``failed_episodes`` lists the episodes that did not run
+    (their policies' numbers use their complete episodes only).
 
     Raises
     ------
     ValueError
-        A bad option or policy; ``resume`` with nothing to resume or with other options.
+        A bad option or policy; a selection refused by :func:`read_selection`; ``resume``
+        with nothing to resume or with other options.
     FileExistsError
         ``out`` holds a suite and neither ``resume`` nor ``force`` is set, or it holds files
         that the suite did not write (a train run, an evaluation, the user's own files).
     FileNotFoundError
-        ``config.models`` is not a folder.
+        ``config.models`` or ``config.selection`` is not a folder.
     """
     out = Path(out)
     err = stream if stream is not None else sys.stderr
@@ -292,11 +444,12 @@ def run_suite(
             if config is None:
                 _refuse_stored_factories(stored, out)
                 config = stored
-            elif config != stored:
+            elif config != replace(stored, selection=config.selection):
                 diff = [
                     f.name
                     for f in fields(SuiteConfig)
                     if getattr(config, f.name) != getattr(stored, f.name)
+                    and f.name not in RESUMABLE_OPTIONS
                 ]
                 raise ValueError(
                     f"--resume: the options differ from the suite stored in {str(out)!r} in "
@@ -320,6 +473,14 @@ def run_suite(
                 check_policies(cfg)  # a bad --policy or model: refused before any file
             except ValueError as exc:
                 raise ValueError(f"{sid}: {exc}") from exc
+            if config.selection is not None:  # a pick on the wrong episodes: refused here too
+                read_selection(
+                    config.selection,
+                    sid,
+                    base_seed=config.base_seed,
+                    seeds=cfg.seeds(),
+                    runs=[p.label for p in cfg.policies if p.name in LEARNED_POLICIES],
+                )
             plans.append((sid, out / scenario_slug(sid), cfg))
         meta = {
             TOOL_KEY: TOOL,
@@ -342,7 +503,9 @@ def run_suite(
                 command=command,
                 stream=stream,
             )
-        board = build_leaderboard(out, config.scenarios, samples=config.bootstrap_samples)
+        board = build_leaderboard(
+            out, config.scenarios, samples=config.bootstrap_samples, selection=config.selection
+        )
     return board
 
 
@@ -432,13 +595,40 @@ class _PairedBootstrap:
         return self._cache[keys]
 
 
-def _scenario_board(folder: Path, samples: int, seed: int = 0) -> dict[str, Any]:
-    summary = json.loads((folder / "summary.json").read_text())
+def capped_t80s(
+    folder: str | Path, labels: Iterable[str], horizon_s: float
+) -> tuple[dict[str, dict[_Episode, np.ndarray]], float, list[_Episode], dict[str, float]]:
+    """Each policy's T80 on the episodes it completed, from an evaluation folder's records.
+
+    A T80 not reached within the horizon counts as the horizon plus one epoch (the score's
+    convention: finite and ordered). Returns the success traces, the epoch length [s], every
+    episode of the experiment and the T80 per policy (none for a policy without an episode).
+    """
+    folder = Path(folder)
     traces, epoch_s = _success_curves(folder / "records.csv.gz")
     expected = _expected_episodes(folder, traces)
+    cap = horizon_s + epoch_s  # T80 beyond the horizon, for the score
+    t: dict[str, float] = {}
+    for p in labels:
+        keys = [k for k in expected if k in traces.get(p, {})]
+        if keys:
+            t[p] = _t80(np.stack([traces[p][k] for k in keys]), epoch_s, cap)
+    return traces, epoch_s, expected, t
+
+
+def _scenario_board(
+    folder: Path,
+    samples: int,
+    seed: int = 0,
+    *,
+    selection: str | Path | None = None,
+    scenario_id: str = "",
+) -> dict[str, Any]:
+    summary = json.loads((folder / "summary.json").read_text())
     horizon = float(summary["horizon_s"])
-    cap = horizon + epoch_s  # T80 beyond the horizon, for the score
     labels = list(summary["policies"])
+    traces, epoch_s, expected, t = capped_t80s(folder, labels, horizon)
+    cap = horizon + epoch_s
     have = {p: [k for k in expected if k in traces.get(p, {})] for p in labels}
     anchors = set(have.get("random", [])) & set(have.get("oracle", []))
     # each policy's score pairs it with random and the oracle on the episodes all three ran
@@ -447,7 +637,6 @@ def _scenario_board(folder: Path, samples: int, seed: int = 0) -> dict[str, Any]
     for keys in sorted(set(paired.values()), key=lambda k: (-len(k), k)):
         if keys:
             boot.resamples(keys)  # draw in a fixed order: the largest set first
-    t = {p: boot.point(p, tuple(have[p])) for p in labels if have[p]}
     board: dict[str, Any] = {}
     failed: list[dict[str, Any]] = []
     for label, s in summary["policies"].items():
@@ -499,12 +688,28 @@ def _scenario_board(folder: Path, samples: int, seed: int = 0) -> dict[str, Any]
         label for label, s in summary["policies"].items() if s.get("name") in LEARNED_POLICIES
     }
     at60 = {label: (row["success_rate_60s"] or 0.0) for label, row in board.items()}
-    pick = _pick_best(t, learned, at60)
+    picked: dict[str, Any] | None = None
+    if selection is not None:
+        picked = read_selection(
+            selection,
+            scenario_id,
+            base_seed=_base_seed(folder),
+            seeds=[sd for _, sd in expected],
+            runs=learned,
+        )
+    pick = _pick_best(t, learned, at60, picked=None if picked is None else picked["picked"])
     versus = None
     if pick is not None:
         lp, pp = pick
         common = tuple(k for k in have[lp] if k in set(have[pp]))
-        versus = best_learned_vs_planner(t, boot.resamples(common), learned, at60)
+        versus = best_learned_vs_planner(
+            t, boot.resamples(common), learned, at60, validation=picked
+        )
+    methods = method_stats({p: t[p] for p in learned if p in t})
+    for name, m in methods.items():
+        val = None if picked is None else picked["methods"].get(name)
+        m["validation_mean_t80_s"] = None if val is None else val.get("mean_t80_s")
+        m["validation_std_t80_s"] = None if val is None else val.get("std_t80_s")
     return {
         "horizon_s": horizon,
         "episodes": summary["episodes_per_policy"],
@@ -513,22 +718,41 @@ def _scenario_board(folder: Path, samples: int, seed: int = 0) -> dict[str, Any]
         "policies": board,
         "failed_episodes": failed,
         "best_learned_vs_planner": versus,
+        "methods": methods,
     }
 
 
-def _pick_best(
-    t80: dict[str, float], learned: set[str], success_60s: dict[str, float]
-) -> tuple[str, str] | None:
-    """The best learned policy and the best planner (see :func:`best_learned_vs_planner`)."""
-    planners = [p for p in t80 if p not in learned and p != "oracle"]
-    runs = [p for p in t80 if p in learned]
-    if not planners or not runs:
+def _base_seed(folder: Path) -> int | None:
+    """The base seed of an evaluation folder's experiment (its ``config.json``; None without)."""
+    try:
+        return int(json.loads((folder / "config.json").read_bytes())["experiment"]["base_seed"])
+    except (OSError, ValueError, KeyError, TypeError):
         return None
 
-    def best(labels: list[str]) -> str:
-        return min(labels, key=lambda p: (t80[p], -success_60s.get(p, 0.0), p))
 
-    return best(runs), best(planners)
+def _best_by_t80(
+    labels: Iterable[str], t80: Mapping[str, float], success_60s: Mapping[str, float]
+) -> str:
+    """The best of ``labels``: the lowest T80, ties broken by the higher success rate at 60 s,
+    then the label (the rule of the leaderboard's comparison and of ``rigid-env select``)."""
+    return min(labels, key=lambda p: (t80[p], -success_60s.get(p, 0.0), p))
+
+
+def _pick_best(
+    t80: dict[str, float],
+    learned: set[str],
+    success_60s: dict[str, float],
+    *,
+    picked: str | None = None,
+) -> tuple[str, str] | None:
+    """The best learned policy (``picked``, if given) and the best planner (see
+    :func:`best_learned_vs_planner`)."""
+    planners = [p for p in t80 if p not in learned and p != "oracle"]
+    runs = [p for p in t80 if p in learned]
+    if not planners or not runs or (picked is not None and picked not in runs):
+        return None
+    learned_pick = picked if picked is not None else _best_by_t80(runs, t80, success_60s)
+    return learned_pick, _best_by_t80(planners, t80, success_60s)
 
 
 def best_learned_vs_planner(
@@ -536,6 +760,8 @@ def best_learned_vs_planner(
     boot_t80: dict[str, np.ndarray],
     learned: set[str],
     success_60s: dict[str, float],
+    *,
+    validation: Mapping[str, Any] | None = None,
 ) -> dict[str, Any] | None:
     """The best learned policy against the best planner, on the same episodes.
 
@@ -545,15 +771,19 @@ def best_learned_vs_planner(
     the learned policy is faster), with the 95 % percentile interval of that difference over
     the paired bootstrap resamples ``boot_t80`` (each resample draws the same episodes for
     every policy). Picking the best of several learned runs on the same episodes favours it,
-    so ``learned_runs`` says how many it was picked from. None without a learned policy or a
-    planner.
+    so ``learned_runs`` says how many it was picked from, and ``picked_on`` where:
+    ``"leaderboard"`` (these episodes), or, with ``validation`` (a ``rigid-env select``
+    pick, :func:`read_selection`), ``"validation"``: the learned run is the one picked there
+    (with its ``validation_base_seed`` and ``validation_episodes``), whatever its T80 here.
+    None without a learned policy or a planner (or when the picked run has no episode here).
 
     >>> b = {"ppo-a": np.array([40.0, 44.0]), "fim": np.array([50.0, 52.0])}
     >>> r = best_learned_vs_planner({"ppo-a": 42.0, "fim": 51.0}, b, {"ppo-a"}, {})
-    >>> r["difference_s"], r["difference_ci_s"]
-    (9.0, [8.05, 9.95])
+    >>> r["difference_s"], r["difference_ci_s"], r["picked_on"]
+    (9.0, [8.05, 9.95], 'leaderboard')
     """
-    pick = _pick_best(t80, learned, success_60s)
+    picked = None if validation is None else str(validation["picked"])
+    pick = _pick_best(t80, learned, success_60s, picked=picked)
     if pick is None:
         return None
     lp, pp = pick
@@ -563,6 +793,9 @@ def best_learned_vs_planner(
         "learned": lp,
         "planner": pp,
         "learned_runs": len(runs),
+        "picked_on": "leaderboard" if validation is None else "validation",
+        "validation_base_seed": None if validation is None else validation["base_seed"],
+        "validation_episodes": None if validation is None else validation["episodes"],
         "t80_learned_s": t80[lp],
         "t80_planner_s": t80[pp],
         "difference_s": float(t80[pp] - t80[lp]),
@@ -575,9 +808,17 @@ def _finite(v: float) -> float | None:
 
 
 def build_leaderboard(
-    out: str | Path, scenarios: Sequence[str], *, samples: int = 2000
+    out: str | Path,
+    scenarios: Sequence[str],
+    *,
+    samples: int = 2000,
+    selection: str | Path | None = None,
 ) -> dict[str, Any]:
-    """Read each scenario's evaluation in ``out``; write leaderboard.json, README.md, scores.png."""
+    """Read each scenario's evaluation in ``out``; write leaderboard.json, README.md, scores.png.
+
+    ``selection``: a ``rigid-env select`` folder; a scenario with a pick in it compares that
+    run with the best planner (:func:`read_selection` checks the pick first).
+    """
     out = Path(out)
     board: dict[str, Any] = {
         "score": "(T80_random - T80) / (T80_random - T80_oracle): 1 = the oracle, 0 = random",
@@ -587,7 +828,9 @@ def build_leaderboard(
         "failed_episodes": [],
     }
     for sid in scenarios:
-        entry = _scenario_board(out / scenario_slug(sid), samples)
+        entry = _scenario_board(
+            out / scenario_slug(sid), samples, selection=selection, scenario_id=sid
+        )
         entry["title"] = SCENARIOS[sid].title
         entry["tests"] = SCENARIOS[sid].tests
         board["scenarios"][sid] = entry
@@ -629,8 +872,12 @@ def leaderboard_tables(board: dict[str, Any]) -> str:
             sc["policies"].items(),
             key=lambda kv: -(kv[1]["score"] if kv[1]["score"] is not None else -math.inf),
         )
+        cmp = sc.get("best_learned_vs_planner")
+        on_validation = cmp is not None and cmp.get("picked_on") == "validation"
         for label, p in pols:
             name = f"{label} (cheating reference)" if label == "oracle" else label
+            if on_validation and label == cmp["learned"]:
+                name += " (picked on validation)"
             if p.get("failed_seeds"):
                 name += f" ({len(p['failed_seeds'])} episodes failed)"
             lines.append(
@@ -662,25 +909,72 @@ def leaderboard_tables(board: dict[str, Any]) -> str:
                 + (" ..." if len(failed) > 20 else "")
                 + ".",
             ]
-        cmp = sc.get("best_learned_vs_planner")
         if cmp is not None:
             lo, hi = cmp["difference_ci_s"]
-            picked = (
-                f" It is the best of {cmp['learned_runs']} learned runs, picked on these "
-                "episodes, which favours it."
-                if cmp["learned_runs"] > 1
-                else ""
-            )
+            if on_validation:
+                picked = (
+                    f" It was picked from {cmp['learned_runs']} learned runs on "
+                    f"{cmp['validation_episodes']} validation episodes (base seed "
+                    f"{cmp['validation_base_seed']}, `rigid-env select`), not on these."
+                )
+            elif cmp["learned_runs"] > 1:
+                picked = (
+                    f" It is the best of {cmp['learned_runs']} learned runs, picked on these "
+                    "episodes, which favours it."
+                )
+            else:
+                picked = ""
+            what = "Picked" if on_validation else "Best"
             lines += [
                 "",
-                f"Best learned run against the best planner, on the same episodes: "
+                f"{what} learned run against the best planner, on the same episodes: "
                 f"`{cmp['learned']}` {_fmt(cmp['t80_learned_s'], horizon=h)} s against "
                 f"`{cmp['planner']}` {_fmt(cmp['t80_planner_s'], horizon=h)} s; the planner's "
                 f"T80 minus the learned one's {cmp['difference_s']:.0f} s [{lo:.0f}, {hi:.0f}] "
                 "(paired bootstrap over the episodes; > 0: the learned policy is faster)." + picked,
             ]
+        lines += _methods_table(sc.get("methods") or {}, h)
         lines.append("")
     return "\n".join(lines)
+
+
+def _fmt_t80(v: float | None, horizon: float) -> str:
+    """A T80 of :func:`method_stats` (not reached: the horizon plus one epoch)."""
+    if v is None:
+        return "-"
+    return f"> {horizon:g}" if v > horizon else f"{v:.0f}"
+
+
+def _fmt_mean(mean: float | None, std: float | None, horizon: float) -> str:
+    if mean is None:
+        return "-"
+    text = f"> {horizon:g}" if mean > horizon else f"{mean:.1f}"
+    return text if std is None else f"{text} ± {std:.1f}"
+
+
+def _methods_table(methods: dict[str, Any], horizon: float) -> list[str]:
+    """The learned methods over their seeds: T80 per seed, mean ± std here and on validation."""
+    if not methods:
+        return []
+    lines = [
+        "",
+        "| method | seeds | T80 per seed [s] | mean ± std [s] | validation mean ± std [s] |",
+        "|---|---|---|---|---|",
+    ]
+    for name, m in methods.items():
+        per_seed = ", ".join(_fmt_t80(v, horizon) for v in m["t80_s"].values())
+        lines.append(
+            f"| {name} | {len(m['runs'])} | {per_seed} | "
+            f"{_fmt_mean(m['mean_t80_s'], m['std_t80_s'], horizon)} | "
+            f"{_fmt_mean(m['validation_mean_t80_s'], m['validation_std_t80_s'], horizon)} |"
+        )
+    lines += [
+        "",
+        "Methods: the runs named `<method>-s<seed>`; mean and sample standard deviation of their "
+        "T80 over the seeds (a T80 not reached counts as the horizon plus one epoch); "
+        "validation: on the episodes of `rigid-env select` (`-`: no selection).",
+    ]
+    return lines
 
 
 def _markdown(board: dict[str, Any], out: Path) -> str:
