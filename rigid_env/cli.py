@@ -455,7 +455,8 @@ modes: central  one policy steers every UAV (Gymnasium env, MultiDiscrete([41] *
 rewards (--reward, or --reward-kind): rigidity (sigma_k shaping), sparse, fim (log det J
   shaping), error (the estimate's error against the true target: a privileged potential);
   weights --reward-w-shaping, --reward-w-success, --reward-w-time; --reward-gamma is also
-  PPO's discount
+  PPO's discount; --reward-w-accuracy W [--reward-accuracy-scale-m S] adds
+  -W log(1 + error / S) every epoch (privileged; default off)
 outputs (in --out): config.json, tb/ (TensorBoard: tensorboard --logdir <out>/tb),
   curves.csv (one row per rollout), checkpoints/model_<timesteps>_steps.zip, model.zip
 resume: rigid-env train --out <folder> --resume [--timesteps <new total>] continues from the

@@ -68,7 +68,7 @@ def test_info_reward_terms_and_truncation() -> None:
     env = gym.make(ENV_ID, horizon_epochs=5)
     obs, info = env.reset(seed=0)
     assert tuple(info) == INFO_KEYS
-    assert reward_terms(info) == {"shaping": 0.0, "success": 0.0, "time": 0.0}
+    assert reward_terms(info) == {"shaping": 0.0, "success": 0.0, "time": 0.0, "accuracy": 0.0}
     assert env.observation_space.contains(obs)
     for t in range(1, 6):
         obs, r, te, tr, info = env.step(np.array([20, 20]))

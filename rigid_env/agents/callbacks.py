@@ -29,7 +29,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from tqdm import tqdm
 
 from rigid_env.agents.curves import append_curve_row, last_wall_time
-from rigid_env.core.info import REWARD_TERMS, search_time
+from rigid_env.core.info import REWARD_TERMS, TASK_TERMS, search_time
 
 __all__ = [
     "CheckpointCallback",
@@ -200,7 +200,7 @@ class EpisodeStatsCallback(BaseCallback):
         self.logger.record("time/env_steps_per_s", rate)
         if self.csv_path is not None:
             ret = sum(float(np.mean(v)) for v in self.terms.values())
-            task = sum(float(np.mean(v)) for k, v in self.terms.items() if k != "shaping")
+            task = sum(float(np.mean(v)) for k, v in self.terms.items() if k in TASK_TERMS)
             row = {
                 "timesteps": self.num_timesteps,
                 "wall_s": self._wall_before + (now - self._t_start),

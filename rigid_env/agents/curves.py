@@ -48,7 +48,8 @@ CURVE_COLUMNS = (
 )
 """Columns of ``curves.csv``: SB3 timesteps; training wall time [s] summed over resumed runs;
 episodes finished; mean episode return, mean task return (the return without the shaping
-term: success and time terms only, comparable across reward kinds), success rate, search
+and accuracy terms: success and time terms only, :data:`rigid_env.core.info.TASK_TERMS`,
+comparable across reward kinds and accuracy weights), success rate, search
 time of the successful episodes [s] (empty while none succeeded) and length [epochs] over the
 last ``window`` episodes; env steps per second of the rollout (collection and the update
 before it)."""

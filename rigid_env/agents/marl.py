@@ -64,6 +64,7 @@ from rigid_env.core.config import (
     check_observation,
     estimator_for,
 )
+from rigid_env.core.info import TASK_TERMS
 from rigid_env.fileio import TOOL_KEY, FolderLock, atomic_write, check_owner
 
 __all__ = [
@@ -805,7 +806,7 @@ def _episode_stats(
     reward = nxt[GROUP, "reward"][..., 0, 0].double().numpy()  # (B, T), the team reward
     done = nxt["done"][..., 0].numpy()
     info = nxt["info"]
-    task = (info["reward_success"] + info["reward_time"]).numpy()
+    task = np.sum([info[f"reward_{t}"].numpy() for t in TASK_TERMS], axis=0)  # no accuracy term
     success = info["is_success"].numpy()
     stime = info["search_time_s"].numpy()
     length = info["epoch"].numpy()

@@ -155,7 +155,7 @@ def _region(name: str, value: Any) -> Region:
 
 
 MAX_WEIGHT = 1e6
-"""largest reward weight (``w_shaping``, ``w_success``, ``w_time``)"""
+"""largest reward weight (``w_shaping``, ``w_success``, ``w_time``, ``w_accuracy``)"""
 MAX_UAVS = 1000
 """most UAVs of a scenario"""
 MAX_HEADINGS = 3601
@@ -467,13 +467,17 @@ class EstimatorConfig:
 class RewardConfig:
     """The per-epoch reward (method.md section 6).
 
-    ``r_t = w_shaping (gamma Phi(s_{t+1}) - Phi(s_t)) + w_success [e_t <= radius] - w_time``
+    ``r_t = w_shaping (gamma Phi(s_{t+1}) - Phi(s_t)) + w_success [e_t <= radius] - w_time
+    - w_accuracy log(1 + e_t / accuracy_scale_m)``
     with ``Phi = sigma_k / rigidity_scale`` ("rigidity"), ``Phi = log det J / fim_scale`` ("fim"),
     ``Phi = -log(1 + e_t / error_scale)`` ("error": the estimate's error ``e_t`` against the
     true target, a privileged potential that only the simulator can compute, like the success
     term; the policy's observation is unchanged) or no shaping ("sparse"). ``Phi`` of a
     terminal state is 0, which keeps the shaping potential-based (Ng et al. 1999) also when an
-    episode ends on success.
+    episode ends on success. The accuracy term (off by default: ``w_accuracy = 0`` leaves every
+    reward bit for bit as before) is not a potential difference: it pays at every epoch for an
+    accurate estimate, so it changes what the optimal policy does after a success (privileged,
+    like the "error" potential; added for every ``kind``).
     """
 
     kind: RewardKind = "rigidity"
@@ -497,6 +501,14 @@ class RewardConfig:
     """[m] the "error" potential is ``-log(1 + e / error_scale)``: about linear in the error
     below this (the success radius by default), logarithmic beyond, so that a mirror estimate
     500 m off does not dwarf the success term"""
+    w_accuracy: float = 0.0
+    """weight of the per-epoch accuracy term ``-w_accuracy log(1 + e_t / accuracy_scale_m)``
+    (``e_t`` the estimate's error against the true target: privileged, computed by the
+    simulator), added for every reward kind; 0 (the default) turns it off, bit for bit"""
+    accuracy_scale_m: float = 5.0
+    """[m] the accuracy term's scale: about linear in the error below it, logarithmic beyond
+    (at the default, 8 m costs 0.96 w_accuracy per epoch, 0.5 m 0.095 w_accuracy); in
+    [1e-3, 1e4]"""
     rigidity_prune_k: int | None = 20
     """UAV vertices kept in the reward's framework (highest priority first); None keeps all"""
     rigidity_priority: Literal["rss", "recent", "fisher"] = "rss"
@@ -508,7 +520,7 @@ class RewardConfig:
 
     def __post_init__(self) -> None:
         _choice("kind", self.kind, REWARD_KINDS)
-        for name in ("w_shaping", "w_success", "w_time"):
+        for name in ("w_shaping", "w_success", "w_time", "w_accuracy"):
             value = getattr(self, name)
             _store(self, name, _at_most(name, value, _non_negative(name, value), MAX_WEIGHT))
         g = _store(self, "gamma", _finite("gamma", self.gamma))
@@ -516,6 +528,11 @@ class RewardConfig:
             _fail("gamma", self.gamma, "must lie in (0, 1]")
         for name in ("rigidity_scale", "fim_scale", "error_scale"):
             _store(self, name, _in_range(name, getattr(self, name), 1e-6, 1e9))
+        _store(
+            self,
+            "accuracy_scale_m",
+            _in_range("accuracy_scale_m", self.accuracy_scale_m, 1e-3, 1e4, "m"),
+        )
         if self.rigidity_prune_k is not None:
             _store(
                 self,

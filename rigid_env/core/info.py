@@ -20,19 +20,26 @@ which Python's own ``int``/``float``/``bool`` lack.
 | ``reward_shaping``   | float64       | weighted shaping term of the step's reward (0 at reset)|
 | ``reward_success``   | float64       | weighted success term (0 at reset)                     |
 | ``reward_time``      | float64       | weighted time cost ``-w_time`` (0 at reset)            |
+| ``reward_accuracy``  | float64       | accuracy term ``-w_accuracy log1p(e / scale)`` (0 at   |
+|                      |               | reset; 0 with the default ``w_accuracy = 0``)          |
 
-The reward terms sum to the step's reward. Earlier releases kept the terms in a nested
-``info["reward_terms"]`` dict, present only after a step, and ``search_time_s`` was absent until
-reached; neither fits the fixed-keys rule, so the nested dict is gone (:func:`reward_terms`
-rebuilds it from an info) and ``search_time_s`` is always there.
+The reward terms sum to the step's reward. The task return of the training curves
+(``curves.csv``'s ``task_return``) sums :data:`TASK_TERMS` only: the return without the shaping
+and accuracy terms, which are training options (docs/method.md section 6).
+
+Earlier releases kept the terms in a nested ``info["reward_terms"]`` dict, present only after a
+step, and ``search_time_s`` was absent until reached; neither fits the fixed-keys rule, so the
+nested dict is gone (:func:`reward_terms` rebuilds it from an info) and ``search_time_s`` is
+always there.
 
 Why +inf and not NaN for "not reached": Gymnasium's ``check_env`` compares the infos of two
 runs with the same seed with ``==`` / ``np.allclose``, for which NaN differs from itself, so a
 NaN in the info fails Gymnasium's own checker; +inf equals itself and reads as "no finite
 search time (yet)". :func:`search_time` gives None for it.
 
->>> reward_terms({"reward_shaping": 0.5, "reward_success": 1.0, "reward_time": -0.01})
-{'shaping': 0.5, 'success': 1.0, 'time': -0.01}
+>>> reward_terms({"reward_shaping": 0.5, "reward_success": 1.0, "reward_time": -0.01,
+...               "reward_accuracy": -0.2})
+{'shaping': 0.5, 'success': 1.0, 'time': -0.01, 'accuracy': -0.2}
 """
 
 from __future__ import annotations
@@ -41,10 +48,15 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
-__all__ = ["INFO_KEYS", "REWARD_TERMS", "reward_terms", "search_time"]
+__all__ = ["INFO_KEYS", "REWARD_TERMS", "TASK_TERMS", "reward_terms", "search_time"]
 
-REWARD_TERMS: tuple[str, ...] = ("shaping", "success", "time")
+REWARD_TERMS: tuple[str, ...] = ("shaping", "success", "time", "accuracy")
 """The reward terms, each in the info as ``reward_<term>``."""
+
+TASK_TERMS: tuple[str, ...] = ("success", "time")
+"""The terms of the task return (``curves.csv``'s ``task_return``): the success and time terms,
+the same scale whatever the reward's shaping kind and accuracy weight (both training options;
+docs/method.md section 6)."""
 
 INFO_KEYS: tuple[str, ...] = (
     "epoch",

@@ -194,7 +194,7 @@ class Simulation:
             self.error, self.search_epoch, self.kept_idx, self.kept_pri, self.kept_n,
             self.frame, self.frame_n, self.potential, self.sigma_k, self.done,
         )  # fmt: skip
-        self._no_out = np.zeros((5, B))
+        self._no_out = np.zeros((6, B))
 
     # ------------------------------------------------------------------ episodes
     def reset(self, idx: Sequence[int] | IntArray, rngs: Sequence[np.random.Generator]) -> None:
@@ -259,13 +259,14 @@ class Simulation:
         if ended:
             raise RuntimeError(f"step() called on ended episodes {ended}: reset them")
         rc = self.reward_config
-        out = np.zeros((5, idx.size))
+        out = np.zeros((6, idx.size))
         self._epoch(idx, np.ascontiguousarray(headings, dtype=np.float64), out)
         terminated, truncated = out[3] > 0.0, out[4] > 0.0
         terms = {
             "shaping": out[1],
             "success": rc.w_success * out[2],
             "time": np.full(idx.size, -rc.w_time),
+            "accuracy": out[5],
         }
         return StepResult(out[0], terms, terminated, truncated)
 
@@ -284,7 +285,8 @@ class Simulation:
     def _epoch(self, idx: IntArray, headings: FloatArray | None, out: FloatArray) -> None:
         """One epoch of ``idx`` in the kernel: fly (unless a reset), measure, estimate, reward.
 
-        ``out`` (5, b) receives the reward, shaping, success, terminated and truncated.
+        ``out`` (6, b) receives the reward, shaping, success, terminated, truncated and the
+        accuracy term.
         """
         fly = headings is not None
         new = self._no_headings if headings is None else headings

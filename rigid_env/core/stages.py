@@ -88,6 +88,8 @@ def stage_params(
         "rigidity_scale",
         "fim_scale",
         "error_scale",
+        "w_accuracy",
+        "accuracy_scale_m",
     ):
         rw[name] = getattr(reward, name)
     tm = r["termination"]

@@ -137,14 +137,16 @@ class RSSLocalizationEnv(gym.Env[np.ndarray, np.ndarray]):
     the block rule and the layout).
 
     ## Rewards
-    ``r_t = w_shaping (gamma Phi(s_{t+1}) - Phi(s_t)) + w_success [e_t <= 50 m] - w_time``
-    (:class:`~rigid_env.core.config.RewardConfig`). ``Phi = sigma_k / rigidity_scale`` of the
-    pruned rigidity framework (the ``rigidity_prune_k`` highest-RSS measurement positions plus
-    a target vertex at the estimate), ``log det J / fim_scale`` for ``kind="fim"``,
+    ``r_t = w_shaping (gamma Phi(s_{t+1}) - Phi(s_t)) + w_success [e_t <= 50 m] - w_time
+    - w_accuracy log(1 + e_t / accuracy_scale_m)`` (:class:`~rigid_env.core.config.RewardConfig`;
+    the accuracy term, privileged like the "error" potential, is off by default).
+    ``Phi = sigma_k / rigidity_scale`` of the pruned rigidity framework (the
+    ``rigidity_prune_k`` highest-RSS measurement positions plus a target vertex at the
+    estimate), ``log det J / fim_scale`` for ``kind="fim"``,
     ``-log(1 + e_t / error_scale)`` for ``kind="error"`` (privileged: the estimate's error
     against the true target, which the simulator knows and the observation does not show), or
     0 for ``kind="sparse"``; ``Phi`` of a terminal state is 0. Each weighted term is in the info as
-    ``reward_shaping``, ``reward_success`` and ``reward_time``.
+    ``reward_shaping``, ``reward_success``, ``reward_time`` and ``reward_accuracy``.
 
     ## Starting State
     UAV ``i`` at ``start_positions_m[i]`` (default (-125, -125 + 2.5 i)) with heading
@@ -184,7 +186,8 @@ class RSSLocalizationEnv(gym.Env[np.ndarray, np.ndarray]):
     | ``search_time_s`` | float | time of the first success [s]; +inf until reached |
     | ``reward_shaping`` | float | the step's weighted shaping term (0 at reset) |
     | ``reward_success`` | float | the step's weighted success term (0 at reset) |
-    | ``reward_time`` | float | the step's time cost ``-w_time`` (0 at reset); the three sum to r |
+    | ``reward_time`` | float | the step's time cost ``-w_time`` (0 at reset) |
+    | ``reward_accuracy`` | float | the step's accuracy term (0 at reset); the four sum to r |
 
     Heuristic planners read :attr:`state` (a :class:`~rigid_env.core.state.PlannerState`), which
     never holds the true target.

@@ -15,7 +15,7 @@ from torchrl.envs.utils import check_env_specs  # noqa: E402
 
 import rigid_env  # noqa: E402
 from rigid_env import ENV_ID  # noqa: E402
-from rigid_env.core.info import INFO_KEYS  # noqa: E402
+from rigid_env.core.info import INFO_KEYS, REWARD_TERMS  # noqa: E402
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning", "ignore::UserWarning")
 
@@ -32,7 +32,7 @@ def test_gym_env_with_infos() -> None:
     # +inf exactly while the search has not succeeded
     ok = td["next", "is_success"].reshape(-1)
     torch.testing.assert_close(torch.isinf(td["next", "search_time_s"]).reshape(-1), ~ok)
-    total = td["next", "reward_shaping"] + td["next", "reward_success"] + td["next", "reward_time"]
+    total = sum(td["next", f"reward_{t}"] for t in REWARD_TERMS)
     torch.testing.assert_close(total.float(), td["next", "reward"].squeeze(-1).float())
     env.close()
 

@@ -125,9 +125,10 @@ def _epoch_one(
         out[2, j] = 1.0 if success else 0.0
         out[3, j] = 1.0 if terminated else 0.0
         out[4, j] = 1.0 if truncated else 0.0
-        reward, shaping = shaped_reward(rw, phi, phi_prev[e], success, terminated)
+        reward, shaping, accuracy = shaped_reward(rw, phi, phi_prev[e], success, terminated, err)
         out[0, j] = reward
         out[1, j] = shaping
+        out[5, j] = accuracy
     phi_prev[e] = phi
 
 
@@ -170,8 +171,9 @@ def epoch_batch(
         search region (x_min, x_max, y_min, y_max).
     params : ndarray of shape (1,), dtype :data:`~rigid_env.core.kernels.stages.PARAMS_DTYPE`
         Every stage's named parameters.
-    out : ndarray of shape (5, b)
-        Written after a step: reward, shaping term, success, terminated, truncated.
+    out : ndarray of shape (6, b)
+        Written after a step: reward, shaping term, success, terminated, truncated, accuracy
+        term.
     """
     for j in prange(idx.shape[0]):
         _epoch_one(idx[j], fly, new_headings[j], step_m, state, const, params, j, out)

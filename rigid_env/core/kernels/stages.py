@@ -15,7 +15,8 @@ in this order for every epoch:
 3. :func:`update_estimate` (estimator model): add the epoch's measurements to the likelihood
    grid, refit, and the Cramer-Rao covariance, under the model the estimator assumes.
 4. :func:`update_framework`, :func:`potential` and :func:`shaped_reward` (reward): the
-   reward's rigidity framework (its pruning queue), the potential ``Phi`` and the step's reward.
+   reward's rigidity framework (its pruning queue), the potential ``Phi`` and the step's reward
+   (with its accuracy term).
 5. :func:`terminate` (termination): success, terminated and truncated.
 
 The record is built once per env by :func:`rigid_env.core.stages.stage_params` from the
@@ -111,6 +112,8 @@ REWARD_DTYPE = np.dtype(
         ("rigidity_scale", "f8"),
         ("fim_scale", "f8"),
         ("error_scale", "f8"),
+        ("w_accuracy", "f8"),
+        ("accuracy_scale_m", "f8"),
     ]
 )
 """The reward (:class:`rigid_env.core.config.RewardConfig`'s fields of the same names)."""
@@ -367,18 +370,26 @@ def potential(
 
 @cached_njit(error_model="numpy")
 def shaped_reward(
-    rw, phi: float, phi_prev: float, success: bool, terminated: bool
-) -> tuple[float, float]:
-    """Reward: ``(reward, shaping)`` of a step from ``Phi`` before and after.
+    rw, phi: float, phi_prev: float, success: bool, terminated: bool, err: float
+) -> tuple[float, float, float]:
+    """Reward: ``(reward, shaping, accuracy)`` of a step from ``Phi`` before and after.
 
     ``shaping = w_shaping (gamma Phi' - Phi)`` with ``Phi' = 0`` at a terminal state (the
     shaping stays potential-based, method.md section 6; none with :data:`REWARD_SPARSE`);
-    ``reward = shaping + w_success [success] - w_time``.
+    ``accuracy = -w_accuracy log(1 + err / accuracy_scale_m)`` (``err`` against the true target:
+    privileged; every kind; not computed, 0, when ``w_accuracy`` is 0, so that the reward is
+    then bit for bit the one without the term); ``reward = shaping + w_success [success] -
+    w_time + accuracy``.
     """
     shaping = 0.0
     if rw.kind != REWARD_SPARSE:
         shaping = rw.w_shaping * (rw.gamma * (0.0 if terminated else phi) - phi_prev)
-    return shaping + rw.w_success * (1.0 if success else 0.0) - rw.w_time, shaping
+    reward = shaping + rw.w_success * (1.0 if success else 0.0) - rw.w_time
+    accuracy = 0.0
+    if rw.w_accuracy > 0.0:
+        accuracy = -rw.w_accuracy * math.log1p(err / rw.accuracy_scale_m)
+        reward += accuracy
+    return reward, shaping, accuracy
 
 
 @cached_njit(error_model="numpy")
