@@ -90,6 +90,9 @@ RUNS=(
   "models/RSSSearchTeam8-v0/mappo-sparse-s2 rigid_env/RSSSearchTeam8-v0 mappo sparse 2 --steps 5000000"
   "models/RSSSearchTeam-v0/ippo-sparse-s1 rigid_env/RSSSearchTeam-v0 ippo sparse 1 --steps 5000000"
   "models/RSSSearchTeam-v0/ippo-sparse-s2 rigid_env/RSSSearchTeam-v0 ippo sparse 2 --steps 5000000"
+  # accuracy after success (issue 21): the sparse reward plus the per-epoch accuracy term
+  # (--reward-w-accuracy, docs/method.md section 6), on the search task, 1M env steps
+  "models/RSSSearch-v0/central-sparse-acc-s0 $SEARCH central sparse 0 --reward-w-accuracy 0.2"
   "ablation/models/central-fim-g995-s0 $SEARCH central fim 0 --reward-gamma 0.995"
   "ablation/models/central-fim-ent0-s0 $SEARCH central fim 0 --ent-coef 0.0"
   "ablation/models/central-error-w5-s0 $SEARCH central error 0 --reward-w-shaping 5"
