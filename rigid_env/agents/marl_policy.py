@@ -23,7 +23,7 @@ import numpy as np
 
 from rigid_env._types import IntArray
 from rigid_env.agents.marl import MarlConfig, load_marl_actor, load_marl_run_config
-from rigid_env.agents.observation import observation_from_state
+from rigid_env.agents.observation import check_training_scenario, observation_from_state
 from rigid_env.baselines.base import BasePolicy
 from rigid_env.core.config import EstimatorConfig, ScenarioConfig
 from rigid_env.core.state import PlannerState
@@ -93,15 +93,10 @@ class MarlPolicy(BasePolicy):
         self.net, _ = _load(str(folder.resolve()), str(resolved), resolved.stat().st_mtime_ns)
 
     def check_scenario(self, scenario: ScenarioConfig) -> None:
-        """``ValueError`` when ``scenario`` does not fit the actor's observation or action."""
-        t = self.scenario
-        if scenario.num_uavs != t.num_uavs or scenario.num_headings != t.num_headings:
-            raise ValueError(
-                f"the MAPPO/IPPO run at {self.folder} was trained with num_uavs={t.num_uavs}, "
-                f"num_headings={t.num_headings}; the scenario has num_uavs={scenario.num_uavs}, "
-                f"num_headings={scenario.num_headings} (the observation and the action sizes "
-                "depend on both): evaluate it on its training scenario"
-            )
+        """``ValueError`` when ``scenario`` does not fit the actor's observation or action; a
+        warning when it is another scenario of the same sizes
+        (:func:`~rigid_env.agents.observation.check_training_scenario`)."""
+        check_training_scenario(f"the MAPPO/IPPO run at {self.folder}", self.scenario, scenario)
 
     def check_estimator(self, estimator: EstimatorConfig) -> None:
         """As :meth:`rigid_env.agents.ppo_policy.PPOPolicy.check_estimator`: the likelihood image

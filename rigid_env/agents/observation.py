@@ -16,18 +16,22 @@ argument.
 
 from __future__ import annotations
 
+import dataclasses
+import warnings
+
 import numpy as np
 
 from rigid_env.core.config import (
     EstimatorConfig,
     ObservationConfig,
     ObservationKind,
+    ScenarioConfig,
     estimator_for,
 )
 from rigid_env.core.observation import ObservationBuilder
 from rigid_env.core.state import PlannerState
 
-__all__ = ["observation_from_state"]
+__all__ = ["check_training_scenario", "observation_from_state"]
 
 
 def observation_from_state(
@@ -78,3 +82,29 @@ def observation_from_state(
     if isinstance(observation, str):
         observation = ObservationConfig(observation=observation)
     return ObservationBuilder(state.config, est, observation).from_state(state)
+
+
+def check_training_scenario(what: str, trained: ScenarioConfig, scenario: ScenarioConfig) -> None:
+    """A trained policy (``what``: "the PPO model at <path>", ...) against the scenario it is
+    asked to run: ``ValueError`` when the observation or action sizes differ (``num_uavs``,
+    ``num_headings``), naming both; a ``UserWarning`` naming the fields when the scenario differs
+    otherwise (it runs, off its training distribution: a model of the paper's fixed target on
+    uniform targets is one such experiment). ``horizon_epochs`` is left out of the warning: the
+    harness's timing episodes are shorter by design."""
+    if scenario.num_uavs != trained.num_uavs or scenario.num_headings != trained.num_headings:
+        raise ValueError(
+            f"{what} was trained with num_uavs={trained.num_uavs}, "
+            f"num_headings={trained.num_headings}; the scenario has num_uavs={scenario.num_uavs}, "
+            f"num_headings={scenario.num_headings} (the observation and the action sizes depend "
+            "on both): evaluate it on its training scenario"
+        )
+    a, b = dataclasses.asdict(trained), dataclasses.asdict(scenario)
+    differ = [k for k in a if k != "horizon_epochs" and a[k] != b.get(k)]
+    if differ:
+        fields = ", ".join(f"{k}={b.get(k)!r} (trained: {a[k]!r})" for k in differ)
+        warnings.warn(
+            f"{what} runs on a scenario it was not trained on: {fields}; its numbers are "
+            "off its training distribution",
+            UserWarning,
+            stacklevel=3,
+        )

@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from rigid_env._types import IntArray
-from rigid_env.agents.observation import observation_from_state
+from rigid_env.agents.observation import check_training_scenario, observation_from_state
 from rigid_env.agents.ppo import TrainConfig, check_device, load_run_config
 from rigid_env.agents.train_bounds import available_cores
 from rigid_env.baselines.base import BasePolicy
@@ -143,15 +143,10 @@ class PPOPolicy(BasePolicy):
         )
 
     def check_scenario(self, scenario: ScenarioConfig) -> None:
-        """``ValueError`` when ``scenario`` does not fit the model's observation or action."""
-        t = self.scenario
-        if scenario.num_uavs != t.num_uavs or scenario.num_headings != t.num_headings:
-            raise ValueError(
-                f"the PPO model at {self.path} was trained with num_uavs={t.num_uavs}, "
-                f"num_headings={t.num_headings}; the scenario has num_uavs="
-                f"{scenario.num_uavs}, num_headings={scenario.num_headings} (its observation "
-                "and action sizes depend on both): evaluate it with the training values"
-            )
+        """``ValueError`` when ``scenario`` does not fit the model's observation or action; a
+        warning when it is another scenario of the same sizes
+        (:func:`~rigid_env.agents.observation.check_training_scenario`)."""
+        check_training_scenario(f"the PPO model at {self.path}", self.scenario, scenario)
 
     def check_estimator(self, estimator: EstimatorConfig) -> None:
         """``ValueError`` when the model reads the likelihood image and ``estimator``'s grid
