@@ -93,6 +93,7 @@ RUNS=(
   # accuracy after success (issue 21): the sparse reward plus the per-epoch accuracy term
   # (--reward-w-accuracy, docs/method.md section 6), on the search task, 1M env steps
   "models/RSSSearch-v0/central-sparse-acc-s0 $SEARCH central sparse 0 --reward-w-accuracy 0.2"
+  "models/RSSSearch-v0/mappo-sparse-acc-s0 $SEARCH mappo sparse 0 --steps 3000000 --reward-w-accuracy 0.5 --reward-accuracy-scale-m 2"
   "ablation/models/central-fim-g995-s0 $SEARCH central fim 0 --reward-gamma 0.995"
   "ablation/models/central-fim-ent0-s0 $SEARCH central fim 0 --ent-coef 0.0"
   "ablation/models/central-error-w5-s0 $SEARCH central error 0 --reward-w-shaping 5"
