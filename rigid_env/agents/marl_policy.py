@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from rigid_env._types import IntArray
+from rigid_env.agents.handoff import DEFAULT_HANDOFF_CRLB_M, Handoff
 from rigid_env.agents.marl import MarlConfig, load_marl_actor, load_marl_run_config
 from rigid_env.agents.observation import check_training_scenario, observation_from_state
 from rigid_env.baselines.base import BasePolicy
@@ -50,6 +51,13 @@ class MarlPolicy(BasePolicy):
         the policy's own generator (seeded by :meth:`reset`).
     torch_threads : int or None
         torch's intra-op threads in this process (None: leave them).
+    handoff : str or None
+        A planner ("fim", ...) that flies the rest of the episode from the first epoch at which
+        the estimate's Cramer-Rao radius is at most ``handoff_crlb_m`` (default 50 m): the
+        learned policy searches, the planner refines (:mod:`rigid_env.agents.handoff`). None
+        (default): the learned policy flies the whole episode.
+    handoff_crlb_m : float
+        The Cramer-Rao radius of the handoff [m].
 
     Raises
     ------
@@ -63,9 +71,16 @@ class MarlPolicy(BasePolicy):
     name = "marl"
 
     def __init__(
-        self, path: str | Path, *, deterministic: bool = True, torch_threads: int | None = 1
+        self,
+        path: str | Path,
+        *,
+        deterministic: bool = True,
+        torch_threads: int | None = 1,
+        handoff: str | None = None,
+        handoff_crlb_m: float = DEFAULT_HANDOFF_CRLB_M,
     ) -> None:
         super().__init__()
+        self.handoff = Handoff(handoff, handoff_crlb_m)
         p = Path(path)
         if p.is_dir():
             folder, model = p, p / "model.pt"
@@ -97,6 +112,7 @@ class MarlPolicy(BasePolicy):
         warning when it is another scenario of the same sizes
         (:func:`~rigid_env.agents.observation.check_training_scenario`)."""
         check_training_scenario(f"the MAPPO/IPPO run at {self.folder}", self.scenario, scenario)
+        self.handoff.check_scenario(scenario)
 
     def check_estimator(self, estimator: EstimatorConfig) -> None:
         """As :meth:`rigid_env.agents.ppo_policy.PPOPolicy.check_estimator`: the likelihood image
@@ -127,7 +143,14 @@ class MarlPolicy(BasePolicy):
         )
         return per_agent
 
+    def reset(self, seed: int | None = None) -> None:
+        """Start an episode (and the handoff planner's, with the same seed)."""
+        super().reset(seed)
+        self.handoff.reset(seed)
+
     def _decide(self, state: PlannerState) -> IntArray:
+        if self.handoff.take(state):  # the estimate is confident: the planner flies on
+            return np.asarray(self.handoff.decide(state), dtype=np.int64)
         import torch
 
         obs = self.observation(state)

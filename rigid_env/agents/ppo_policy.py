@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from rigid_env._types import IntArray
+from rigid_env.agents.handoff import DEFAULT_HANDOFF_CRLB_M, Handoff
 from rigid_env.agents.observation import check_training_scenario, observation_from_state
 from rigid_env.agents.ppo import TrainConfig, check_device, load_run_config
 from rigid_env.agents.train_bounds import available_cores
@@ -75,6 +76,13 @@ class PPOPolicy(BasePolicy):
     torch_threads : int or None
         Set torch's intra-op threads of this process (the harness runs one episode per
         process; 1 avoids oversubscribing the CPU); None leaves torch's setting alone.
+    handoff : str or None
+        A planner ("fim", ...) that flies the rest of the episode from the first epoch at which
+        the estimate's Cramer-Rao radius is at most ``handoff_crlb_m`` (default 50 m): the
+        learned policy searches, the planner refines (:mod:`rigid_env.agents.handoff`). None
+        (default): the learned policy flies the whole episode.
+    handoff_crlb_m : float
+        The Cramer-Rao radius of the handoff [m].
 
     Raises
     ------
@@ -108,8 +116,11 @@ class PPOPolicy(BasePolicy):
         deterministic: bool = True,
         device: str = "cpu",
         torch_threads: int | None = 1,
+        handoff: str | None = None,
+        handoff_crlb_m: float = DEFAULT_HANDOFF_CRLB_M,
     ) -> None:
         super().__init__()
+        self.handoff = Handoff(handoff, handoff_crlb_m)
         check_device("device", device)
         if torch_threads is not None:
             cores = available_cores()
@@ -147,6 +158,7 @@ class PPOPolicy(BasePolicy):
         warning when it is another scenario of the same sizes
         (:func:`~rigid_env.agents.observation.check_training_scenario`)."""
         check_training_scenario(f"the PPO model at {self.path}", self.scenario, scenario)
+        self.handoff.check_scenario(scenario)
 
     def check_estimator(self, estimator: EstimatorConfig) -> None:
         """``ValueError`` when the model reads the likelihood image and ``estimator``'s grid
@@ -185,7 +197,14 @@ class PPOPolicy(BasePolicy):
         )
         return central if self.mode == "central" else per_agent
 
+    def reset(self, seed: int | None = None) -> None:
+        """Start an episode (and the handoff planner's, with the same seed)."""
+        super().reset(seed)
+        self.handoff.reset(seed)
+
     def _decide(self, state: PlannerState) -> IntArray:
+        if self.handoff.take(state):  # the estimate is confident: the planner flies on
+            return np.asarray(self.handoff.decide(state), dtype=np.int64)
         obs = self.observation(state)
         if self.deterministic:
             action, _ = self.model.predict(obs, deterministic=True)
