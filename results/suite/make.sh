@@ -2,7 +2,7 @@
 # Reproduce results/suite: train the suite's PPO models, pick each scenario's learned entry on
 # validation episodes (rigid-env select), then evaluate every reference policy and the models on
 # every scenario and write the leaderboard (rigid-env suite).
-# Usage: bash results/suite/make.sh [train|select|evaluate|ablation|heldout|all]   (default: all)
+# Usage: bash results/suite/make.sh [train|select|evaluate|accuracy|ablation|heldout|all] (default: all)
 # Episode sets (base seeds, rigid_env/evaluation/config.py): the leaderboard's 0
 # (LEADERBOARD_BASE_SEED), the held-out check's 1 (HELDOUT_BASE_SEED), the selection's
 # validation episodes 2 (VALIDATION_BASE_SEED); their episode seeds are disjoint
@@ -163,6 +163,25 @@ if [[ $stage == ablation || $stage == all ]]; then
     rigid-env evaluate "${pol[@]}" --scenario $SEARCH --episodes 250 --timing-episodes 0 \
       --workers 2 --no-progress --force --out "$ABLATION"
   fi
+fi
+if [[ $stage == accuracy || $stage == all ]]; then
+  # accuracy after success (issue 21): each team's and the search task's MAPPO run (seed 0) with
+  # and without the handoff to the FIM planner once the estimate's Cramer-Rao radius is at most
+  # 50 m (rigid_env/agents/handoff.py; the radius picked on validation episodes), beside FIM, on
+  # the leaderboard's own 250 episodes (base seed 0), so their T80 and final RMSE compare with
+  # the board's
+  for slug in RSSSearch-v0 RSSSearchTeam-v0 RSSSearchTeam8-v0; do
+    run=$MODELS/$slug/mappo-sparse-s0
+    [[ -f $run/model.pt ]] || { echo "accuracy: no $run/model.pt yet, skipped"; continue; }
+    dir=$OUT/accuracy/$slug
+    if [[ -d $dir/episodes ]]; then
+      rigid-env evaluate --resume --out "$dir" --no-progress
+    else
+      rigid-env evaluate --scenario "rigid_env/$slug" --policy "mappo=marl:path=$run" \
+        --policy "mappo+fim=marl:path=$run,handoff=fim" --policy fim --episodes 250 \
+        --timing-episodes 0 --workers 2 --no-progress --force --out "$dir"
+    fi
+  done
 fi
 if [[ $stage == heldout || $stage == all ]]; then
   # the leaderboard without a selection picks the best of 14 search-task runs on its own episodes,
