@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 
 import rigid_env.evaluation.selection as selection_mod
+from rigid_env import SCENARIOS
 from rigid_env.cli import main
 from rigid_env.evaluation import COLUMNS, PolicySpec, episode_seed
 from rigid_env.evaluation.config import (
@@ -179,6 +180,15 @@ def test_the_suite_takes_the_pick_made_on_validation_not_the_best_on_its_own_epi
     assert "| ppo-a | 2 | 5, 4 | 4.5 ± 0.7 | 4.0 ± 1.4 |" in text
     assert "| ppo-b | 1 | 3 | 3.0 | > 10 |" in text
     assert "validation episodes (base seed 2" in text
+    # the overview (the project README's table) shows the pick, not the leaderboard's fastest
+    rows = (suite / "overview.md").read_text().splitlines()
+    assert len(rows) == 3 and rows[2].startswith(f"| {SCENARIOS[SCEN].title} |")
+    cells = [c.strip() for c in rows[2].strip("|").split("|")]
+    assert cells[2].endswith("`ppo-a-s1`") and cells[2].startswith("4 (")
+    assert cells[3].startswith("6 (") and cells[3].endswith("`fim`")
+    assert cells[6] == "2 [" + cells[6].split("[", 1)[1] and "(picked on validation)" in cells[6]
+    assert "\n".join(rows) in text  # the suite README carries it too
+    assert old["policies"]["ppo-b-s0"]["learned"] and not old["policies"]["fim"]["learned"]
 
 
 def test_the_suite_refuses_a_selection_made_on_leaderboard_or_held_out_episodes(

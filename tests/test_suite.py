@@ -125,3 +125,17 @@ def test_best_learned_against_the_best_planner_is_a_paired_difference() -> None:
     # the oracle is never the planner, and without a learned policy there is no comparison
     assert best_learned_vs_planner({"oracle": 1.0, "fim": 2.0}, boot, set(), {}) is None
     assert best_learned_vs_planner({"oracle": 1.0, "ppo-a": 2.0}, boot, {"ppo-a"}, {}) is None
+
+
+def test_the_readme_shows_the_committed_leaderboards_overview() -> None:
+    """The project README's suite table is results/suite/overview.md, spliced in by
+    `bash results/suite/make.sh readme`, and that file is the committed leaderboard's."""
+    root = Path(__file__).resolve().parents[1]
+    readme = (root / "README.md").read_text()
+    shown = readme.split("<!-- suite-overview:begin -->", 1)[1]
+    shown = shown.split("<!-- suite-overview:end -->", 1)[0].strip()
+    overview = (root / "results" / "suite" / suite_mod.OVERVIEW_FILE).read_text().strip()
+    assert shown == overview
+    board = json.loads((root / "results" / "suite" / "leaderboard.json").read_text())
+    assert suite_mod.overview_table(board).strip() == overview
+    assert len(overview.splitlines()) == 2 + len(board["scenarios"])

@@ -2,7 +2,7 @@
 # Reproduce results/suite: train the suite's PPO models, pick each scenario's learned entry on
 # validation episodes (rigid-env select), then evaluate every reference policy and the models on
 # every scenario and write the leaderboard (rigid-env suite).
-# Usage: bash results/suite/make.sh [train|select|evaluate|accuracy|ablation|heldout|all] (default: all)
+# Usage: bash results/suite/make.sh [train|select|evaluate|accuracy|ablation|heldout|readme|all] (default: all)
 # Episode sets (base seeds, rigid_env/evaluation/config.py): the leaderboard's 0
 # (LEADERBOARD_BASE_SEED), the held-out check's 1 (HELDOUT_BASE_SEED), the selection's
 # validation episodes 2 (VALIDATION_BASE_SEED); their episode seeds are disjoint
@@ -199,4 +199,19 @@ if [[ $stage == heldout || $stage == all ]]; then
     rigid-env evaluate "${pol[@]}" --scenario $SEARCH --seed 1 --episodes 250 --timing-episodes 0 \
       --workers 2 --no-progress --force --out "$HELDOUT"
   fi
+fi
+if [[ $stage == readme || $stage == all ]]; then
+  # the project README's suite table is overview.md (written by rigid-env suite), spliced
+  # between its suite-overview markers (tests/test_contributing.py checks that they agree)
+  python - "$OUT/overview.md" README.md <<'PY'
+import sys
+from pathlib import Path
+
+table, readme = Path(sys.argv[1]).read_text().strip(), Path(sys.argv[2])
+begin, end = "<!-- suite-overview:begin -->", "<!-- suite-overview:end -->"
+text = readme.read_text()
+head, rest = text.split(begin, 1)
+_, tail = rest.split(end, 1)
+readme.write_text(f"{head}{begin}\n{table}\n{end}{tail}")
+PY
 fi

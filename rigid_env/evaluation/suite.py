@@ -8,6 +8,9 @@ and figures; resumable and parallel like ``rigid-env evaluate``), then writes th
   the mean decision time (each with its 95 % interval) and the normalised score
   ``(T80_random - T80) / (T80_random - T80_oracle)`` (1 = the oracle, 0 = random flight);
 * ``README.md``: the same as tables, with the commands;
+* ``overview.md``: one row per scenario (:func:`overview_table`: the oracle, the learned entry,
+  the best planner, random, the final RMSE beside FIM's and the paired difference), the table
+  that the project README shows;
 * ``scores.png``: the normalised scores, one group of bars per scenario.
 
 The policies are the references (:data:`REFERENCE_POLICIES`: the cheating ``oracle``, ``random``,
@@ -72,6 +75,7 @@ from rigid_env.evaluation.policies import LEARNED_POLICIES, PolicySpec
 from rigid_env.fileio import TOOL_KEY, FolderLock, atomic_write, check_owner
 
 __all__ = [
+    "OVERVIEW_FILE",
     "REFERENCE_POLICIES",
     "SELECTION_FILE",
     "SuiteConfig",
@@ -81,6 +85,7 @@ __all__ = [
     "method_of",
     "method_stats",
     "model_policies",
+    "overview_table",
     "read_selection",
     "resume_config",
     "run_suite",
@@ -710,6 +715,8 @@ def _scenario_board(
     learned = {
         label for label, s in summary["policies"].items() if s.get("name") in LEARNED_POLICIES
     }
+    for label, row in board.items():
+        row["learned"] = label in learned
     at60 = {label: (row["success_rate_60s"] or 0.0) for label, row in board.items()}
     picked: dict[str, Any] | None = None
     if selection is not None:
@@ -860,8 +867,91 @@ def build_leaderboard(
         board["failed_episodes"] += [{"scenario": sid, **f} for f in entry["failed_episodes"]]
     _write_json(out / "leaderboard.json", board)
     atomic_write(out / "README.md", _markdown(board, out).encode())
+    atomic_write(out / OVERVIEW_FILE, (overview_table(board) + "\n").encode())
     _plot(board, out / "scores.png")
     return board
+
+
+OVERVIEW_FILE = "overview.md"
+"""The one-table summary of :func:`overview_table` (the project README shows it)."""
+
+
+def _learned_entry(sc: Mapping[str, Any]) -> str | None:
+    """A scenario's learned entry: the comparison's learned run (picked on validation where a
+    selection was given), else the learned run of the best score; None without one."""
+    cmp = sc.get("best_learned_vs_planner")
+    if cmp is not None:
+        return str(cmp["learned"])
+    runs = [
+        (k, v) for k, v in sc["policies"].items() if _is_learned(k, v) and v["score"] is not None
+    ]
+    return max(runs, key=lambda kv: kv[1]["score"])[0] if runs else None
+
+
+def _planner_rank(label: str, row: Mapping[str, Any]) -> tuple[float, float, str]:
+    t = math.inf if row["t80_s"] is None else float(row["t80_s"])
+    return t, -(row.get("success_rate_60s") or 0.0), label
+
+
+def overview_table(board: Mapping[str, Any]) -> str:
+    """One row per scenario: T80 [s] (normalised score) of the oracle, the learned entry, the
+    best planner and random, the learned entry's run and final RMSE beside FIM's, and the
+    paired T80 difference against the best planner with its 95 % interval (> 0: learned faster).
+
+    >>> sc = {"title": "t", "horizon_s": 200.0, "best_learned_vs_planner": None, "policies": {
+    ...     "oracle": {"t80_s": 40.0, "score": 1.0, "final_rmse_m": 0.7, "learned": False},
+    ...     "random": {"t80_s": 60.0, "score": 0.0, "final_rmse_m": 9.0, "learned": False},
+    ...     "fim": {"t80_s": 50.0, "score": 0.5, "final_rmse_m": 2.0, "learned": False},
+    ...     "ppo-a-s0": {"t80_s": None, "score": -0.1, "final_rmse_m": 12.0, "learned": True}}}
+    >>> print(overview_table({"scenarios": {"x": sc}}).splitlines()[-1])
+    | t | 40 | > 200 (-0.10) `ppo-a-s0` | 50 (0.50) `fim` | 60 | 12.0 / 2.0 | - |
+    """
+    lines = [
+        "| scenario | oracle (cheating) | learned entry | best planner | random "
+        "| final RMSE [m] learned / FIM | planner minus learned [s] |",
+        "|---|---|---|---|---|---|---|",
+    ]
+
+    def t80(p: Mapping[str, Any] | None, h: float, score: bool = True) -> str:
+        if p is None:
+            return "-"
+        text = _fmt(p["t80_s"], horizon=h)
+        return text if not score or p["score"] is None else f"{text} ({p['score']:.2f})"
+
+    for sc in board["scenarios"].values():
+        h = sc["horizon_s"]
+        pols = sc["policies"]
+        cmp = sc.get("best_learned_vs_planner")
+        entry = _learned_entry(sc)
+        planners = {k: v for k, v in pols.items() if not _is_learned(k, v) and k != "oracle"}
+        if cmp is not None:
+            best = str(cmp["planner"])
+        else:
+            # the comparison's rule (_best_by_t80): the lowest T80, then the higher success
+            # rate at 60 s, then the label
+            best = min(planners, key=lambda k: _planner_rank(k, pols[k])) if planners else None
+        lp = None if entry is None else pols[entry]
+        rmse = "-" if lp is None else _fmt(lp["final_rmse_m"], 1)
+        fim = pols.get("fim")
+        rmse += " / " + ("-" if fim is None else _fmt(fim["final_rmse_m"], 1))
+        if cmp is None:
+            diff = "-"
+        else:
+            lo, hi = cmp["difference_ci_s"]
+            diff = f"{cmp['difference_s']:.0f} [{lo:.0f}, {hi:.0f}]"
+            if cmp.get("picked_on") == "validation":
+                diff += " (picked on validation)"
+        cells = [
+            sc["title"],
+            t80(pols.get("oracle"), h, score=False),
+            "-" if entry is None else f"{t80(lp, h)} `{entry}`",
+            "-" if best is None else f"{t80(planners[best], h)} `{best}`",
+            t80(pols.get("random"), h, score=False),
+            rmse,
+            diff,
+        ]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
 
 
 def _fmt(v: Any, digits: int = 0, scale: float = 1.0, horizon: float | None = None) -> str:
@@ -1022,23 +1112,37 @@ def _markdown(board: dict[str, Any], out: Path) -> str:
         "",
         "![normalised scores](scores.png)",
         "",
+        "Overview (T80 [s], the normalised score in brackets; every run and interval is in the "
+        "scenario's table below):",
+        "",
+        overview_table(board),
+        "",
     ]
     return "\n".join(head) + leaderboard_tables(board) + "\n"
 
 
+_LEARNED_SERIES = "learned entry"
+
+
+def _is_learned(label: str, row: Mapping[str, Any]) -> bool:
+    # a leaderboard.json written before the "learned" field named its runs ppo-/marl-
+    return bool(row.get("learned", label.startswith(("ppo-", "marl-"))))
+
+
 def _plot(board: dict[str, Any], path: Path) -> None:
-    """Grouped bars of the normalised score: every reference policy, and the best PPO run of
-    each scenario (the tables list every run); the axis is cut at -1.5, lower scores are
-    printed at the cut."""
+    """Grouped bars of the normalised score: every reference policy, and each scenario's
+    learned entry (:func:`_learned_entry`: the run picked on validation where a selection was
+    given; the tables list every run); the axis is cut at -1.5, lower scores are printed at the
+    cut."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
     scen = list(board["scenarios"].items())
     refs = sorted(
-        {p for _, sc in scen for p in sc["policies"] if not p.startswith("ppo-")},
+        {p for _, sc in scen for p, v in sc["policies"].items() if not _is_learned(p, v)},
         key=lambda p: (p != "oracle", p != "random", p),
     )
-    series = [*refs, "PPO (best run)"]
+    series = [*refs, _LEARNED_SERIES]
     fig = Figure(figsize=(max(7.5, 1.9 * len(scen) + 2.5), 5.2), dpi=110)
     FigureCanvasAgg(fig)
     ax = fig.add_subplot(1, 1, 1)
@@ -1049,11 +1153,9 @@ def _plot(board: dict[str, Any], path: Path) -> None:
         xs, ys, lo, hi = [], [], [], []
         for i, (_, sc) in enumerate(scen):
             pols = sc["policies"]
-            if label == "PPO (best run)":
-                runs = [
-                    v for k, v in pols.items() if k.startswith("ppo-") and v["score"] is not None
-                ]
-                p = max(runs, key=lambda v: v["score"]) if runs else None
+            if label == _LEARNED_SERIES:
+                entry = _learned_entry(sc)
+                p = None if entry is None else pols[entry]
             else:
                 p = pols.get(label)
             if p is None or p["score"] is None:
