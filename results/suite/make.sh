@@ -130,7 +130,9 @@ train_one() {
 export -f train_one
 export OUT STEPS
 if [[ $stage == train || $stage == all ]]; then
-  printf '%s\n' "${RUNS[@]}" | xargs -P "$JOBS" -L 1 bash -c 'train_one "$@"' _
+  # ONLY=<regex>: train only the runs whose folder matches (e.g. ONLY='Team-v0/mappo')
+  printf '%s\n' "${RUNS[@]}" | grep -E -- "^[^ ]*(${ONLY:-.})" |
+    xargs -P "$JOBS" -L 1 bash -c 'train_one "$@"' _
 fi
 if [[ $stage == select || $stage == all ]]; then
   # every run of each scenario on 100 validation episodes (base seed 2, none of the leaderboard's):
