@@ -10,6 +10,8 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
+import torch  # stable-baselines3 brings it
+
 from rigid_env.agents.bench_train import ROLLOUT, TEAM_ROLLOUT, TEAM_RUNNERS, run_train_bench
 from rigid_env.agents.ppo import TrainConfig, make_vec_env
 from rigid_env.core.config import EstimatorConfig, RewardConfig, ScenarioConfig
@@ -77,6 +79,8 @@ def test_bench_marl_entries_and_their_goals(tmp_path: Path) -> None:
 
     pytest.importorskip("torchrl")
     team = [("gym-vector-alone", 4), ("marl-env-alone", 4), ("mappo", 4), ("ippo", 4)]
+    team.append(("mappo-torch2", 4))
+    threads = torch.get_num_threads()
     res = run_train_bench(tmp_path, cases=[], team_cases=team, team_timesteps=TEAM_ROLLOUT)
     rows = {r["entry"]: r for r in res["team"]["entries"]}
     assert set(rows) == {name for name, _ in team}
@@ -84,7 +88,10 @@ def test_bench_marl_entries_and_their_goals(tmp_path: Path) -> None:
         assert rows[name]["env_steps"] >= bt.MARL_ROLLOUTS * 4 * 32
         assert rows[name]["env_steps"] % (4 * 32) == 0
         assert rows[name]["agent_id"] == "onehot"
+    assert (rows["mappo"]["torch_threads"], rows["mappo-torch2"]["torch_threads"]) == (1, 2)
+    assert torch.get_num_threads() == threads  # the 2-thread entry gives the threads back
     goal = res["goal_mappo"]
+    assert goal["torch2_env_steps_per_s"] == rows["mappo-torch2"]["env_steps_per_s"]
     assert goal["env_steps_per_s"] == rows["mappo"]["env_steps_per_s"]
     assert goal["met"] == (goal["env_steps_per_s"] >= 10_000)
     env_goal = res["goal_marl_env"]

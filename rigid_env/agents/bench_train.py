@@ -24,7 +24,8 @@ that costs nothing). ``sb3-shared-batched-b2048`` is the batched entry with a mi
 :data:`SB3_LARGE_BATCH` (the goal's intent with other hyper-parameters). MAPPO and IPPO
 (``mappo``, ``ippo``: :func:`rigid_env.agents.marl.train_marl` with
 :class:`~rigid_env.agents.marl.MarlConfig`'s defaults,
-at least :data:`MARL_ROLLOUTS` rollouts) and the two batched envs alone (``gym-vector-alone``: the
+at least :data:`MARL_ROLLOUTS` rollouts; ``mappo-torch2``: the same with the update on two torch
+threads) and the two batched envs alone (``gym-vector-alone``: the
 Gymnasium vector env; ``marl-env-alone``: the TorchRL multi-agent view, stepped as a collector
 steps it) are entries too. A learner is
 one function in :data:`TEAM_RUNNERS` (name -> ``(n_envs, timesteps, scenario, reward,
@@ -72,6 +73,7 @@ TEAM_CASES: tuple[tuple[str, int], ...] = (
     ("gym-vector-alone", 1024),
     ("marl-env-alone", 1024),
     ("mappo", 512),
+    ("mappo-torch2", 512),
     ("ippo", 512),
     ("sb3-shared-pettingzoo", 16),
     ("sb3-shared-batched", 16),
@@ -164,23 +166,34 @@ MARL_ROLLOUTS = 3
 steps, 16,384 at the default 512 envs: far more than the SB3 entries')."""
 
 
-def _marl(algo: str) -> Callable[..., dict[str, Any]]:
-    """The runner of ``rigid-env train --algo <algo>`` with MarlConfig's defaults."""
+def _marl(algo: str, torch_threads: int = 1) -> Callable[..., dict[str, Any]]:
+    """The runner of ``rigid-env train --algo <algo>`` with MarlConfig's defaults
+    (``torch_threads``: the update's torch threads, ``--torch-threads``; the default is 1)."""
 
     def run(
         n_envs: int, timesteps: int, scenario: ScenarioConfig, reward: str, folder: Path
     ) -> dict[str, Any]:
+        import torch
+
         from rigid_env.agents.marl import MarlConfig, train_marl
         from rigid_env.core.config import RewardConfig
 
-        base = MarlConfig(algo=algo, n_envs=n_envs)  # type: ignore[arg-type]
+        base = MarlConfig(algo=algo, n_envs=n_envs, torch_threads=torch_threads)  # type: ignore[arg-type]
         steps = max(timesteps, MARL_ROLLOUTS * base.frames_per_batch)
         cfg = dataclasses.replace(
-            base, timesteps=steps, checkpoint_every=0, out=str(folder / f"{algo}-{n_envs}")
+            base,
+            timesteps=steps,
+            checkpoint_every=0,
+            out=str(folder / f"{algo}-{n_envs}-t{torch_threads}"),
         )
+        before = torch.get_num_threads()
         rew = RewardConfig(kind=reward)  # type: ignore[arg-type]
-        res = train_marl(cfg, scenario, reward=rew, progress=False)
+        try:
+            res = train_marl(cfg, scenario, reward=rew, progress=False)
+        finally:
+            torch.set_num_threads(before)  # the entries after this one keep the bench's threads
         return {
+            "torch_threads": torch_threads,
             "n_steps": cfg.n_steps,
             "batch_size": cfg.batch_size,
             "n_epochs": cfg.n_epochs,
@@ -252,6 +265,7 @@ TEAM_RUNNERS: dict[str, Callable[..., dict[str, Any]]] = {
     "gym-vector-alone": _env_alone("gym-vector"),
     "marl-env-alone": _env_alone("marl"),
     "mappo": _marl("mappo"),
+    "mappo-torch2": _marl("mappo", torch_threads=2),
     "ippo": _marl("ippo"),
     "sb3-shared-pettingzoo": _sb3_shared("pettingzoo"),
     "sb3-shared-batched": _sb3_shared("batched"),
@@ -322,6 +336,12 @@ def _marl_goals(rows: list[dict[str, Any]]) -> dict[str, Any]:
             "met": bool(rate >= 10_000),
             "stretch_met": bool(rate >= 25_000),
         }
+        if "mappo-torch2" in by:
+            # the same hyper-parameters with the update on both cores (--torch-threads 2): a
+            # run alone on the 2-core machine, not the training queue's two runs at a time
+            rate2 = by["mappo-torch2"]["env_steps_per_s"]
+            out["goal_mappo"]["torch2_env_steps_per_s"] = rate2
+            out["goal_mappo"]["torch2_met"] = bool(rate2 >= 10_000)
     if "marl-env-alone" in by and "gym-vector-alone" in by:
         ratio = by["marl-env-alone"]["env_steps_per_s"] / by["gym-vector-alone"]["env_steps_per_s"]
         out["goal_marl_env"] = {
