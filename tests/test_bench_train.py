@@ -20,8 +20,11 @@ from rigid_env.core.config import EstimatorConfig, RewardConfig, ScenarioConfig
 @pytest.mark.slow
 def test_bench_writes_every_case_and_the_goal_ratio(tmp_path: Path) -> None:
     cases = [("dummy", 2), ("subproc", 2), ("batched", 4)]
-    res = run_train_bench(tmp_path, timesteps=ROLLOUT, cases=cases)
+    # the team entries have their own tests below (at the default sizes they train MAPPO,
+    # IPPO and SB3 for minutes)
+    res = run_train_bench(tmp_path, timesteps=ROLLOUT, cases=cases, team_cases=[])
     doc = json.loads((tmp_path / "train.json").read_text())
+    assert doc["team"]["entries"] == []
     assert doc == json.loads(json.dumps(res))
     assert [(c["vec"], c["n_envs"]) for c in doc["cases"]] == cases
     for c in doc["cases"]:
