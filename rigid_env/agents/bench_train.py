@@ -130,8 +130,9 @@ def _sb3_shared(vec: str, batch_size: int | None = None) -> Callable[..., dict[s
             checkpoint_every=0,
             seed=0,
             out=str(folder / f"shared-{vec}-{n_envs}-{reward}-b{batch_size or 'default'}"),
-            **({"batch_size": batch_size} if batch_size else {}),
         )
+        if batch_size:
+            cfg = dataclasses.replace(cfg, batch_size=batch_size)
         rew = RewardConfig(kind=reward)  # type: ignore[arg-type]
         res = train(cfg, scenario, reward=rew, progress=False)
         # the update alone, on the last rollout still in the buffer: the rate this PPO's

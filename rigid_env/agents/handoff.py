@@ -62,7 +62,7 @@ class Handoff:
             or not 0.0 < crlb_m <= 1e4
         ):
             raise ValueError(f"handoff_crlb_m must be a number in (0, 1e4] m, got {crlb_m!r}")
-        self.crlb_m = float(crlb_m)
+        self.crlb_m: float = float(crlb_m)
         self.name = planner
         self.planner: Any = None
         if planner is not None:

@@ -924,6 +924,7 @@ def overview_table(board: Mapping[str, Any]) -> str:
         cmp = sc.get("best_learned_vs_planner")
         entry = _learned_entry(sc)
         planners = {k: v for k, v in pols.items() if not _is_learned(k, v) and k != "oracle"}
+        best: str | None
         if cmp is not None:
             best = str(cmp["planner"])
         else:
