@@ -82,7 +82,7 @@ def test_bench_marl_entries_and_their_goals(tmp_path: Path) -> None:
 
     pytest.importorskip("torchrl")
     team = [("gym-vector-alone", 4), ("marl-env-alone", 4), ("mappo", 4), ("ippo", 4)]
-    team.append(("mappo-torch2", 4))
+    team += [("mappo-torch2", 4), ("mappo-e4-torch2", 4)]
     threads = torch.get_num_threads()
     res = run_train_bench(tmp_path, cases=[], team_cases=team, team_timesteps=TEAM_ROLLOUT)
     rows = {r["entry"]: r for r in res["team"]["entries"]}
@@ -95,6 +95,8 @@ def test_bench_marl_entries_and_their_goals(tmp_path: Path) -> None:
     assert torch.get_num_threads() == threads  # the 2-thread entry gives the threads back
     goal = res["goal_mappo"]
     assert goal["torch2_env_steps_per_s"] == rows["mappo-torch2"]["env_steps_per_s"]
+    assert (rows["mappo-e4-torch2"]["n_epochs"], rows["mappo"]["n_epochs"]) == (4, 10)
+    assert goal["e4_torch2_env_steps_per_s"] == rows["mappo-e4-torch2"]["env_steps_per_s"]
     assert goal["env_steps_per_s"] == rows["mappo"]["env_steps_per_s"]
     assert goal["met"] == (goal["env_steps_per_s"] >= 10_000)
     env_goal = res["goal_marl_env"]

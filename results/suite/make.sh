@@ -84,6 +84,10 @@ RUNS=(
   "models/RSSSearchAltitude-v0/mappo-sparse-s0 rigid_env/RSSSearchAltitude-v0 mappo sparse 0 --steps 3000000"
   "models/RSSSearchUnknownPower-v0/mappo-sparse-s0 rigid_env/RSSSearchUnknownPower-v0 mappo sparse 0 --steps 3000000"
   "models/RSSSearchTeam-v0/ippo-sparse-s0 rigid_env/RSSSearchTeam-v0 ippo sparse 0 --steps 5000000"
+  # the fast MAPPO variant (issue 20's 10,000 env steps/s goal): 4 epochs instead of 10, the
+  # update on two torch threads (~11,900 env steps/s alone), twice the env steps (trained as
+  # 5M, then --resume to 10M)
+  "models/RSSSearchTeam-v0/mappo-e4-sparse-s0 rigid_env/RSSSearchTeam-v0 mappo sparse 0 --steps 10000000 --n-epochs 4 --torch-threads 2"
   "models/RSSSearchTeam-v0/mappo-sparse-s1 rigid_env/RSSSearchTeam-v0 mappo sparse 1 --steps 5000000"
   "models/RSSSearchTeam-v0/mappo-sparse-s2 rigid_env/RSSSearchTeam-v0 mappo sparse 2 --steps 5000000"
   "models/RSSSearchTeam8-v0/mappo-sparse-s1 rigid_env/RSSSearchTeam8-v0 mappo sparse 1 --steps 5000000"

@@ -25,9 +25,9 @@ that costs nothing). ``sb3-shared-batched-b2048`` is the batched entry with a mi
 (``mappo``, ``ippo``: :func:`rigid_env.agents.marl.train_marl` with
 :class:`~rigid_env.agents.marl.MarlConfig`'s defaults,
 at least :data:`MARL_ROLLOUTS` rollouts; ``mappo-torch2``: the same with the update on two torch
-threads) and the two batched envs alone (``gym-vector-alone``: the
-Gymnasium vector env; ``marl-env-alone``: the TorchRL multi-agent view, stepped as a collector
-steps it) are entries too. A learner is
+threads; ``mappo-e4-torch2``: with 4 epochs too) and the two batched envs alone
+(``gym-vector-alone``: the Gymnasium vector env; ``marl-env-alone``: the TorchRL multi-agent
+view, stepped as a collector steps it) are entries too. A learner is
 one function in :data:`TEAM_RUNNERS` (name -> ``(n_envs, timesteps, scenario, reward,
 folder) -> row``).
 """
@@ -74,6 +74,7 @@ TEAM_CASES: tuple[tuple[str, int], ...] = (
     ("marl-env-alone", 1024),
     ("mappo", 512),
     ("mappo-torch2", 512),
+    ("mappo-e4-torch2", 512),
     ("ippo", 512),
     ("sb3-shared-pettingzoo", 16),
     ("sb3-shared-batched", 16),
@@ -162,14 +163,22 @@ def _sb3_shared(vec: str, batch_size: int | None = None) -> Callable[..., dict[s
     return run
 
 
+FAST_MAPPO_EPOCHS = 4
+"""Epochs of the ``mappo-e4-torch2`` entry: MarlConfig's defaults with 4 epochs instead of 10
+and the update on two torch threads (on the team of 4 it reached the defaults' validation T80
+with twice the env steps, in less wall time; docs/method.md 8b)."""
+
 MARL_ROLLOUTS = 3
 """Rollouts that each MAPPO/IPPO entry trains at least (its rollout is ``n_envs x 32`` env
 steps, 16,384 at the default 512 envs: far more than the SB3 entries')."""
 
 
-def _marl(algo: str, torch_threads: int = 1) -> Callable[..., dict[str, Any]]:
+def _marl(
+    algo: str, torch_threads: int = 1, n_epochs: int | None = None
+) -> Callable[..., dict[str, Any]]:
     """The runner of ``rigid-env train --algo <algo>`` with MarlConfig's defaults
-    (``torch_threads``: the update's torch threads, ``--torch-threads``; the default is 1)."""
+    (``torch_threads``: the update's torch threads, ``--torch-threads``; the default is 1;
+    ``n_epochs``: another number of epochs, ``--n-epochs``)."""
 
     def run(
         n_envs: int, timesteps: int, scenario: ScenarioConfig, reward: str, folder: Path
@@ -180,12 +189,14 @@ def _marl(algo: str, torch_threads: int = 1) -> Callable[..., dict[str, Any]]:
         from rigid_env.core.config import RewardConfig
 
         base = MarlConfig(algo=algo, n_envs=n_envs, torch_threads=torch_threads)  # type: ignore[arg-type]
+        if n_epochs is not None:
+            base = dataclasses.replace(base, n_epochs=n_epochs)
         steps = max(timesteps, MARL_ROLLOUTS * base.frames_per_batch)
         cfg = dataclasses.replace(
             base,
             timesteps=steps,
             checkpoint_every=0,
-            out=str(folder / f"{algo}-{n_envs}-t{torch_threads}"),
+            out=str(folder / f"{algo}-{n_envs}-t{torch_threads}-e{base.n_epochs}"),
         )
         before = torch.get_num_threads()
         rew = RewardConfig(kind=reward)  # type: ignore[arg-type]
@@ -267,6 +278,7 @@ TEAM_RUNNERS: dict[str, Callable[..., dict[str, Any]]] = {
     "marl-env-alone": _env_alone("marl"),
     "mappo": _marl("mappo"),
     "mappo-torch2": _marl("mappo", torch_threads=2),
+    "mappo-e4-torch2": _marl("mappo", torch_threads=2, n_epochs=FAST_MAPPO_EPOCHS),
     "ippo": _marl("ippo"),
     "sb3-shared-pettingzoo": _sb3_shared("pettingzoo"),
     "sb3-shared-batched": _sb3_shared("batched"),
@@ -343,6 +355,12 @@ def _marl_goals(rows: list[dict[str, Any]]) -> dict[str, Any]:
             rate2 = by["mappo-torch2"]["env_steps_per_s"]
             out["goal_mappo"]["torch2_env_steps_per_s"] = rate2
             out["goal_mappo"]["torch2_met"] = bool(rate2 >= 10_000)
+        if "mappo-e4-torch2" in by:
+            # fewer epochs on both cores: hyper-parameters that learn with more env steps
+            rate4 = by["mappo-e4-torch2"]["env_steps_per_s"]
+            out["goal_mappo"]["e4_torch2_env_steps_per_s"] = rate4
+            out["goal_mappo"]["e4_torch2_n_epochs"] = by["mappo-e4-torch2"]["n_epochs"]
+            out["goal_mappo"]["e4_torch2_met"] = bool(rate4 >= 10_000)
     if "marl-env-alone" in by and "gym-vector-alone" in by:
         ratio = by["marl-env-alone"]["env_steps_per_s"] / by["gym-vector-alone"]["env_steps_per_s"]
         out["goal_marl_env"] = {
