@@ -39,7 +39,6 @@ from __future__ import annotations
 
 import json
 import numbers
-import sys
 from collections.abc import Sequence
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
@@ -53,19 +52,21 @@ from rigid_env.evaluation.config import (
     LEADERBOARD_BASE_SEED,
     MAX_EPISODES,
     VALIDATION_BASE_SEED,
-    EvaluationConfig,
 )
-from rigid_env.evaluation.orchestrate import check_policies, check_workers, run_evaluation
+from rigid_env.evaluation.orchestrate import check_workers
 from rigid_env.evaluation.suite import (
     SELECTION_FILE,
     _best_by_t80,
-    _stored_order,
+    _evaluate_scenario,
+    _open_folder,
+    _scenario_plan,
     capped_t80s,
     method_of,
     method_stats,
     model_policies,
 )
-from rigid_env.fileio import TOOL_KEY, FolderLock, atomic_write, check_owner
+from rigid_env.evaluation.suite import _check_resumable as _suite_check_resumable
+from rigid_env.fileio import TOOL_KEY, FolderLock, atomic_write
 
 __all__ = [
     "SELECTION_FILE",
@@ -177,12 +178,7 @@ def _read_config(out: Path) -> SelectionConfig:
 
 
 def _check_resumable(out: Path) -> None:
-    if not (out / MARKER).is_file():
-        what = "does not exist" if not out.exists() else f"has no {MARKER} of an earlier selection"
-        raise ValueError(
-            f"--resume: nothing to resume in {str(out)!r}: it {what} (check --out, or drop "
-            "--resume to start a new selection)"
-        )
+    _suite_check_resumable(out, MARKER, "selection")
 
 
 def resume_selection_config(out: str | Path, **given: Any) -> SelectionConfig:
@@ -290,19 +286,18 @@ def run_selection(
         ``config.models`` is not a folder.
     """
     out = Path(out)
-    err = stream if stream is not None else sys.stderr
     if resume and force:
         raise ValueError("--resume and --force exclude each other")
     n_workers = check_workers(workers, backend, ray_address)
-    if out.exists() and not out.is_dir():
-        raise FileExistsError(f"output path {str(out)!r} exists and is not a folder")
-    check_owner(out, TOOL, foreign_files=False)
-    if resume:
-        _check_resumable(out)
-    elif not force and (out / MARKER).exists():
-        raise FileExistsError(
-            f"{out} holds a selection: continue it with --resume or replace it with --force"
-        )
+    _open_folder(
+        out,
+        resume=resume,
+        force=force,
+        tool=TOOL,
+        marker=MARKER,
+        noun="selection",
+        held="a selection",
+    )
     with FolderLock(out, _LOCK_NAME, what=TOOL):
         stored = _read_config(out) if resume else None
         if config is None:
@@ -331,22 +326,16 @@ def run_selection(
                     f"--scenario {sid}: no trained run under "
                     f"{Path(config.models) / scenario_slug(sid)} (<run>/model.zip or model.pt)"
                 )
-            cfg = EvaluationConfig(
-                policies=specs,
+            sub = out / scenario_slug(sid)
+            cfg = _scenario_plan(
+                sid,
+                specs,
+                sub,
                 episodes=config.episodes,
                 base_seed=config.base_seed,
-                timing_episodes=0,
-                scenario=SCENARIOS[sid].config(),
-                estimator=SCENARIOS[sid].estimator_config(),
                 bootstrap_samples=config.bootstrap_samples,
+                resume=resume,
             )
-            sub = out / scenario_slug(sid)
-            if resume and (sub / "config.json").exists():
-                cfg = _stored_order(cfg, sub)  # runs trained since: appended, only they run
-            try:
-                check_policies(cfg)  # a model that cannot run: refused before any file
-            except ValueError as exc:
-                raise ValueError(f"{sid}: {exc}") from exc
             plans.append((sid, sub, cfg))
         meta = {
             TOOL_KEY: TOOL,
@@ -356,17 +345,17 @@ def run_selection(
         atomic_write(out / MARKER, (json.dumps(meta, indent=2) + "\n").encode())
         docs: dict[str, dict[str, Any]] = {}
         for sid, sub, cfg in plans:
-            started = (sub / "config.json").exists()
             (sub / SELECTION_FILE).unlink(missing_ok=True)  # never a pick of older episodes
-            print(f"select: {sid} -> {sub}", file=err)
-            run_evaluation(
-                cfg,
+            _evaluate_scenario(
+                sid,
                 sub,
+                cfg,
+                tool="select",
                 workers=n_workers,
-                backend=backend,  # type: ignore[arg-type]
+                backend=backend,
                 ray_address=ray_address,
-                resume=resume and started,
-                force=force or (resume and not started and sub.exists()),
+                resume=resume,
+                force=force,
                 progress=progress,
                 command=command,
                 stream=stream,

@@ -308,13 +308,95 @@ def _refuse_stored_factories(config: SuiteConfig, out: Path) -> None:
         )
 
 
-def _check_resumable(out: Path) -> None:
-    if not (out / "suite.json").is_file():
-        what = "does not exist" if not out.exists() else "has no suite.json of an earlier suite"
+def _check_resumable(out: Path, marker: str = "suite.json", noun: str = "suite") -> None:
+    """``--resume`` of a folder without ``marker`` (a mistyped ``--out``) is refused."""
+    if not (out / marker).is_file():
+        what = "does not exist" if not out.exists() else f"has no {marker} of an earlier {noun}"
         raise ValueError(
             f"--resume: nothing to resume in {str(out)!r}: it {what} (check --out, or drop "
-            "--resume to start a new suite)"
+            f"--resume to start a new {noun})"
         )
+
+
+def _open_folder(
+    out: Path, *, resume: bool, force: bool, tool: str, marker: str, noun: str, held: str
+) -> None:
+    """The checks before a suite-like tool (the suite, ``select``) writes into ``out``: a
+    folder of that tool only; ``resume`` needs its ``marker``; without ``resume`` or ``force``
+    an earlier run (``held``) is refused."""
+    if out.exists() and not out.is_dir():
+        raise FileExistsError(f"output path {str(out)!r} exists and is not a folder")
+    # only the tool's own folder: it writes README.md, a name that users' folders hold too
+    check_owner(out, tool, foreign_files=False)
+    if resume:
+        _check_resumable(out, marker, noun)
+    elif not force and (out / marker).exists():
+        raise FileExistsError(
+            f"{out} holds {held}: continue it with --resume or replace it with --force"
+        )
+
+
+def _scenario_plan(
+    sid: str,
+    policies: tuple[PolicySpec, ...],
+    sub: Path,
+    *,
+    episodes: int,
+    base_seed: int,
+    bootstrap_samples: int,
+    resume: bool,
+) -> EvaluationConfig:
+    """One scenario's evaluation (its registered config and estimator, no timing episodes),
+    with a resumed folder's stored policy order (policies added since are appended) and every
+    policy checked before any file is written."""
+    cfg = EvaluationConfig(
+        policies=policies,
+        episodes=episodes,
+        base_seed=base_seed,
+        timing_episodes=0,
+        scenario=SCENARIOS[sid].config(),
+        estimator=SCENARIOS[sid].estimator_config(),
+        bootstrap_samples=bootstrap_samples,
+    )
+    if resume and (sub / "config.json").exists():
+        cfg = _stored_order(cfg, sub)  # runs trained since: appended, only they run
+    try:
+        check_policies(cfg)  # a bad --policy or a model that cannot run: refused here
+    except ValueError as exc:
+        raise ValueError(f"{sid}: {exc}") from exc
+    return cfg
+
+
+def _evaluate_scenario(
+    sid: str,
+    sub: Path,
+    cfg: EvaluationConfig,
+    *,
+    tool: str,
+    workers: int,
+    backend: str,
+    ray_address: str | None,
+    resume: bool,
+    force: bool,
+    progress: bool,
+    command: Sequence[str] | None,
+    stream: TextIO | None,
+) -> None:
+    """Run (or resume, or start within a resumed run) one scenario's evaluation into ``sub``."""
+    started = (sub / "config.json").exists()
+    print(f"{tool}: {sid} -> {sub}", file=stream if stream is not None else sys.stderr)
+    run_evaluation(
+        cfg,
+        sub,
+        workers=workers,
+        backend=backend,  # type: ignore[arg-type]
+        ray_address=ray_address,
+        resume=resume and started,
+        force=force or (resume and not started and sub.exists()),
+        progress=progress,
+        command=command,
+        stream=stream,
+    )
 
 
 def _check_models(config: SuiteConfig) -> None:
@@ -430,20 +512,18 @@ def run_suite(
         ``config.models`` or ``config.selection`` is not a folder.
     """
     out = Path(out)
-    err = stream if stream is not None else sys.stderr
     if resume and force:
         raise ValueError("--resume and --force exclude each other")
     n_workers = check_workers(workers, backend, ray_address)
-    if out.exists() and not out.is_dir():
-        raise FileExistsError(f"output path {str(out)!r} exists and is not a folder")
-    # only a suite's own folder: it writes README.md, a name that users' folders hold too
-    check_owner(out, TOOL, foreign_files=False)
-    if resume:
-        _check_resumable(out)
-    elif not force and (out / "suite.json").exists():
-        raise FileExistsError(
-            f"{out} holds a suite run: continue it with --resume or replace it with --force"
-        )
+    _open_folder(
+        out,
+        resume=resume,
+        force=force,
+        tool=TOOL,
+        marker="suite.json",
+        noun="suite",
+        held="a suite run",
+    )
     with FolderLock(out, _LOCK_NAME, what="rigid-env suite"):
         if resume:
             stored = _read_suite(out)
@@ -466,22 +546,16 @@ def run_suite(
         _check_models(config)
         plans = []
         for sid in config.scenarios:
-            cfg = EvaluationConfig(
-                policies=config.scenario_policies(sid),
+            sub = out / scenario_slug(sid)
+            cfg = _scenario_plan(
+                sid,
+                config.scenario_policies(sid),
+                sub,
                 episodes=config.episodes,
                 base_seed=config.base_seed,
-                timing_episodes=0,
-                scenario=SCENARIOS[sid].config(),
-                estimator=SCENARIOS[sid].estimator_config(),
                 bootstrap_samples=config.bootstrap_samples,
+                resume=resume,
             )
-            sub = out / scenario_slug(sid)
-            if resume and (sub / "config.json").exists():
-                cfg = _stored_order(cfg, sub)
-            try:
-                check_policies(cfg)  # a bad --policy or model: refused before any file
-            except ValueError as exc:
-                raise ValueError(f"{sid}: {exc}") from exc
             if config.selection is not None:  # a pick on the wrong episodes: refused here too
                 read_selection(
                     config.selection,
@@ -498,16 +572,16 @@ def run_suite(
         }
         _write_json(out / "suite.json", meta)
         for sid, sub, cfg in plans:
-            started = (sub / "config.json").exists()
-            print(f"suite: {sid} -> {sub}", file=err)
-            run_evaluation(
-                cfg,
+            _evaluate_scenario(
+                sid,
                 sub,
+                cfg,
+                tool="suite",
                 workers=n_workers,
-                backend=backend,  # type: ignore[arg-type]
+                backend=backend,
                 ray_address=ray_address,
-                resume=resume and started,
-                force=force or (resume and not started and sub.exists()),
+                resume=resume,
+                force=force,
                 progress=progress,
                 command=command,
                 stream=stream,
