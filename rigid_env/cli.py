@@ -148,6 +148,19 @@ def _suite(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
     return EXIT_OK
 
 
+def _add_backend(p: argparse.ArgumentParser) -> None:
+    """``--backend`` and ``--ray-address`` of the commands that run episodes in parallel."""
+    p.add_argument(
+        "--backend",
+        choices=["process", "ray"],
+        default="process",
+        help="local processes, or Ray tasks (needs ray; default: process)",
+    )
+    p.add_argument(
+        "--ray-address", help="Ray cluster address (default: $RAY_ADDRESS, else a local Ray)"
+    )
+
+
 def _select(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
     from rigid_env.evaluation.selection import (
         SelectionConfig,
@@ -159,6 +172,7 @@ def _select(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
         "models": ns.models,
         "scenarios": tuple(ns.scenario) if ns.scenario else None,
         "episodes": ns.episodes,
+        "handoff": tuple(ns.handoff) if ns.handoff else None,
     }
     given = {k: v for k, v in given.items() if v is not None}
     if ns.resume:  # the stored options; a given one that differs is refused
@@ -172,6 +186,8 @@ def _select(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
         config,
         ns.out,
         workers=ns.workers,
+        backend=ns.backend,
+        ray_address=ns.ray_address,
         resume=ns.resume,
         force=ns.force,
         progress=not ns.no_progress,
@@ -189,7 +205,7 @@ def _select(ns: argparse.Namespace, argv: Sequence[str] | None) -> int:
             f"{doc['base_seed']})"
         )
         for label, run in doc["runs"].items():
-            print(f"  {label:40s} T80 {t80(run['t80_s']):>6s} s")
+            print(f"  {label:44s} T80 {t80(run['t80_s']):>6s} s")
             failed += [(sid, label, sd) for sd in run["failed_seeds"]]
         for name, m in doc["methods"].items():
             std = "" if m["std_t80_s"] is None else f" ± {m['std_t80_s']:.1f}"
@@ -882,10 +898,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="parallel episodes (default: os.cpu_count(); never more than a scenario's episodes; "
         "at most 4 per core)",
     )
-    su.add_argument("--backend", choices=["process", "ray"], default="process")
-    su.add_argument(
-        "--ray-address", help="Ray cluster address (default: $RAY_ADDRESS, else a local Ray)"
-    )
+    _add_backend(su)
     su.add_argument(
         "--resume",
         action="store_true",
@@ -929,11 +942,20 @@ def build_parser() -> argparse.ArgumentParser:
         "--episodes", type=int, help="validation episodes per run (default 100; at most 1,000,000)"
     )
     se.add_argument(
+        "--handoff",
+        action="append",
+        metavar="PLANNER",
+        help="also evaluate the picked run handing off to this planner once the estimate's "
+        "Cramer-Rao radius is at most 50 m (label <run>+PLANNER; e.g. fim; repeatable), and "
+        "pick again among the runs and these variants; --resume may add planners",
+    )
+    se.add_argument(
         "--workers",
         type=int,
         help="parallel episodes (default: os.cpu_count(); never more than a scenario's episodes; "
         "at most 4 per core)",
     )
+    _add_backend(se)
     se.add_argument(
         "--resume",
         action="store_true",
@@ -1046,15 +1068,7 @@ def build_parser() -> argparse.ArgumentParser:
         "1: in-process; at most 4 per core); each policy's first episode runs alone first, to "
         "compile the kernels once",
     )
-    e.add_argument(
-        "--backend",
-        choices=["process", "ray"],
-        default="process",
-        help="local processes, or Ray tasks (needs ray; default: process)",
-    )
-    e.add_argument(
-        "--ray-address", help="Ray cluster address (default: $RAY_ADDRESS, else a local Ray)"
-    )
+    _add_backend(e)
     e.add_argument(
         "--resume",
         action="store_true",

@@ -310,3 +310,102 @@ def test_suite_resume_may_add_a_selection_and_nothing_else(
     assert doc["selection"] == str(sel) and doc["episodes"] == 2
     assert main([*resume, "--selection", str(tmp_path / "none")]) == 3  # checked like --models
     assert "--selection" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------ handoff variants
+def _two_search_runs(models: Path) -> None:
+    """Two committed search-task runs, copied (config and model) into ``models``."""
+    import shutil
+
+    src = Path(__file__).resolve().parents[1] / "results/suite/models" / SLUG
+    for run in ("central-sparse-s0", "central-fim-s0"):
+        (models / SLUG / run).mkdir(parents=True)
+        for name in ("config.json", "model.zip"):
+            shutil.copy(src / run / name, models / SLUG / run / name)
+
+
+def test_select_handoff_adds_the_picks_variants_and_the_suite_evaluates_them(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    pytest.importorskip("stable_baselines3")
+    models, out, suite = tmp_path / "models", tmp_path / "sel", tmp_path / "suite"
+    _two_search_runs(models)
+    base = ["select", "--models", str(models), "--out", str(out), "--scenario", SCEN]
+    assert main([*base, "--episodes", "3", *FAST]) == 0
+    plain = json.loads((out / SLUG / "selection.json").read_text())
+    assert plain["handoff"] == [] and plain["picked"] == plain["picked_run"]
+    assert set(plain["runs"]) == {"ppo-central-sparse-s0", "ppo-central-fim-s0"}
+    records = (out / SLUG / "records.csv.gz").read_bytes()
+    with gzip.open(out / SLUG / "records.csv.gz", "rt", newline="") as f:
+        before = [r for r in csv.DictReader(f)]
+
+    # --resume may add a planner: only the pick's variant runs, on the same validation episodes
+    resume = ["select", "--out", str(out), "--resume", *FAST]
+    assert main([*resume, "--handoff", "fim"]) == 0
+    assert "+fim" in capsys.readouterr().out
+    doc = json.loads((out / SLUG / "selection.json").read_text())
+    variant = f"{plain['picked_run']}+fim"
+    assert doc["picked_run"] == plain["picked_run"] and doc["handoff"] == ["fim"]
+    assert set(doc["runs"]) == {*plain["runs"], variant}
+    assert doc["runs"][variant]["of"] == plain["picked_run"]
+    assert doc["runs"][variant]["handoff"] == "fim"
+    assert doc["runs"][plain["picked_run"]]["handoff"] is None
+    assert doc["methods"][method_of(variant)]["runs"] == [variant]
+    key = {p: (r["t80_s"], -(r["success_rate_60s"] or 0.0), p) for p, r in doc["runs"].items()}
+    assert doc["picked"] == min(key, key=key.__getitem__)  # among the runs and the variant
+    with gzip.open(out / SLUG / "records.csv.gz", "rt", newline="") as f:
+        after = [r for r in csv.DictReader(f)]
+    assert [r for r in after if r["policy"] != variant] == before  # no stored episode moved
+    assert {int(r["seed"]) for r in after if r["policy"] == variant} == _seeds(
+        VALIDATION_BASE_SEED, 3
+    )
+    assert records != (out / SLUG / "records.csv.gz").read_bytes()
+    assert json.loads((out / "select.json").read_text())["handoff"] == ["fim"]
+    # resumed again without --handoff: the stored planners, nothing new to run
+    assert main(resume) == 0
+    assert json.loads((out / SLUG / "selection.json").read_text()) == doc
+    # a planner dropped or unknown is refused, naming it
+    assert main([*resume, "--handoff", "rsv"]) == 2
+    assert "['fim']" in capsys.readouterr().err
+    assert main([*resume, "--handoff", "fim", "--handoff", "fimm"]) == 2
+    assert "'fimm'" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="list of planner names"):
+        SelectionConfig(models="m", handoff="fim")  # type: ignore[arg-type]
+
+    # the suite evaluates the variant beside the runs and compares the pick; a suite resumed
+    # with the selection appends the variant (only its episodes run)
+    cfg = SuiteConfig(
+        scenarios=(SCEN,), policies=("oracle", "random"), models=str(models), episodes=2
+    )
+    run_suite(cfg, suite, workers=1, progress=False)
+    with gzip.open(suite / SLUG / "records.csv.gz", "rt", newline="") as f:
+        before = [r for r in csv.DictReader(f)]
+    assert variant not in {r["policy"] for r in before}
+    assert main(["suite", "--resume", "--out", str(suite), "--selection", str(out), *FAST]) == 0
+    with gzip.open(suite / SLUG / "records.csv.gz", "rt", newline="") as f:
+        after = [r for r in csv.DictReader(f)]
+    assert [r for r in after if r["policy"] != variant] == before
+    assert {int(r["episode"]) for r in after if r["policy"] == variant} == {0, 1}
+    board = json.loads((suite / "leaderboard.json").read_text())["scenarios"][SCEN]
+    assert variant in board["policies"] and board["policies"][variant]["learned"]
+    assert board["best_learned_vs_planner"]["learned"] == doc["picked"]
+    assert board["best_learned_vs_planner"]["learned_runs"] == 3
+    stored = json.loads((suite / SLUG / "config.json").read_text())["experiment"]["policies"]
+    opts = {p["label"]: p["options"] for p in stored}
+    assert opts[variant]["handoff"] == "fim" and "handoff" not in opts[plain["picked_run"]]
+
+
+def test_select_passes_the_backend_on(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    seen: dict = {}
+
+    def fake(config: SelectionConfig, out: str, **kw: object) -> dict:
+        seen.update(config=config, **kw)
+        return {}
+
+    monkeypatch.setattr(selection_mod, "run_selection", fake)
+    args = ["select", "--models", str(tmp_path), "--out", str(tmp_path / "o"), "--no-progress"]
+    assert main([*args, "--backend", "ray", "--ray-address", "auto", "--handoff", "fim"]) == 0
+    assert (seen["backend"], seen["ray_address"]) == ("ray", "auto")
+    assert seen["config"].handoff == ("fim",)
+    with pytest.raises(SystemExit):  # argparse names the choices
+        main([*args, "--backend", "dask"])

@@ -90,10 +90,32 @@ RUNS=(
   "models/RSSSearchTeam-v0/mappo-e4-sparse-s0 rigid_env/RSSSearchTeam-v0 mappo sparse 0 --steps 10000000 --n-epochs 4 --torch-threads 2"
   "models/RSSSearchTeam-v0/mappo-sparse-s1 rigid_env/RSSSearchTeam-v0 mappo sparse 1 --steps 5000000"
   "models/RSSSearchTeam-v0/mappo-sparse-s2 rigid_env/RSSSearchTeam-v0 mappo sparse 2 --steps 5000000"
-  "models/RSSSearchTeam8-v0/mappo-sparse-s1 rigid_env/RSSSearchTeam8-v0 mappo sparse 1 --steps 5000000"
-  "models/RSSSearchTeam8-v0/mappo-sparse-s2 rigid_env/RSSSearchTeam8-v0 mappo sparse 2 --steps 5000000"
+  # the other two seeds of MAPPO on the two-UAV scenarios (the learned entry on four of them) and
+  # of SB3 central PPO (sparse) on the harsh channel and the separated bases, where it is the
+  # other method that learns
+  "models/RSSSearch-v0/mappo-sparse-s1 $SEARCH mappo sparse 1 --steps 3000000"
+  "models/RSSSearch-v0/mappo-sparse-s2 $SEARCH mappo sparse 2 --steps 3000000"
+  "models/RSSSearchHarsh-v0/mappo-sparse-s1 rigid_env/RSSSearchHarsh-v0 mappo sparse 1 --steps 3000000"
+  "models/RSSSearchHarsh-v0/mappo-sparse-s2 rigid_env/RSSSearchHarsh-v0 mappo sparse 2 --steps 3000000"
+  "models/RSSSearchSeparated-v0/mappo-sparse-s1 rigid_env/RSSSearchSeparated-v0 mappo sparse 1 --steps 3000000"
+  "models/RSSSearchSeparated-v0/mappo-sparse-s2 rigid_env/RSSSearchSeparated-v0 mappo sparse 2 --steps 3000000"
+  "models/RSSSearchMoving-v0/mappo-sparse-s1 rigid_env/RSSSearchMoving-v0 mappo sparse 1 --steps 3000000"
+  "models/RSSSearchMoving-v0/mappo-sparse-s2 rigid_env/RSSSearchMoving-v0 mappo sparse 2 --steps 3000000"
+  "models/RSSSearchAltitude-v0/mappo-sparse-s1 rigid_env/RSSSearchAltitude-v0 mappo sparse 1 --steps 3000000"
+  "models/RSSSearchAltitude-v0/mappo-sparse-s2 rigid_env/RSSSearchAltitude-v0 mappo sparse 2 --steps 3000000"
+  "models/RSSSearchUnknownPower-v0/mappo-sparse-s1 rigid_env/RSSSearchUnknownPower-v0 mappo sparse 1 --steps 3000000"
+  "models/RSSSearchUnknownPower-v0/mappo-sparse-s2 rigid_env/RSSSearchUnknownPower-v0 mappo sparse 2 --steps 3000000"
+  "models/RSSSearchMismatch-v0/mappo-sparse-s1 rigid_env/RSSSearchMismatch-v0 mappo sparse 1 --steps 3000000"
+  "models/RSSSearchMismatch-v0/mappo-sparse-s2 rigid_env/RSSSearchMismatch-v0 mappo sparse 2 --steps 3000000"
+  "models/RSSSearchHarsh-v0/central-sparse-s1 rigid_env/RSSSearchHarsh-v0 central sparse 1 --steps 500000"
+  "models/RSSSearchHarsh-v0/central-sparse-s2 rigid_env/RSSSearchHarsh-v0 central sparse 2 --steps 500000"
+  "models/RSSSearchSeparated-v0/central-sparse-s1 rigid_env/RSSSearchSeparated-v0 central sparse 1 --steps 500000"
+  "models/RSSSearchSeparated-v0/central-sparse-s2 rigid_env/RSSSearchSeparated-v0 central sparse 2 --steps 500000"
   "models/RSSSearchTeam-v0/ippo-sparse-s1 rigid_env/RSSSearchTeam-v0 ippo sparse 1 --steps 5000000"
   "models/RSSSearchTeam-v0/ippo-sparse-s2 rigid_env/RSSSearchTeam-v0 ippo sparse 2 --steps 5000000"
+  # the team of 8's other seeds last: its seed 0 hardly learned at 5M (training return 136 to 140)
+  "models/RSSSearchTeam8-v0/mappo-sparse-s1 rigid_env/RSSSearchTeam8-v0 mappo sparse 1 --steps 5000000"
+  "models/RSSSearchTeam8-v0/mappo-sparse-s2 rigid_env/RSSSearchTeam8-v0 mappo sparse 2 --steps 5000000"
   # accuracy after success (issue 21): the sparse reward plus the per-epoch accuracy term
   # (--reward-w-accuracy, docs/method.md section 6), on the search task, 1M env steps
   "models/RSSSearch-v0/central-sparse-acc-s0 $SEARCH central sparse 0 --reward-w-accuracy 0.2"
@@ -140,9 +162,12 @@ if [[ $stage == train || $stage == all ]]; then
 fi
 if [[ $stage == select || $stage == all ]]; then
   # every run of each scenario on 100 validation episodes (base seed 2, none of the leaderboard's):
-  # the run of the lowest validation T80 is the scenario's learned entry on the leaderboard
+  # the run of the lowest validation T80 is picked, then also evaluated handing off to the FIM
+  # planner once the estimate's Cramer-Rao radius is at most 50 m (<run>+fim; issue 21,
+  # accuracy after success), and the lower validation T80 of the two is the scenario's learned
+  # entry on the leaderboard (the suite evaluates the variant too)
   if [[ -f $SELECTION/select.json ]]; then sel=(--resume); else sel=(--models $MODELS); fi
-  rigid-env select --out $SELECTION --episodes 100 --workers 2 --no-progress "${sel[@]}"
+  rigid-env select --out $SELECTION --episodes 100 --handoff fim --workers 2 --no-progress "${sel[@]}"
 fi
 if [[ $stage == evaluate || $stage == all ]]; then
   # resumed: only what is missing runs (a model trained since is appended to its scenario's

@@ -53,17 +53,21 @@ from rigid_env.evaluation.config import (
     MAX_EPISODES,
     VALIDATION_BASE_SEED,
 )
-from rigid_env.evaluation.orchestrate import check_workers
+from rigid_env.evaluation.orchestrate import check_policies, check_workers
+from rigid_env.evaluation.policies import PolicySpec
 from rigid_env.evaluation.suite import (
+    HANDOFF_SEP,
     SELECTION_FILE,
     _best_by_t80,
     _evaluate_scenario,
     _open_folder,
     _scenario_plan,
     capped_t80s,
+    handoff_variant,
     method_of,
     method_stats,
     model_policies,
+    stored_labels,
 )
 from rigid_env.evaluation.suite import _check_resumable as _suite_check_resumable
 from rigid_env.fileio import TOOL_KEY, FolderLock, atomic_write
@@ -86,6 +90,10 @@ RULE = (
     "the lowest validation T80 (not reached: the horizon plus one epoch), ties broken by the "
     "higher success rate at 60 s, then the label"
 )
+HANDOFF_RULE = (
+    "; with --handoff, the run so picked among the trained runs is also evaluated handing off "
+    "to each planner, and the pick is made again among the runs and these variants"
+)
 
 
 @dataclass(frozen=True)
@@ -102,6 +110,10 @@ class SelectionConfig:
     """episode e uses episode_seed(base_seed, e); never the leaderboard's or the held-out's"""
     bootstrap_samples: int = 2000
     """bootstrap resamples of each evaluation summary's intervals"""
+    handoff: tuple[str, ...] = ()
+    """planners (:data:`rigid_env.baselines.PLANNERS` names, e.g. "fim") to which the run picked
+    among the trained ones is also evaluated handing off (:mod:`rigid_env.agents.handoff`,
+    labels ``<run>+<planner>``); the pick is then made among the runs and these variants"""
 
     def __post_init__(self) -> None:
         if not isinstance(self.models, (str, Path)) or not str(self.models):
@@ -111,6 +123,7 @@ class SelectionConfig:
         unknown = [s for s in self.scenarios if s not in SCENARIOS]
         if unknown:
             raise ValueError(f"scenarios must be ids of rigid_env.SCENARIOS, got {unknown}")
+        object.__setattr__(self, "handoff", _check_handoff(self.handoff))
         for name, lo, hi in (
             ("episodes", 1, MAX_EPISODES),
             ("base_seed", 0, None),
@@ -138,6 +151,7 @@ class SelectionConfig:
             "episodes": self.episodes,
             "base_seed": self.base_seed,
             "bootstrap_samples": self.bootstrap_samples,
+            "handoff": list(self.handoff),
         }
 
     @classmethod
@@ -147,6 +161,21 @@ class SelectionConfig:
         if unknown:
             raise ValueError(f"unknown entries {unknown}")
         return cls(**d)
+
+
+def _check_handoff(handoff: Any) -> tuple[str, ...]:
+    """``handoff`` as a tuple of planner names, refused (naming the value) otherwise."""
+    from rigid_env.baselines import available_policies
+
+    planners = available_policies()
+    if isinstance(handoff, str) or not isinstance(handoff, (tuple, list)):
+        raise ValueError(f"handoff must be a list of planner names, got {handoff!r}")
+    bad = [p for p in handoff if not isinstance(p, str) or p not in planners]
+    if bad:
+        raise ValueError(f"handoff must name planners of {sorted(planners)}, got {bad}")
+    if len(set(handoff)) != len(handoff):
+        raise ValueError(f"handoff names a planner twice: {list(handoff)}")
+    return tuple(handoff)
 
 
 def _resolved(config: SelectionConfig) -> SelectionConfig:
@@ -184,11 +213,14 @@ def _check_resumable(out: Path) -> None:
 def resume_selection_config(out: str | Path, **given: Any) -> SelectionConfig:
     """``select --resume``: the stored selection, refused when ``given`` changes an option.
 
-    ``given`` holds only the options the user gave (``SelectionConfig`` fields).
+    ``given`` holds only the options the user gave (``SelectionConfig`` fields). ``handoff``
+    may add planners (their variants run; no stored episode changes), not drop one.
     """
     out = Path(out)
     _check_resumable(out)
     stored = _read_config(out)
+    if "handoff" in given:
+        stored = _with_handoff(stored, given.pop("handoff"), out)
     changed = [k for k, v in given.items() if getattr(stored, k) != v]
     if changed:
         flag = {"scenarios": "--scenario", "base_seed": "--seed"}
@@ -201,8 +233,48 @@ def resume_selection_config(out: str | Path, **given: Any) -> SelectionConfig:
     return stored
 
 
+def _with_handoff(stored: SelectionConfig, handoff: Any, out: Path) -> SelectionConfig:
+    """The stored selection with ``handoff`` (which must keep every stored planner)."""
+    handoff = _check_handoff(handoff)
+    dropped = [p for p in stored.handoff if p not in handoff]
+    if dropped:
+        raise ValueError(
+            f"--resume: the selection stored in {str(out)!r} hands off to {dropped} too; "
+            f"--handoff may add planners on --resume, not drop them (got {list(handoff)})"
+        )
+    return replace(
+        stored, handoff=(*stored.handoff, *(p for p in handoff if p not in stored.handoff))
+    )
+
+
+def _variant_parts(
+    label: str, runs: Sequence[str], handoff: Sequence[str]
+) -> tuple[str, str] | None:
+    """(run, planner) when ``label`` is the handoff variant of one of ``runs``, else None."""
+    run, sep, planner = label.rpartition(HANDOFF_SEP)
+    return (run, planner) if sep and run in runs and planner in handoff else None
+
+
+def _stored_variants(
+    sub: Path, specs: Sequence[PolicySpec], handoff: Sequence[str]
+) -> tuple[PolicySpec, ...]:
+    """The handoff variants of ``specs``' runs that the evaluation stored in ``sub`` holds (an
+    earlier pick's): kept, so that a resumed evaluation has its stored policies."""
+    by_label = {s.label: s for s in specs}
+    out = []
+    for label in stored_labels(sub) or ():
+        parts = _variant_parts(label, list(by_label), handoff)
+        if parts is not None:
+            out.append(handoff_variant(by_label[parts[0]], parts[1]))
+    return tuple(out)
+
+
 def selection_document(
-    folder: str | Path, scenario_id: str, *, models: str | None = None
+    folder: str | Path,
+    scenario_id: str,
+    *,
+    models: str | None = None,
+    handoff: Sequence[str] = (),
 ) -> dict[str, Any]:
     """The pick of one scenario from its validation evaluation in ``folder``.
 
@@ -210,9 +282,12 @@ def selection_document(
     scenario, the base seed and episodes of the evaluation, ``models``, the horizon and the
     T80 that stands for "not reached" (``t80_cap_s``), the rule, per run its ``method``, the
     episodes it completed and the seeds of those that failed, its validation ``t80_s`` (capped),
-    whether it was reached, its success rate at 60 s and final RMSE; ``picked`` (None when no
-    run completed an episode) and per method :func:`~rigid_env.evaluation.suite.method_stats`
-    of the validation T80s.
+    whether it was reached, its success rate at 60 s and final RMSE, and for a handoff variant
+    of a run (``<run>+<planner>``, ``planner`` one of ``handoff``) ``of`` (the run) and
+    ``handoff`` (the planner); ``picked`` (None when no run completed an episode),
+    ``picked_run`` (the pick among the trained runs alone, the run whose variants ``--handoff``
+    evaluates) and per method :func:`~rigid_env.evaluation.suite.method_stats` of the
+    validation T80s.
     """
     folder = Path(folder)
     summary = json.loads((folder / "summary.json").read_text())
@@ -220,6 +295,11 @@ def selection_document(
     horizon = float(summary["horizon_s"])
     labels = list(summary["policies"])
     traces, epoch_s, expected, t80 = capped_t80s(folder, labels, horizon)
+    variants = {
+        label: parts
+        for label in labels
+        if (parts := _variant_parts(label, labels, handoff)) is not None
+    }
     cap = horizon + epoch_s
     runs: dict[str, Any] = {}
     for label in labels:
@@ -234,8 +314,11 @@ def selection_document(
             "t80_reached": label in t80 and t80[label] < cap,
             "success_rate_60s": None if at60 is None else at60["rate"],
             "final_rmse_m": s.get("final_rmse_m"),
+            "of": variants[label][0] if label in variants else None,
+            "handoff": variants[label][1] if label in variants else None,
         }
     sr60 = {label: run["success_rate_60s"] or 0.0 for label, run in runs.items()}
+    plain = {label: v for label, v in t80.items() if label not in variants}
     return {
         "scenario": scenario_id,
         "base_seed": int(experiment["base_seed"]),
@@ -243,8 +326,10 @@ def selection_document(
         "models": models,
         "horizon_s": horizon,
         "t80_cap_s": cap,
-        "rule": RULE,
+        "rule": RULE + (HANDOFF_RULE if handoff else ""),
         "picked": _best_by_t80(t80, t80, sr60) if t80 else None,
+        "picked_run": _best_by_t80(plain, plain, sr60) if plain else None,
+        "handoff": list(handoff),
         "runs": runs,
         "methods": method_stats(t80),
     }
@@ -310,6 +395,9 @@ def run_selection(
                 f"--models {config.models!r} {what} (a folder of <scenario>/<run>/model.zip)"
             )
         config = _resolved(config)
+        if stored is not None and config.handoff != stored.handoff:
+            config = replace(config, handoff=_with_handoff(stored, config.handoff, out).handoff)
+            stored = replace(stored, handoff=config.handoff)  # planners added: their variants run
         if stored is not None and config != stored:
             diff = [
                 f.name for f in fields(config) if getattr(config, f.name) != getattr(stored, f.name)
@@ -327,6 +415,7 @@ def run_selection(
                     f"{Path(config.models) / scenario_slug(sid)} (<run>/model.zip or model.pt)"
                 )
             sub = out / scenario_slug(sid)
+            specs += _stored_variants(sub, specs, config.handoff) if resume else ()
             cfg = _scenario_plan(
                 sid,
                 specs,
@@ -336,6 +425,12 @@ def run_selection(
                 bootstrap_samples=config.bootstrap_samples,
                 resume=resume,
             )
+            if config.handoff:  # a planner that cannot fly this scenario: refused before a file
+                probe = tuple(handoff_variant(specs[0], p) for p in config.handoff)
+                try:
+                    check_policies(replace(cfg, policies=probe))
+                except ValueError as exc:
+                    raise ValueError(f"{sid}: --handoff: {exc}") from exc
             plans.append((sid, sub, cfg))
         meta = {
             TOOL_KEY: TOOL,
@@ -360,7 +455,30 @@ def run_selection(
                 command=command,
                 stream=stream,
             )
-            doc = selection_document(sub, sid, models=config.models)
+            doc = selection_document(sub, sid, models=config.models, handoff=config.handoff)
+            picked = doc["picked_run"]
+            added = [
+                handoff_variant(next(p for p in cfg.policies if p.label == picked), planner)
+                for planner in config.handoff
+                if picked is not None and f"{picked}{HANDOFF_SEP}{planner}" not in doc["runs"]
+            ]
+            if added:  # the pick's handoff variants, appended to the same evaluation
+                cfg = replace(cfg, policies=(*cfg.policies, *added))
+                _evaluate_scenario(
+                    sid,
+                    sub,
+                    cfg,
+                    tool="select",
+                    workers=n_workers,
+                    backend=backend,
+                    ray_address=ray_address,
+                    resume=True,
+                    force=False,
+                    progress=progress,
+                    command=command,
+                    stream=stream,
+                )
+                doc = selection_document(sub, sid, models=config.models, handoff=config.handoff)
             atomic_write(sub / SELECTION_FILE, (json.dumps(doc, indent=2) + "\n").encode())
             docs[sid] = doc
     return docs

@@ -22,7 +22,11 @@ The learned entry: per scenario, the leaderboard compares one learned run with t
 (:func:`best_learned_vs_planner`). With ``--selection`` (the folder of ``rigid-env select``,
 :mod:`~rigid_env.evaluation.selection`) it is the run picked on validation episodes (base seed
 :data:`~rigid_env.evaluation.config.VALIDATION_BASE_SEED`, never the leaderboard's); without, the
-best run on the leaderboard's own episodes, which favours it (``"picked_on"`` says which). Each
+best run on the leaderboard's own episodes, which favours it (``"picked_on"`` says which). A
+selection made with ``--handoff`` also holds handoff variants of its pick
+(``<run>+<planner>``: the run searches, the planner refines once the estimate is confident,
+:mod:`rigid_env.agents.handoff`); the suite evaluates those beside the runs
+(:func:`selection_variants`), and the pick may be one of them. Each
 scenario's ``methods`` give every method's (a run label without its ``-s<seed>``) T80 per seed,
 with the mean and spread over its seeds. The episode sets: the leaderboard's base seed
 :data:`~rigid_env.evaluation.config.LEADERBOARD_BASE_SEED` (0), the held-out check's
@@ -41,7 +45,7 @@ The folder: ``suite.json`` (the options, ``"tool": "rigid-env suite"``) marks it
 writes only into an empty folder or its own (:func:`rigid_env.fileio.check_owner`), checks
 every option, policy and model before it writes a file, and ``--resume`` continues with the
 stored options (:func:`resume_config`; ``--selection`` alone may change, as it changes the
-leaderboard and no episode).
+leaderboard and no stored episode: its handoff variants are appended and only they run).
 """
 
 from __future__ import annotations
@@ -82,6 +86,7 @@ __all__ = [
     "best_learned_vs_planner",
     "build_leaderboard",
     "capped_t80s",
+    "handoff_variant",
     "method_of",
     "method_stats",
     "model_policies",
@@ -89,6 +94,8 @@ __all__ = [
     "read_selection",
     "resume_config",
     "run_suite",
+    "selection_variants",
+    "stored_labels",
 ]
 
 REFERENCE_POLICIES: tuple[str, ...] = (
@@ -112,10 +119,14 @@ episodes (random slower than the oracle) and on at least this fraction of the bo
 resamples (else a 95 % percentile interval cannot be told; with few episodes random and the
 oracle often tie)."""
 RESUMABLE_OPTIONS = ("selection",)
-"""The options that ``--resume`` may change: they change the leaderboard, not an episode."""
+"""The options that ``--resume`` may change: they change the leaderboard, not a stored
+episode (a selection's handoff variants, :func:`selection_variants`, are policies appended to
+their scenario's evaluation: only their episodes run)."""
 SELECTION_FILE = "selection.json"
 """Each scenario's pick in a ``rigid-env select`` folder: ``<selection>/<scenario slug>/``."""
-_SEED_SUFFIX = re.compile(r"-s\d+$")
+_SEED_SUFFIX = re.compile(r"-s\d+(?=(\+[A-Za-z0-9_.-]+)?$)")
+HANDOFF_SEP = "+"
+"""A handoff variant's label: its run's label, this, and the planner (``marl-mappo-s0+fim``)."""
 
 
 def model_policies(models: str | Path, scenario_id: str) -> tuple[PolicySpec, ...]:
@@ -143,11 +154,55 @@ def model_policies(models: str | Path, scenario_id: str) -> tuple[PolicySpec, ..
     return tuple(specs)
 
 
+def handoff_variant(spec: PolicySpec, planner: str) -> PolicySpec:
+    """The learned run ``spec`` handing its episodes to ``planner`` once the estimate is
+    confident (:mod:`rigid_env.agents.handoff`), labelled ``<spec.label>+<planner>``.
+
+    >>> run = PolicySpec("marl", (("path", "runs/mappo-s0"),), "marl-mappo-s0")
+    >>> v = handoff_variant(run, "fim")
+    >>> v.label, dict(v.options)["handoff"]
+    ('marl-mappo-s0+fim', 'fim')
+    """
+    if spec.name not in LEARNED_POLICIES:
+        raise ValueError(f"a handoff variant needs a learned run (ppo, marl), got {spec.label!r}")
+    if "handoff" in dict(spec.options):
+        raise ValueError(f"{spec.label!r} hands off already; a variant would hand off twice")
+    return PolicySpec(
+        name=spec.name,
+        options=(*spec.options, ("handoff", planner)),
+        label=f"{spec.label}{HANDOFF_SEP}{planner}",
+    )
+
+
+def selection_variants(
+    selection: str | Path, scenario_id: str, specs: Sequence[PolicySpec]
+) -> tuple[PolicySpec, ...]:
+    """The handoff variants that ``rigid-env select --handoff`` evaluated for one scenario (the
+    runs of its ``selection.json`` with a ``handoff``), built on the runs of ``specs`` they
+    vary. Empty without a selection file; an unreadable file or a variant of a run not in
+    ``specs`` is left to :func:`read_selection`, which refuses it naming the file."""
+    path = Path(selection) / scenario_slug(scenario_id) / SELECTION_FILE
+    try:
+        runs = json.loads(path.read_bytes())["runs"]
+        pairs = [(r["of"], r["handoff"]) for r in runs.values() if r.get("handoff")]
+    except (OSError, ValueError, KeyError, TypeError, AttributeError, UnicodeDecodeError):
+        return ()
+    by_label = {s.label: s for s in specs}
+    return tuple(
+        handoff_variant(by_label[of], planner)
+        for of, planner in pairs
+        if isinstance(of, str) and isinstance(planner, str) and of in by_label
+    )
+
+
 def method_of(label: str) -> str:
-    """The method of a run: its label without a trailing ``-s<digits>`` (its training seed).
+    """The method of a run: its label without its ``-s<digits>`` (its training seed), which
+    ends the label or comes before a handoff variant's ``+<planner>``.
 
     >>> method_of("ppo-central-sparse-s2"), method_of("marl-mappo-s10"), method_of("fim")
     ('ppo-central-sparse', 'marl-mappo', 'fim')
+    >>> method_of("marl-mappo-sparse-s1+fim")
+    'marl-mappo-sparse+fim'
     """
     return _SEED_SUFFIX.sub("", label)
 
@@ -547,9 +602,12 @@ def run_suite(
         plans = []
         for sid in config.scenarios:
             sub = out / scenario_slug(sid)
+            specs = config.scenario_policies(sid)
+            if config.selection is not None:  # the handoff variants the selection evaluated
+                specs += selection_variants(config.selection, sid, specs)
             cfg = _scenario_plan(
                 sid,
-                config.scenario_policies(sid),
+                specs,
                 sub,
                 episodes=config.episodes,
                 base_seed=config.base_seed,
@@ -592,16 +650,23 @@ def run_suite(
     return board
 
 
+def stored_labels(sub: Path) -> list[str] | None:
+    """The policy labels of the evaluation stored in ``sub`` (None: none readable there)."""
+    try:
+        stored = json.loads((sub / "config.json").read_text())["experiment"]["policies"]
+        return [PolicySpec.from_json(p).label for p in stored]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
 def _stored_order(cfg: EvaluationConfig, sub: Path) -> EvaluationConfig:
     """``cfg`` with the policies of the scenario's stored evaluation first, in their stored
     order, and the others (models trained since) after them: a resumed suite then evaluates
     only the new models (:func:`~rigid_env.evaluation.orchestrate.added_policies`). A stored
     policy that is gone (a model removed) leaves the order as it is, and the evaluation's
     resume refuses the changed set."""
-    try:
-        stored = json.loads((sub / "config.json").read_text())["experiment"]["policies"]
-        labels = [PolicySpec.from_json(p).label for p in stored]
-    except (OSError, ValueError, KeyError, TypeError):
+    labels = stored_labels(sub)
+    if labels is None:
         return cfg
     by_label = {p.label: p for p in cfg.policies}
     if not all(lb in by_label for lb in labels):
@@ -962,11 +1027,6 @@ def _learned_entry(sc: Mapping[str, Any]) -> str | None:
     return max(runs, key=lambda kv: kv[1]["score"])[0] if runs else None
 
 
-def _planner_rank(label: str, row: Mapping[str, Any]) -> tuple[float, float, str]:
-    t = math.inf if row["t80_s"] is None else float(row["t80_s"])
-    return t, -(row.get("success_rate_60s") or 0.0), label
-
-
 def overview_table(board: Mapping[str, Any]) -> str:
     """One row per scenario: T80 [s] (normalised score) of the oracle, the learned entry, the
     best planner and random, the learned entry's run and final RMSE beside FIM's, and the
@@ -1001,10 +1061,15 @@ def overview_table(board: Mapping[str, Any]) -> str:
         best: str | None
         if cmp is not None:
             best = str(cmp["planner"])
+        elif planners:  # the comparison's rule; a T80 not reached ranks last
+            t = {
+                k: math.inf if v["t80_s"] is None else float(v["t80_s"])
+                for k, v in planners.items()
+            }
+            sr = {k: v.get("success_rate_60s") or 0.0 for k, v in planners.items()}
+            best = _best_by_t80(planners, t, sr)
         else:
-            # the comparison's rule (_best_by_t80): the lowest T80, then the higher success
-            # rate at 60 s, then the label
-            best = min(planners, key=lambda k: _planner_rank(k, pols[k])) if planners else None
+            best = None
         lp = None if entry is None else pols[entry]
         rmse = "-" if lp is None else _fmt(lp["final_rmse_m"], 1)
         fim = pols.get("fim")
