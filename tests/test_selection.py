@@ -409,3 +409,26 @@ def test_select_passes_the_backend_on(tmp_path: Path, monkeypatch: pytest.Monkey
     assert seen["config"].handoff == ("fim",)
     with pytest.raises(SystemExit):  # argparse names the choices
         main([*args, "--backend", "dask"])
+
+
+def test_the_committed_leaderboards_learned_entries_were_picked_on_validation() -> None:
+    """results/suite: each scenario's learned entry is its committed selection's pick, made on
+    validation episodes none of which is a leaderboard episode, among exactly its learned runs
+    (handoff variants included)."""
+    root = Path(__file__).resolve().parents[1] / "results" / "suite"
+    board = json.loads((root / "leaderboard.json").read_text())
+    suite = json.loads((root / "suite.json").read_text())
+    assert suite["selection"] == "results/suite/selection"
+    for sid, sc in board["scenarios"].items():
+        learned = sorted(k for k, v in sc["policies"].items() if v["learned"])
+        if not learned:
+            continue
+        seeds = _seeds(suite["base_seed"], suite["episodes"])
+        doc = read_selection(root / "selection", sid, base_seed=0, seeds=seeds, runs=learned)
+        assert doc is not None, sid
+        assert doc["base_seed"] == VALIDATION_BASE_SEED
+        cmp = sc["best_learned_vs_planner"]
+        assert (cmp["learned"], cmp["picked_on"]) == (doc["picked"], "validation"), sid
+        for label, run in doc["runs"].items():  # a variant is of the run picked among the runs
+            if run["handoff"] is not None:
+                assert run["of"] in doc["runs"] and label == f"{run['of']}+{run['handoff']}"
