@@ -52,6 +52,7 @@ from rigid_env.evaluation.config import (
     LEADERBOARD_BASE_SEED,
     MAX_EPISODES,
     VALIDATION_BASE_SEED,
+    EvaluationConfig,
 )
 from rigid_env.evaluation.orchestrate import check_policies, check_workers
 from rigid_env.evaluation.policies import PolicySpec
@@ -68,6 +69,7 @@ from rigid_env.evaluation.suite import (
     method_stats,
     model_policies,
     stored_labels,
+    variants_of,
 )
 from rigid_env.evaluation.suite import _check_resumable as _suite_check_resumable
 from rigid_env.fileio import TOOL_KEY, FolderLock, atomic_write
@@ -260,13 +262,9 @@ def _stored_variants(
 ) -> tuple[PolicySpec, ...]:
     """The handoff variants of ``specs``' runs that the evaluation stored in ``sub`` holds (an
     earlier pick's): kept, so that a resumed evaluation has its stored policies."""
-    by_label = {s.label: s for s in specs}
-    out = []
-    for label in stored_labels(sub) or ():
-        parts = _variant_parts(label, list(by_label), handoff)
-        if parts is not None:
-            out.append(handoff_variant(by_label[parts[0]], parts[1]))
-    return tuple(out)
+    runs = [s.label for s in specs]
+    parts = (_variant_parts(label, runs, handoff) for label in stored_labels(sub) or ())
+    return variants_of(specs, (p for p in parts if p is not None))
 
 
 def selection_document(
@@ -395,9 +393,9 @@ def run_selection(
                 f"--models {config.models!r} {what} (a folder of <scenario>/<run>/model.zip)"
             )
         config = _resolved(config)
-        if stored is not None and config.handoff != stored.handoff:
-            config = replace(config, handoff=_with_handoff(stored, config.handoff, out).handoff)
-            stored = replace(stored, handoff=config.handoff)  # planners added: their variants run
+        if stored is not None:  # handoff planners may be added (their variants run), not dropped
+            stored = _with_handoff(stored, config.handoff, out)
+            config = replace(config, handoff=stored.handoff)
         if stored is not None and config != stored:
             diff = [
                 f.name for f in fields(config) if getattr(config, f.name) != getattr(stored, f.name)
@@ -439,8 +437,8 @@ def run_selection(
         }
         atomic_write(out / MARKER, (json.dumps(meta, indent=2) + "\n").encode())
         docs: dict[str, dict[str, Any]] = {}
-        for sid, sub, cfg in plans:
-            (sub / SELECTION_FILE).unlink(missing_ok=True)  # never a pick of older episodes
+
+        def evaluate(sid: str, sub: Path, cfg: EvaluationConfig, resume: bool, force: bool) -> None:
             _evaluate_scenario(
                 sid,
                 sub,
@@ -455,29 +453,16 @@ def run_selection(
                 command=command,
                 stream=stream,
             )
+
+        for sid, sub, cfg in plans:
+            (sub / SELECTION_FILE).unlink(missing_ok=True)  # never a pick of older episodes
+            evaluate(sid, sub, cfg, resume, force)
             doc = selection_document(sub, sid, models=config.models, handoff=config.handoff)
-            picked = doc["picked_run"]
-            added = [
-                handoff_variant(next(p for p in cfg.policies if p.label == picked), planner)
-                for planner in config.handoff
-                if picked is not None and f"{picked}{HANDOFF_SEP}{planner}" not in doc["runs"]
-            ]
+            pairs = [(doc["picked_run"], planner) for planner in config.handoff]
+            added = [v for v in variants_of(cfg.policies, pairs) if v.label not in doc["runs"]]
             if added:  # the pick's handoff variants, appended to the same evaluation
                 cfg = replace(cfg, policies=(*cfg.policies, *added))
-                _evaluate_scenario(
-                    sid,
-                    sub,
-                    cfg,
-                    tool="select",
-                    workers=n_workers,
-                    backend=backend,
-                    ray_address=ray_address,
-                    resume=True,
-                    force=False,
-                    progress=progress,
-                    command=command,
-                    stream=stream,
-                )
+                evaluate(sid, sub, cfg, True, False)
                 doc = selection_document(sub, sid, models=config.models, handoff=config.handoff)
             atomic_write(sub / SELECTION_FILE, (json.dumps(doc, indent=2) + "\n").encode())
             docs[sid] = doc

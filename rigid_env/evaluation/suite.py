@@ -96,6 +96,7 @@ __all__ = [
     "run_suite",
     "selection_variants",
     "stored_labels",
+    "variants_of",
 ]
 
 REFERENCE_POLICIES: tuple[str, ...] = (
@@ -174,6 +175,19 @@ def handoff_variant(spec: PolicySpec, planner: str) -> PolicySpec:
     )
 
 
+def variants_of(
+    specs: Sequence[PolicySpec], pairs: Iterable[tuple[object, object]]
+) -> tuple[PolicySpec, ...]:
+    """The handoff variants named by ``pairs`` of (run label, planner), built on the runs of
+    ``specs``; a pair whose run is not in ``specs`` (or is not a pair of strings) is skipped."""
+    by_label = {s.label: s for s in specs}
+    return tuple(
+        handoff_variant(by_label[of], planner)
+        for of, planner in pairs
+        if isinstance(of, str) and isinstance(planner, str) and of in by_label
+    )
+
+
 def selection_variants(
     selection: str | Path, scenario_id: str, specs: Sequence[PolicySpec]
 ) -> tuple[PolicySpec, ...]:
@@ -187,12 +201,7 @@ def selection_variants(
         pairs = [(r["of"], r["handoff"]) for r in runs.values() if r.get("handoff")]
     except (OSError, ValueError, KeyError, TypeError, AttributeError, UnicodeDecodeError):
         return ()
-    by_label = {s.label: s for s in specs}
-    return tuple(
-        handoff_variant(by_label[of], planner)
-        for of, planner in pairs
-        if isinstance(of, str) and isinstance(planner, str) and of in by_label
-    )
+    return variants_of(specs, pairs)
 
 
 def method_of(label: str) -> str:
