@@ -939,7 +939,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="a scenario id (repeatable; default: every one with a run under --models)",
     )
     se.add_argument(
-        "--episodes", type=int, help="validation episodes per run (default 100; at most 1,000,000)"
+        "--episodes",
+        type=int,
+        help="validation episodes per run (default 100; at most 1,000,000); --resume may add "
+        "episodes (the stored ones are kept, the picks made again on all), not drop them",
     )
     se.add_argument(
         "--handoff",
@@ -1073,7 +1076,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--resume",
         action="store_true",
         help="continue the interrupted run in --out with its stored options (a different one "
-        "is refused; a stored dotted-path --policy runs only when given again)",
+        "is refused, but --policy may append policies and --episodes add episodes: only "
+        "theirs run; a stored dotted-path --policy runs only when given again)",
     )
     e.add_argument(
         "--force",

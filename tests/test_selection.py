@@ -285,10 +285,27 @@ def test_select_evaluates_the_runs_on_validation_episodes_and_picks_one(
     # a second run needs --resume; --resume keeps the stored options and the pick
     assert main(args) == 2
     assert "--resume" in capsys.readouterr().err
-    assert main([*base, "--episodes", "5", "--resume", *FAST]) == 2
-    assert "--episodes" in capsys.readouterr().err
+    assert main([*base, "--episodes", "3", "--resume", *FAST]) == 2  # fewer: refused
+    assert "--episodes may add episodes" in capsys.readouterr().err
     assert main(["select", "--out", str(out), "--resume", *FAST]) == 0
     assert json.loads((out / SLUG / "selection.json").read_text()) == doc
+    # more validation episodes on --resume: the stored ones stay, the added ones run, and the
+    # picks are those of a selection made on all of them from the start
+    with gzip.open(out / SLUG / "records.csv.gz", "rt", newline="") as f:
+        before = [r for r in csv.DictReader(f)]
+    assert main([*base, "--episodes", "7", "--resume", *FAST]) == 0
+    grown = json.loads((out / SLUG / "selection.json").read_text())
+    assert grown["episodes"] == 7 and all(r["episodes"] == 7 for r in grown["runs"].values())
+    assert json.loads((out / "select.json").read_text())["episodes"] == 7
+    with gzip.open(out / SLUG / "records.csv.gz", "rt", newline="") as f:
+        after = [r for r in csv.DictReader(f)]
+    assert [r for r in after if int(r["episode"]) < 4] == before
+    fresh = tmp_path / "fresh"
+    assert (
+        main(["select", "--models", str(models), "--out", str(fresh), "--episodes", "7", *FAST])
+        == 0
+    )
+    assert json.loads((fresh / SLUG / "selection.json").read_text()) == grown
     # the suite and evaluate do not write into a selection's folder
     assert main(["suite", "--out", str(out), "--scenario", SCEN, "--episodes", "1", *FAST]) == 2
     assert "rigid-env select" in capsys.readouterr().err

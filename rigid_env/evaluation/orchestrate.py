@@ -11,8 +11,9 @@ Two phases run per policy:
     are not disturbed by other episodes; they feed the decision-time figure only.
 
 Only the episodes without a complete file run, so ``resume=True`` continues an interrupted
-run; one run at a time writes to a folder (its lock). This module uses the harness's other
-modules (policies, config, runner, store, executors, report); none of them imports it.
+run, and a resumed run may grow by appended policies or more episodes (:func:`growth`); one run
+at a time writes to a folder (its lock). This module uses the harness's other modules
+(policies, config, runner, store, executors, report); none of them imports it.
 """
 
 from __future__ import annotations
@@ -120,7 +121,9 @@ def run_evaluation(
     ray_address : str, optional
         Address of a Ray cluster (default: ``$RAY_ADDRESS``, else a local Ray).
     resume : bool
-        Continue the run stored in ``out``: completed episodes are kept, the rest run.
+        Continue the run stored in ``out``: completed episodes are kept, the rest run. A
+        ``config`` given with it must equal the stored one, or grow it (:func:`growth`:
+        policies appended, more episodes).
     force : bool
         Replace an earlier evaluation's files in ``out``.
     progress : bool
@@ -192,12 +195,27 @@ def added_policies(old: EvaluationConfig, new: EvaluationConfig) -> tuple[str, .
     ones (a model trained since), whose episodes then run while the stored ones' files stay
     valid (an episode file is named by its policy's position and label, so only appended
     policies keep the others' names)."""
+    grown = growth(old, new)
+    return grown[0] if grown is not None and new.episodes == old.episodes else ()
+
+
+def growth(old: EvaluationConfig, new: EvaluationConfig) -> tuple[tuple[str, ...], int] | None:
+    """``(appended policies, old episodes)`` when ``new`` differs from ``old`` only by policies
+    appended after the stored ones and/or by more episodes; None for any other change.
+
+    A resumed evaluation may grow both ways and keep every stored episode file: episode ``e``
+    has the seed ``episode_seed(base_seed, e)`` whatever the number of episodes, so the first
+    ``old.episodes`` of a longer run are the stored ones (a validation set made longer, e.g.
+    ``rigid-env select --resume --episodes 250``). Fewer episodes are refused (the stored
+    ones beyond would be left over)."""
     n = len(old.policies)
-    if len(new.policies) <= n or tuple(new.policies[:n]) != tuple(old.policies):
-        return ()
-    if dataclasses.replace(new, policies=old.policies) != old:
-        return ()
-    return tuple(p.label for p in new.policies[n:])
+    if len(new.policies) < n or tuple(new.policies[:n]) != tuple(old.policies):
+        return None
+    if new.episodes < old.episodes:
+        return None
+    if dataclasses.replace(new, policies=old.policies, episodes=old.episodes) != old:
+        return None
+    return tuple(p.label for p in new.policies[n:]), old.episodes
 
 
 def check_workers(workers: int | None, backend: str, ray_address: str | None = None) -> int:
@@ -278,16 +296,17 @@ def _run_locked(
     stored = _prepare_out(out, resume=resume, force=force)
     if stored is not None:
         old = EvaluationConfig.from_json(stored["experiment"])
-        if config is not None and config != old and not added_policies(old, config):
+        if config is not None and growth(old, config) is None:
             diff = _diff(old.to_json(), config.to_json())
+            more = " (policies may only be appended, episodes only added)"
             raise ValueError(
                 f"--resume: the options differ from the run stored in {str(out)!r} in "
-                f"{', '.join(diff)}; resume without them or use a new --out"
+                f"{', '.join(diff)}{more}; resume without them or use a new --out"
             )
         if config is None:
             refuse_stored_factories(old, out)
             config = old
-        elif not added_policies(old, config):
+        elif config == old:
             config = old
         _remove_partial_writes(out)
     if config is None:
@@ -304,9 +323,11 @@ def _run_locked(
         "resumed": stored is not None,
     }
     if stored is not None:
-        grown = added_policies(EvaluationConfig.from_json(stored["experiment"]), config)
-        if grown:
-            run_info["added_policies"] = list(grown)
+        grown = growth(EvaluationConfig.from_json(stored["experiment"]), config)
+        if grown is not None and grown[0]:
+            run_info["added_policies"] = list(grown[0])
+        if grown is not None and grown[1] != config.episodes:
+            run_info["episodes_from"] = grown[1]  # the episodes before this run added some
     exact_mc = [p.label for p in config.policies if dict(p.options).get("solver") == "exact"]
     doc = {
         TOOL_KEY: store.TOOL,

@@ -216,13 +216,16 @@ def resume_selection_config(out: str | Path, **given: Any) -> SelectionConfig:
     """``select --resume``: the stored selection, refused when ``given`` changes an option.
 
     ``given`` holds only the options the user gave (``SelectionConfig`` fields). ``handoff``
-    may add planners (their variants run; no stored episode changes), not drop one.
+    may add planners (their variants run; no stored episode changes), not drop one;
+    ``episodes`` may grow (the stored episodes are kept, the added ones run), not shrink.
     """
     out = Path(out)
     _check_resumable(out)
     stored = _read_config(out)
     if "handoff" in given:
         stored = _with_handoff(stored, given.pop("handoff"), out)
+    if "episodes" in given:
+        stored = _with_episodes(stored, given.pop("episodes"), out)
     changed = [k for k, v in given.items() if getattr(stored, k) != v]
     if changed:
         flag = {"scenarios": "--scenario", "base_seed": "--seed"}
@@ -247,6 +250,21 @@ def _with_handoff(stored: SelectionConfig, handoff: Any, out: Path) -> Selection
     return replace(
         stored, handoff=(*stored.handoff, *(p for p in handoff if p not in stored.handoff))
     )
+
+
+def _with_episodes(stored: SelectionConfig, episodes: Any, out: Path) -> SelectionConfig:
+    """The stored selection on ``episodes`` validation episodes (no fewer than stored).
+
+    Episode ``e`` has the seed ``episode_seed(base_seed, e)`` whatever their number, so the
+    stored episodes are the first of a longer validation set: only the added ones run, and the
+    picks are made again on all of them."""
+    grown = replace(stored, episodes=episodes)  # checks the value (SelectionConfig)
+    if grown.episodes < stored.episodes:
+        raise ValueError(
+            f"--resume: the selection stored in {str(out)!r} has {stored.episodes} validation "
+            f"episodes; --episodes may add episodes on --resume, not drop them (got {episodes})"
+        )
+    return grown
 
 
 def _variant_parts(
@@ -393,8 +411,9 @@ def run_selection(
                 f"--models {config.models!r} {what} (a folder of <scenario>/<run>/model.zip)"
             )
         config = _resolved(config)
-        if stored is not None:  # handoff planners may be added (their variants run), not dropped
+        if stored is not None:  # handoff planners and episodes may be added, not dropped
             stored = _with_handoff(stored, config.handoff, out)
+            stored = _with_episodes(stored, config.episodes, out)
             config = replace(config, handoff=stored.handoff)
         if stored is not None and config != stored:
             diff = [
