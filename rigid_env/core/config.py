@@ -397,6 +397,12 @@ class EstimatorConfig:
     """"known": the model's ``P0`` is the scenario's ``tx_power_dbm``; "unknown": ``P0`` is
     estimated with the position (the ML estimate over position and power, profiled per grid
     cell; the Cramer-Rao bound of the three-parameter model; method.md section 2)"""
+    exponent: Literal["known", "unknown"] = "known"
+    """"known": the model's path-loss exponent ``beta`` is the scenario's
+    ``path_loss_exponent``; "unknown": ``beta`` is estimated with the position (the ML estimate
+    over position and exponent, profiled per grid cell and clamped to [1, 6]; the Cramer-Rao
+    bound of the three-parameter model at the fitted exponent; method.md section 2). Not with
+    ``transmit_power="unknown"``; the planners keep the nominal exponent"""
     height_difference_m: float | None = None
     """known height ``dz`` of the UAVs above the target that the model assumes [m], in
     [0, 2e6]: the range is ``sqrt(dx^2 + dy^2 + dz^2)``; None: the scenario's
@@ -427,6 +433,17 @@ class EstimatorConfig:
         if self.prior_std_m is not None:
             _store(self, "prior_std_m", _in_range("prior_std_m", self.prior_std_m, 1e-3, 1e7, "m"))
         _choice("transmit_power", self.transmit_power, ("known", "unknown"))
+        _choice("exponent", self.exponent, ("known", "unknown"))
+        if self.power_unknown and self.exponent_unknown:
+            # P0 and beta together: a 2x2 least squares per cell and a 4x4 bound, not
+            # implemented; over a search's ranges the two are nearly collinear (method.md
+            # section 2)
+            _fail(
+                "exponent",
+                self.exponent,
+                "cannot be 'unknown' together with transmit_power='unknown' (the estimator "
+                "fits one of the two with the position)",
+            )
         if self.height_difference_m is not None:
             _store(
                 self,
@@ -440,6 +457,11 @@ class EstimatorConfig:
     def power_unknown(self) -> bool:
         """Whether the model estimates the transmit power (``transmit_power == "unknown"``)."""
         return self.transmit_power == "unknown"
+
+    @property
+    def exponent_unknown(self) -> bool:
+        """Whether the model estimates the path-loss exponent (``exponent == "unknown"``)."""
+        return self.exponent == "unknown"
 
     @property
     def grid_shape(self) -> tuple[int, int]:

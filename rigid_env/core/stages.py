@@ -19,7 +19,7 @@ import numpy as np
 
 from rigid_env.core.channel import log_range_coefficient
 from rigid_env.core.config import EstimatorConfig, RewardConfig, ScenarioConfig, model_height_m
-from rigid_env.core.estimator import MIN_SIGMA_DB
+from rigid_env.core.estimator import MIN_SIGMA_DB, profile_code
 from rigid_env.core.fim import fisher_coefficient
 from rigid_env.core.kernels import stages as ks
 
@@ -51,7 +51,8 @@ def stage_params(
 
     The estimator model is the nominal channel of ``scenario`` (its ``tx_power_dbm``,
     ``path_loss_exponent`` and ``shadowing_std_db``), whatever the episode's true channel, with
-    the transmit power known or not and the height ``dz`` of ``estimator``
+    the transmit power or the path-loss exponent known or not (fitted with the position) and
+    the height ``dz`` of ``estimator``
     (:func:`~rigid_env.core.config.model_height_m`).
     """
     p = np.zeros(1, dtype=ks.PARAMS_DTYPE)
@@ -71,7 +72,9 @@ def stage_params(
     es["prior_std"] = estimator.prior_std
     es["refine"] = estimator.refine != "none"
     es["refine_iterations"] = estimator.refine_iterations
-    es["profiled"] = estimator.power_unknown
+    es["profiled"] = profile_code(
+        power_unknown=estimator.power_unknown, exponent_unknown=estimator.exponent_unknown
+    )
     es["dz2"] = model_height_m(scenario, estimator) ** 2
     rw = r["reward"]
     rw["kind"] = REWARD_KIND_CODES[reward.kind]

@@ -160,8 +160,9 @@ def epoch_batch(
         target); ``target`` (B, 2), ``positions`` (B, I, 2), ``headings`` (B, I), ``epoch``
         (B,), ``hist_pos`` (B, N, 2), ``hist_rss`` (B, N), ``last_rss`` (B, I), ``sse``
         (B, ny, nx), ``moments`` (B, 2, ny, nx) (the grid's residual sums with the power
-        unknown; not read otherwise), ``estimate`` (B, 2), ``covariance`` and ``information``
-        (B, 2, 2), ``error`` (B,), ``search_epoch`` (B,); the reward's pruning queue
+        unknown; (B, 3, ny, nx) with the path-loss exponent unknown; not read otherwise),
+        ``estimate`` (B, 2), ``covariance`` and ``information`` (B, 2, 2), ``error`` (B,),
+        ``search_epoch`` (B,); the reward's pruning queue
         ``kept_idx``, ``kept_pri`` (B, K), ``kept_n`` (B,); written: the reward's framework
         ``frame`` (B, K + 1, 2) (kept vertices, then the estimate) and ``frame_n`` (B,); the
         potential ``potential`` (B,), the framework's ``sigma_k`` (B,) (rigidity reward) and

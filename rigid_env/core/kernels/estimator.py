@@ -21,6 +21,18 @@ known-power path calls the functions it called before; the branch is taken once 
 outside the loops over cells and measurements. The numpy implementation these replace is kept
 in ``tests/oracle_estimator.py`` as their oracle, with the three-parameter fit as a slow
 oracle.
+
+Unknown path-loss exponent (``profiled=PROFILE_EXPONENT``): ``c`` (that is ``beta``) enters
+the residuals linearly, ``r_k(c') = r_k + (c' - c) l_k`` with ``l_k = ln(max(s_k^2, s0^2) /
+s0^2)`` (0 inside the clamp), so at any point the cost is the quadratic ``S_rr + 2 u S_rl +
+u^2 S_ll`` in ``u = c' - c``, minimised in closed form at ``u = -S_rl / S_ll`` and clamped to
+``[C_MIN, C_MAX]`` (:data:`EXPONENT_MIN`, :data:`EXPONENT_MAX`); with ``S_ll = 0`` (every
+measurement inside the clamp: ``beta`` not identifiable) ``c'`` is the nominal ``c`` (clamped).
+The grid keeps ``S_rr``, ``S_rl``, ``S_ll`` per cell (``moments`` (3, ny, nx)), LM runs on the
+profiled cost (its Newton matrix the Schur complement of the exponent in the 3x3 one, while
+the fitted exponent is inside its interval), and the Cramer-Rao bound is the position block of
+the inverse 3x3 Fisher information of ``(x, y, beta)`` at the fitted exponent. The known-model
+and power paths compute what they did before.
 """
 
 from __future__ import annotations
@@ -33,11 +45,24 @@ from numba import prange
 from rigid_env.core.kernels._cache import cached_njit
 
 __all__ = [
+    "C_MAX",
+    "C_MIN",
+    "C_PER_EXPONENT",
+    "EXPONENT_MAX",
+    "EXPONENT_MIN",
+    "PROFILE_EXPONENT",
+    "PROFILE_NONE",
+    "PROFILE_POWER",
     "crlb_batch",
+    "crlb_exponent_batch",
     "crlb_one",
     "estimate_batch",
     "estimate_one",
+    "exponent_batch",
+    "exponent_one",
     "grid_add_batch",
+    "grid_add_exponent_batch",
+    "grid_add_exponent_one",
     "grid_add_one",
     "grid_add_profiled_batch",
     "grid_add_profiled_one",
@@ -46,9 +71,24 @@ __all__ = [
     "refine_batch",
     "refine_one",
     "sse_batch",
+    "sse_exponent_one",
     "sse_one",
     "sse_profiled_one",
 ]
+
+PROFILE_NONE, PROFILE_POWER, PROFILE_EXPONENT = 0, 1, 2
+"""The kernels' ``profiled`` argument: which parameter of the channel model is estimated with
+the position (profiled out in closed form): none (the model known; ``False`` also means it),
+the transmit power (``True`` also means it), the path-loss exponent."""
+EXPONENT_MIN, EXPONENT_MAX = 1.0, 6.0
+"""The interval the fitted path-loss exponent is clamped to: below 1 no physical channel (free
+space is 2, guided propagation in corridors 1.6-1.8), above 6 none measured (obstructed
+buildings 4-6; Rappaport, Wireless Communications, table 4.2). The clamp keeps the fit
+finite where ``beta`` is barely identifiable (few measurements, all at similar ranges)."""
+C_PER_EXPONENT = 5.0 / math.log(10.0)
+"""``c / beta`` (:func:`rigid_env.core.channel.log_range_coefficient`)."""
+C_MIN, C_MAX = C_PER_EXPONENT * EXPONENT_MIN, C_PER_EXPONENT * EXPONENT_MAX
+"""The clamp in units of ``c``."""
 
 
 # fdlibm's log (e_log.c): x = 2^k (1 + f) with sqrt(2)/2 <= 1 + f < sqrt(2), s = f / (2 + f),
@@ -223,6 +263,73 @@ def grid_add_profiled_one(
 
 
 @cached_njit(error_model="numpy")
+def grid_add_exponent_one(
+    sse: np.ndarray,
+    moments: np.ndarray,
+    grid_x: np.ndarray,
+    grid_y: np.ndarray,
+    pos: np.ndarray,
+    rss: np.ndarray,
+    p0: float,
+    c: float,
+    s0: float,
+    dz2: float,
+) -> None:
+    """:func:`grid_add_one` with the path-loss exponent profiled out of every cell.
+
+    ``moments`` (3, ny, nx) holds each cell's sums ``S_rr``, ``S_rl``, ``S_ll`` of ``r_k^2``,
+    ``r_k l_k`` and ``l_k^2`` (``r_k`` the residual at the nominal ``c``, ``l_k = ln(max(s_k^2,
+    s0^2) / s0^2)``, ``dr_k / dc``); the measurements ``pos`` (I, 2), ``rss`` (I,) are added to
+    the three, and ``sse`` (ny, nx) is overwritten with the cost at the cell's ML exponent
+    (clamped, :func:`_exponent_shift`): ``S_rr + u (2 S_rl + u S_ll)``.
+    """
+    ni = pos.shape[0]
+    ny, nx = sse.shape
+    m = ny * nx
+    s02 = s0 * s0
+    ls0 = math.log(s02)
+    d2 = np.empty(m)
+    lg = np.empty(m)
+    acc0 = np.zeros(m)
+    acc1 = np.zeros(m)
+    acc2 = np.zeros(m)
+    work = np.empty((2, m), dtype=np.int64)
+    for i in range(ni):
+        ai = rss[i] - p0 - c * ls0
+        _cell_logs(grid_x, grid_y, pos[i, 0], pos[i, 1], s02, dz2, d2, work, lg)
+        for q in range(m):
+            r = c * lg[q] + ai
+            ell = lg[q] - ls0 if d2[q] > s02 else 0.0  # exactly 0 inside the clamp
+            acc0[q] += r * r
+            acc1[q] += r * ell
+            acc2[q] += ell * ell
+    m0 = moments[0].reshape(m)
+    m1 = moments[1].reshape(m)
+    m2 = moments[2].reshape(m)
+    flat = sse.reshape(m)
+    for q in range(m):
+        s_rr = m0[q] + acc0[q]
+        s_rl = m1[q] + acc1[q]
+        s_ll = m2[q] + acc2[q]
+        m0[q] = s_rr
+        m1[q] = s_rl
+        m2[q] = s_ll
+        u = _exponent_shift(s_rl, s_ll, c)
+        v = s_rr + u * (2.0 * s_rl + u * s_ll)
+        flat[q] = v if v > 0.0 else 0.0  # >= 0 up to rounding; the clamp keeps it a cost
+
+
+@cached_njit(error_model="numpy")
+def _exponent_shift(s_rl: float, s_ll: float, c: float) -> float:
+    """``u = c' - c`` of the ML coefficient ``c'``: ``c - S_rl / S_ll`` clamped to
+    ``[C_MIN, C_MAX]``; the nominal ``c`` (clamped) where ``S_ll = 0`` (no measurement outside
+    the clamp ``s0``: the exponent does not enter the model)."""
+    cs = c - s_rl / s_ll if s_ll > 0.0 else c
+    cs = min(max(cs, C_MIN), C_MAX)  # a NaN cannot arise: s_ll > 0 is checked
+    return cs - c
+
+
+@cached_njit(error_model="numpy")
 def sse_one(
     x: float,
     y: float,
@@ -267,6 +374,78 @@ def sse_profiled_one(
     """
     _ranges(x, y, pos, n, s02, dz2, S, T, W)
     return _residuals_profiled(T[1], a, n, c, S[0])
+
+
+@cached_njit(error_model="numpy")
+def sse_exponent_one(
+    x: float,
+    y: float,
+    pos: np.ndarray,
+    a: np.ndarray,
+    n: int,
+    c: float,
+    s02: float,
+    dz2: float,
+    S: np.ndarray,
+    T: np.ndarray,
+    W: np.ndarray,
+) -> float:
+    """:func:`sse_one` at the ML path-loss exponent (clamped): ``sum_k (r_k + u l_k)^2``.
+
+    ``S`` (6, >= n): rows 1-3 as :func:`sse_one`; ``S[4]`` gets ``l_k``, ``S[5]`` the residuals
+    at the nominal ``c``, ``S[0]`` those at the fitted ``c + u`` (``u``: :func:`_exponent_fit`
+    of ``S[5]``, ``S[4]``).
+    """
+    _ranges(x, y, pos, n, s02, dz2, S, T, W)
+    _exponent_terms(T[1], S[3], a, n, c, s02, math.log(s02), S[5], S[4])
+    u = _exponent_fit(S[5], S[4], n, c)[0]
+    return _shifted_residuals(S[5], S[4], n, u, S[0])
+
+
+@cached_njit(error_model="numpy")
+def _exponent_terms(
+    lg: np.ndarray,
+    s2: np.ndarray,
+    a: np.ndarray,
+    n: int,
+    c: float,
+    s02: float,
+    ls0: float,
+    r: np.ndarray,
+    ell: np.ndarray,
+) -> None:
+    """``r_k = c lg_k + a_k`` (nominal ``c``) and ``l_k = lg_k - ln s0^2`` (0 where the squared
+    range ``s2_k`` is inside the clamp) of the first ``n`` measurements."""
+    for k in range(n):
+        lk = lg[k]
+        r[k] = c * lk + a[k]
+        ell[k] = lk - ls0 if s2[k] > s02 else 0.0
+
+
+@cached_njit(error_model="numpy", fastmath={"reassoc"})
+def _exponent_fit(r: np.ndarray, ell: np.ndarray, n: int, c: float) -> tuple[float, float, bool]:
+    """``(u, S_ll, inside)``: the ML shift ``u`` of ``c`` (:func:`_exponent_shift`) from the
+    nominal residuals ``r`` and ``l_k``; ``inside``: the fitted exponent lies strictly inside
+    its interval (the profile then varies the exponent with the position)."""
+    s_rl = s_ll = 0.0
+    for k in range(n):
+        s_rl += r[k] * ell[k]
+        s_ll += ell[k] * ell[k]
+    u = _exponent_shift(s_rl, s_ll, c)
+    cs = c + u
+    return u, s_ll, s_ll > 0.0 and C_MIN < cs < C_MAX
+
+
+@cached_njit(error_model="numpy", fastmath={"reassoc"})
+def _shifted_residuals(r0: np.ndarray, ell: np.ndarray, n: int, u: float, r: np.ndarray
+                       ) -> float:  # fmt: skip
+    """``r_k = r0_k + u l_k`` into ``r`` and ``sum_k r_k^2`` (the first ``n``)."""
+    cost = 0.0
+    for k in range(n):
+        rk = r0[k] + u * ell[k]
+        r[k] = rk
+        cost += rk * rk
+    return cost
 
 
 @cached_njit(error_model="numpy")
@@ -387,6 +566,55 @@ def _jacobian_sums(S: np.ndarray, n: int, c: float, s02: float) -> tuple[float, 
     return j0, j1
 
 
+@cached_njit(error_model="numpy", fastmath={"reassoc"})
+def _exponent_coupling(S: np.ndarray, n: int, c: float, s02: float) -> tuple[float, float]:
+    """``sum_k l_k dr_k/dx`` (2) at the coefficient ``c``: Gauss-Newton's coupling of the
+    position to ``c``, from ``S`` (:func:`sse_exponent_one`)."""
+    dx, dy, s2, ell = S[1], S[2], S[3], S[4]
+    j0 = j1 = 0.0
+    for k in range(n):
+        s2k = s2[k]
+        gk = 2.0 * c / s2k if s2k > s02 else 0.0
+        w = gk * ell[k]
+        j0 += dx[k] * w
+        j1 += dy[k] * w
+    return j0, j1
+
+
+@cached_njit(error_model="numpy")
+def _exponent_newton(S: np.ndarray, n: int, c: float, s02: float):
+    """Gauss-Newton's and Newton's 2x2 matrices (3 entries each) and the gradient (2) of the
+    cost with the exponent profiled out, at the iterate whose ``S`` :func:`sse_exponent_one`
+    set; ``c`` the nominal coefficient.
+
+    At the fitted ``c' = c + u`` the residuals are ``r_k = r0_k + u l_k`` (``S[0]``); their
+    position derivatives are :func:`_newton_sums`' at ``c'``. While ``c'`` is inside its
+    interval it moves with the position, and the profiled matrices are the Schur complements of
+    ``c'`` in the 3x3 ones: ``H - j j^T / S_ll`` with Gauss-Newton's coupling ``j = sum_k l_k
+    dr_k/dx`` (:func:`_exponent_coupling`), and for Newton's ``j + sum_k r_k d^2 r_k / dx dc'
+    = j + grad / c'`` (``d^2 r_k / dx dc' = dl_k/dx = (dr_k/dx) / c'``; the model is linear in
+    ``c'``, ``d^2 r_k / dc'^2 = 0``). At a bound of the interval the exponent stays there, and
+    the matrices are those of the model at that exponent.
+    """
+    u, s_ll, inside = _exponent_fit(S[5], S[4], n, c)
+    ce = c + u
+    h00, h01, h11, g0, g1, sg, q00, q01, q11 = _newton_sums(S, n, ce, s02)
+    n00 = h00 + sg - 2.0 * q00
+    n01 = h01 - 2.0 * q01
+    n11 = h11 + sg - 2.0 * q11
+    if inside:
+        j0, j1 = _exponent_coupling(S, n, ce, s02)
+        h00 -= j0 * j0 / s_ll
+        h01 -= j0 * j1 / s_ll
+        h11 -= j1 * j1 / s_ll
+        k0 = j0 + g0 / ce
+        k1 = j1 + g1 / ce
+        n00 -= k0 * k0 / s_ll
+        n01 -= k0 * k1 / s_ll
+        n11 -= k1 * k1 / s_ll
+    return h00, h01, h11, n00, n01, n11, g0, g1
+
+
 @cached_njit(error_model="numpy")
 def _cost(
     x: float,
@@ -397,14 +625,17 @@ def _cost(
     c: float,
     s02: float,
     dz2: float,
-    profiled: bool,
+    profiled: int,
     S: np.ndarray,
     T: np.ndarray,
     W: np.ndarray,
 ) -> float:
-    """:func:`sse_profiled_one` if ``profiled`` else :func:`sse_one` (one branch per call)."""
-    if profiled:
+    """:func:`sse_profiled_one`, :func:`sse_exponent_one` or :func:`sse_one` by ``profiled``
+    (:data:`PROFILE_POWER`, :data:`PROFILE_EXPONENT`, else; one branch per call)."""
+    if profiled == PROFILE_POWER:
         return sse_profiled_one(x, y, pos, a, n, c, s02, dz2, S, T, W)
+    if profiled == PROFILE_EXPONENT:
+        return sse_exponent_one(x, y, pos, a, n, c, s02, dz2, S, T, W)
     return sse_one(x, y, pos, a, n, c, s02, dz2, S, T, W)
 
 
@@ -419,7 +650,7 @@ def refine_one(
     c: float,
     s02: float,
     dz2: float,
-    profiled: bool,
+    profiled: int,
     iterations: int,
     region: np.ndarray,
     tol_m: float,
@@ -438,6 +669,9 @@ def refine_one(
     position part is the 2x2 step with the Schur complement ``H - j j^T / n`` of the 3x3
     matrix (``j = sum_k dr_k/dx``, ``n = d^2 cost / dP0^2 / 2``); ``sum_k r_k Hess(r_k)`` has
     no power terms (the model is linear in ``P0``). Only the position block is damped.
+    With ``profiled == PROFILE_EXPONENT`` the parameters are ``(x, y, beta)``, ``beta`` at its
+    clamped closed-form optimum at every iterate (:func:`_exponent_newton`); ``S`` then has the
+    six rows of :func:`sse_exponent_one`.
     """
     mu = 1e-6
     tol2 = tol_m * tol_m
@@ -445,18 +679,21 @@ def refine_one(
     T = np.empty((2, n))
     W = np.empty((2, n), dtype=np.int64)
     for _ in range(iterations):
-        # J^T J, J^T r, sum_k r_k g_k, sum_k q_k d_k d_k^T
-        h00, h01, h11, g0, g1, sg, q00, q01, q11 = _newton_sums(S, n, c, s02)
-        if profiled:  # eliminate P0: the Schur complement of the 3x3 (Gauss-)Newton matrix
-            j0, j1 = _jacobian_sums(S, n, c, s02)
-            h00 -= j0 * j0 / n
-            h01 -= j0 * j1 / n
-            h11 -= j1 * j1 / n
-        # Newton: add sum_k r_k Hess(r_k), Hess(r_k) = g_k (I - 2 d_k d_k^T / s_k^2); with
-        # 5 dB residuals Gauss-Newton alone converges only linearly.
-        n00 = h00 + sg - 2.0 * q00
-        n01 = h01 - 2.0 * q01
-        n11 = h11 + sg - 2.0 * q11
+        if profiled == PROFILE_EXPONENT:  # eliminate beta: Schur complements of the 3x3
+            h00, h01, h11, n00, n01, n11, g0, g1 = _exponent_newton(S, n, c, s02)
+        else:
+            # J^T J, J^T r, sum_k r_k g_k, sum_k q_k d_k d_k^T
+            h00, h01, h11, g0, g1, sg, q00, q01, q11 = _newton_sums(S, n, c, s02)
+            if profiled == PROFILE_POWER:  # eliminate P0: the Schur complement of the 3x3
+                j0, j1 = _jacobian_sums(S, n, c, s02)
+                h00 -= j0 * j0 / n
+                h01 -= j0 * j1 / n
+                h11 -= j1 * j1 / n
+            # Newton: add sum_k r_k Hess(r_k), Hess(r_k) = g_k (I - 2 d_k d_k^T / s_k^2); with
+            # 5 dB residuals Gauss-Newton alone converges only linearly.
+            n00 = h00 + sg - 2.0 * q00
+            n01 = h01 - 2.0 * q01
+            n11 = h11 + sg - 2.0 * q11
         if n00 > 0.0 and n00 * n11 - n01 * n01 > 0.0:
             h00, h01, h11 = n00, n01, n11
         damp = mu * (h00 + h11 + 1e-12)
@@ -496,7 +733,7 @@ def estimate_one(
     c: float,
     s0: float,
     dz2: float,
-    profiled: bool,
+    profiled: int,
     out: np.ndarray,
 ) -> None:
     """The ML estimate of one episode into ``out`` (2,).
@@ -511,7 +748,8 @@ def estimate_one(
     starts and the lower refined cost wins (``prev``'s on a tie).
     ``pos`` (>= n, 2) and ``rss`` (>= n,) hold the episode's measurements so far. With
     ``profiled`` (unknown power) ``sse`` is the profiled grid of :func:`grid_add_profiled_one`
-    and every cost is at the ML power.
+    and every cost is at the ML power; with ``profiled == PROFILE_EXPONENT`` the grid of
+    :func:`grid_add_exponent_one` and every cost at the ML path-loss exponent.
     """
     ny, nx = sse.shape
     best = sse[0, 0]
@@ -557,12 +795,13 @@ def _episode_arrays(
     rss: np.ndarray, n: int, p0: float, c: float, s02: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The offsets ``a_k = P_k - P0 - c ln s0^2`` of the first ``n`` measurements, and the
-    scratch arrays ``S`` (4, n), ``T`` (2, n), ``W`` (2, n) of :func:`sse_one`."""
+    scratch arrays ``S`` (6, n), ``T`` (2, n), ``W`` (2, n) of :func:`sse_one` (the last two
+    rows of ``S`` for :func:`sse_exponent_one`)."""
     la = p0 + c * math.log(s02)
     a = np.empty(n)
     for k in range(n):
         a[k] = rss[k] - la
-    S = np.empty((4, n))
+    S = np.empty((6, n))
     T = np.empty((2, n))
     W = np.empty((2, n), dtype=np.int64)
     return a, S, T, W
@@ -576,7 +815,7 @@ def crlb_one(
     b: float,
     s0: float,
     dz2: float,
-    profiled: bool,
+    profiled: int,
     prior_std: float,
     C: np.ndarray,
     J: np.ndarray,
@@ -588,10 +827,16 @@ def crlb_one(
     direction and adds nothing), and ``C = J^-1`` in closed form. With ``profiled`` (unknown
     power) ``J`` is the Schur complement ``b (sum_k v_k v_k^T - (sum_k v_k)(sum_k v_k)^T / n)``,
     ``v_k = d_k / (s_k max(s_k, s0))``, of the 3x3 Fisher information of ``(x, y, P0)``: ``C``
-    is the position block of its inverse (with the prior on the position).
+    is the position block of its inverse (with the prior on the position). With ``profiled ==
+    PROFILE_EXPONENT`` (unknown path-loss exponent) ``J`` is the Schur complement of ``beta``
+    in the 3x3 information of ``(x, y, beta)`` (:func:`_fisher_sums_exponent`); ``b`` must then
+    be the coefficient at the fitted exponent (:func:`exponent_one`; the bound is evaluated
+    there).
     """
-    if profiled:
+    if profiled == PROFILE_POWER:
         j00, j01, j11 = _fisher_sums_profiled(x[0], x[1], pos, n, b, s0 * s0, dz2)
+    elif profiled == PROFILE_EXPONENT:
+        j00, j01, j11 = _fisher_sums_exponent(x[0], x[1], pos, n, b, s0 * s0, dz2)
     else:
         j00, j01, j11 = _fisher_sums(x[0], x[1], pos, n, b, s0 * s0, dz2)
     pr = 1.0 / (prior_std * prior_std)
@@ -649,6 +894,65 @@ def _fisher_sums_profiled(
     return j00, j01, j11
 
 
+@cached_njit(error_model="numpy", fastmath={"reassoc"})
+def _fisher_sums_exponent(
+    x: float, y: float, pos: np.ndarray, n: int, b: float, s02: float, dz2: float
+):
+    """The Schur complement of the exponent in the 3x3 information (3 entries), branch-free.
+
+    With ``g_k = sqrt(w_k) d_k`` as :func:`_fisher_sums_profiled` (``w_k`` with the ``b`` of the
+    exponent it is evaluated at), the mean RSS's derivative in ``beta`` is ``-L_k``, ``L_k = 10
+    log10(max(s_k, s0) / s0)``, proportional to ``l_k = ln(max(s_k^2, s0^2) / s0^2)``: the
+    coupling is ``sum_k g_k l_k`` and the exponent's own information ``sum_k l_k^2`` up to
+    factors that cancel in ``J - m m^T / S_ll``. With ``S_ll = 0`` (every measurement inside the
+    clamp) the exponent does not enter the model and ``J`` is the known-exponent one.
+    """
+    j00 = j01 = j11 = 0.0
+    m0 = m1 = 0.0
+    s_ll = 0.0
+    ls0 = math.log(s02)
+    for k in range(n):
+        ddx = x - pos[k, 0]
+        ddy = y - pos[k, 1]
+        s2 = ddx * ddx + ddy * ddy + dz2
+        w = b / ((s2 if s2 > s02 else s02) * s2) if s2 > 1e-100 else 0.0
+        j00 += w * ddx * ddx
+        j01 += w * ddx * ddy
+        j11 += w * ddy * ddy
+        ell = math.log(s2) - ls0 if s2 > s02 else 0.0
+        sw = math.sqrt(w) * ell
+        m0 += sw * ddx
+        m1 += sw * ddy
+        s_ll += ell * ell
+    if s_ll > 0.0:
+        j00 -= m0 * m0 / s_ll
+        j01 -= m0 * m1 / s_ll
+        j11 -= m1 * m1 / s_ll
+    return j00, j01, j11
+
+
+@cached_njit(error_model="numpy")
+def exponent_one(
+    x: float,
+    y: float,
+    pos: np.ndarray,
+    rss: np.ndarray,
+    n: int,
+    p0: float,
+    c: float,
+    s0: float,
+    dz2: float,
+) -> float:
+    """The ML path-loss coefficient ``c' = 5 beta / ln 10`` at ``(x, y)`` (clamped to
+    ``[C_MIN, C_MAX]``; the nominal ``c``, clamped, where no measurement lies outside the
+    clamp ``s0``), from the first ``n`` measurements ``pos`` (>= n, 2), ``rss`` (>= n,)."""
+    s02 = s0 * s0
+    a, S, T, W = _episode_arrays(rss, n, p0, c, s02)
+    _ranges(x, y, pos, n, s02, dz2, S, T, W)
+    _exponent_terms(T[1], S[3], a, n, c, s02, math.log(s02), S[5], S[4])
+    return c + _exponent_fit(S[5], S[4], n, c)[0]
+
+
 # ---------------------------------------------------------------- batches (one episode a row)
 
 
@@ -694,6 +998,28 @@ def grid_add_profiled_batch(
 
 
 @cached_njit(parallel=True, error_model="numpy")
+def grid_add_exponent_batch(
+    sse: np.ndarray,
+    moments: np.ndarray,
+    rows: np.ndarray,
+    grid_x: np.ndarray,
+    grid_y: np.ndarray,
+    pos: np.ndarray,
+    rss: np.ndarray,
+    p0: float,
+    c: float,
+    s0: float,
+    dz2: float,
+) -> None:
+    """:func:`grid_add_exponent_one` for episodes ``rows`` (b,); ``moments`` (B, 3, ny, nx);
+    pos (b, I, 2)."""
+    for j in prange(rows.shape[0]):
+        e = rows[j]
+        grid_add_exponent_one(sse[e], moments[e], grid_x, grid_y, pos[j], rss[j], p0, c, s0,
+                              dz2)  # fmt: skip
+
+
+@cached_njit(parallel=True, error_model="numpy")
 def estimate_batch(
     sse: np.ndarray,
     rows: np.ndarray,
@@ -711,7 +1037,7 @@ def estimate_batch(
     c: float,
     s0: float,
     dz2: float,
-    profiled: bool,
+    profiled: int,
     out: np.ndarray,
 ) -> None:
     """:func:`estimate_one` for episodes ``rows`` (b,); pos (b, N, 2), rss (b, N), n (b,)."""
@@ -747,7 +1073,7 @@ def refine_batch(
     c: float,
     s0: float,
     dz2: float,
-    profiled: bool,
+    profiled: int,
     iterations: int,
     region: np.ndarray,
     tol_m: float,
@@ -773,10 +1099,10 @@ def sse_batch(
     c: float,
     s0: float,
     dz2: float,
-    profiled: bool,
+    profiled: int,
 ) -> np.ndarray:
-    """Sum of squared residuals at ``x`` (b, 2) (at the ML power with ``profiled``); pos
-    (b, N, 2), rss (b, N), n (b,)."""
+    """Sum of squared residuals at ``x`` (b, 2) (at the ML power or exponent by ``profiled``);
+    pos (b, N, 2), rss (b, N), n (b,)."""
     s02 = s0 * s0
     out = np.empty(x.shape[0])
     for j in prange(x.shape[0]):
@@ -810,6 +1136,25 @@ def power_batch(
 
 
 @cached_njit(parallel=True, error_model="numpy")
+def exponent_batch(
+    x: np.ndarray,
+    pos: np.ndarray,
+    rss: np.ndarray,
+    n: np.ndarray,
+    p0: float,
+    c: float,
+    s0: float,
+    dz2: float,
+) -> np.ndarray:
+    """:func:`exponent_one` at the positions ``x`` (b, 2): the ML coefficient ``c'`` (b,); pos
+    (b, N, 2), rss (b, N), n (b,)."""
+    out = np.empty(x.shape[0])
+    for j in prange(x.shape[0]):
+        out[j] = exponent_one(x[j, 0], x[j, 1], pos[j], rss[j], n[j], p0, c, s0, dz2)
+    return out
+
+
+@cached_njit(parallel=True, error_model="numpy")
 def crlb_batch(
     x: np.ndarray,
     pos: np.ndarray,
@@ -817,7 +1162,7 @@ def crlb_batch(
     b: float,
     s0: float,
     dz2: float,
-    profiled: bool,
+    profiled: int,
     prior_std: float,
     C: np.ndarray,
     J: np.ndarray,
@@ -825,3 +1170,21 @@ def crlb_batch(
     """:func:`crlb_one` at ``x`` (b, 2) into ``C``, ``J`` (b, 2, 2); pos (b, N, 2), n (b,)."""
     for j in prange(x.shape[0]):
         crlb_one(x[j], pos[j], n[j], b, s0, dz2, profiled, prior_std, C[j], J[j])
+
+
+@cached_njit(parallel=True, error_model="numpy")
+def crlb_exponent_batch(
+    x: np.ndarray,
+    pos: np.ndarray,
+    n: np.ndarray,
+    b: np.ndarray,
+    s0: float,
+    dz2: float,
+    prior_std: float,
+    C: np.ndarray,
+    J: np.ndarray,
+) -> None:
+    """:func:`crlb_one` with the exponent unknown at ``x`` (b, 2), each episode with its own
+    coefficient ``b`` (b,) (at its fitted exponent), into ``C``, ``J`` (b, 2, 2)."""
+    for j in prange(x.shape[0]):
+        crlb_one(x[j], pos[j], n[j], b[j], s0, dz2, PROFILE_EXPONENT, prior_std, C[j], J[j])

@@ -32,8 +32,12 @@ import numpy as np
 
 from rigid_env.core.kernels._cache import cached_njit
 from rigid_env.core.kernels.estimator import (
+    PROFILE_EXPONENT,
+    PROFILE_POWER,
     crlb_one,
     estimate_one,
+    exponent_one,
+    grid_add_exponent_one,
     grid_add_one,
     grid_add_profiled_one,
 )
@@ -90,14 +94,16 @@ ESTIMATOR_DTYPE = np.dtype(
         ("prior_std", "f8"),
         ("refine", "?"),
         ("refine_iterations", "i8"),
-        ("profiled", "?"),
+        ("profiled", "i8"),
         ("dz2", "f8"),
     ]
 )
 """The model the estimator assumes (the nominal channel): ``P0``, ``c = 5 beta / ln 10``,
 ``s0``, the Fisher coefficient ``b``, the prior's std [m]; Levenberg-Marquardt on/off and its
-most iterations; ``profiled``: the transmit power unknown (estimated with the position,
-profiled out per grid cell); ``dz2``: the squared height of the UAVs above the target it
+most iterations; ``profiled``: which channel parameter is estimated with the position
+(profiled out per grid cell): none, the transmit power or the path-loss exponent
+(:data:`~rigid_env.core.kernels.estimator.PROFILE_NONE`, ``PROFILE_POWER``,
+``PROFILE_EXPONENT``); ``dz2``: the squared height of the UAVs above the target it
 assumes [m^2]."""
 REWARD_DTYPE = np.dtype(
     [
@@ -196,12 +202,17 @@ def update_estimate(
     The grid (``grid_x``, ``grid_y``, ``sse``) gets the ``I`` new terms, the estimate is the
     best cell refined by Levenberg-Marquardt over the ``n`` measurements (from the previous
     estimate after epoch 0), kept in ``region``; ``covariance`` and ``information`` are the
-    Cramer-Rao bound's at the estimate. With ``es.profiled`` (the power unknown) the grid holds
-    each cell's cost at its ML power, from the residual sums ``moments`` (B, 2, ny, nx), and
-    the fit and the bound are the three-parameter ones.
+    Cramer-Rao bound's at the estimate. With ``es.profiled`` the power unknown
+    (``PROFILE_POWER``) the grid holds each cell's cost at its ML power, from the residual sums
+    ``moments`` (B, 2, ny, nx), and the fit and the bound are the three-parameter ones; with
+    the path-loss exponent unknown (``PROFILE_EXPONENT``) likewise at each cell's ML exponent,
+    from the sums ``moments`` (B, 3, ny, nx), and the bound at the fitted exponent.
     """
-    if es.profiled:
+    if es.profiled == PROFILE_POWER:
         grid_add_profiled_one(sse[e], moments[e], n, grid_x, grid_y, positions[e], last_rss[e],
+                              es.p0, es.c, es.s0, es.dz2)  # fmt: skip
+    elif es.profiled == PROFILE_EXPONENT:
+        grid_add_exponent_one(sse[e], moments[e], grid_x, grid_y, positions[e], last_rss[e],
                               es.p0, es.c, es.s0, es.dz2)  # fmt: skip
     else:
         grid_add_one(sse[e], grid_x, grid_y, positions[e], last_rss[e], es.p0, es.c, es.s0,
@@ -225,7 +236,12 @@ def update_estimate(
         es.profiled,
         estimate[e],
     )
-    crlb_one(estimate[e], hist_pos[e], n, es.b, es.s0, es.dz2, es.profiled, es.prior_std,
+    b = es.b
+    if es.profiled == PROFILE_EXPONENT:  # the bound at the fitted exponent: b scales as beta^2
+        q = exponent_one(estimate[e, 0], estimate[e, 1], hist_pos[e], hist_rss[e], n, es.p0,
+                         es.c, es.s0, es.dz2) / es.c  # fmt: skip
+        b = es.b * (q * q)
+    crlb_one(estimate[e], hist_pos[e], n, b, es.s0, es.dz2, es.profiled, es.prior_std,
              covariance[e], information[e])  # fmt: skip
 
 
