@@ -871,7 +871,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--scenario",
         action="append",
         choices=sorted(SCENARIOS),
-        help="a scenario id (repeatable; default: every one)",
+        help="a scenario id (repeatable; default: every one); --resume may add scenarios (give "
+        "the stored ones too), not drop them",
     )
     su.add_argument(
         "--policy",
@@ -936,7 +937,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--scenario",
         action="append",
         choices=sorted(SCENARIOS),
-        help="a scenario id (repeatable; default: every one with a run under --models)",
+        help="a scenario id (repeatable; default: every one with a run under --models); "
+        "--resume may add scenarios (give the stored ones too), not drop them",
     )
     se.add_argument(
         "--episodes",

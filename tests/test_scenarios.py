@@ -61,8 +61,16 @@ def test_scenarios_differ_in_what_they_name() -> None:
     assert cfg[unknown.id].tx_power_range_dbm == (-7.0, 13.0)
     assert unknown.estimator_config().power_unknown
     assert gym.make(unknown.id).unwrapped.sim.estimator_config.power_unknown
-    assert not any(sc.estimator for sid, sc in SCENARIOS.items() if sid != unknown.id)
-    assert len(set(cfg.values())) == len(cfg)
+    exponent = SCENARIOS["rigid_env/RSSSearchUnknownExponent-v0"]
+    assert cfg[exponent.id] == cfg["rigid_env/RSSSearchMismatch-v0"]  # its channel's episodes
+    assert exponent.estimator_config().exponent_unknown
+    assert not exponent.estimator_config().power_unknown
+    assert gym.make(exponent.id).unwrapped.sim.estimator_config.exponent_unknown
+    fitted = {unknown.id, exponent.id}
+    assert not any(sc.estimator for sid, sc in SCENARIOS.items() if sid not in fitted)
+    # every scenario differs from the others in its config or its estimator (the exponent's
+    # config is the mismatch's)
+    assert len({(c, SCENARIOS[sid].estimator_config()) for sid, c in cfg.items()}) == len(cfg)
 
 
 def test_the_unknown_power_scenario_reaches_every_view() -> None:

@@ -14,6 +14,7 @@ import pytest
 import rigid_env.evaluation.selection as selection_mod
 from rigid_env import SCENARIOS
 from rigid_env.cli import main
+from rigid_env.envs.scenarios import scenario_slug
 from rigid_env.evaluation import COLUMNS, PolicySpec, episode_seed
 from rigid_env.evaluation.config import (
     HELDOUT_BASE_SEED,
@@ -327,6 +328,48 @@ def test_suite_resume_may_add_a_selection_and_nothing_else(
     assert doc["selection"] == str(sel) and doc["episodes"] == 2
     assert main([*resume, "--selection", str(tmp_path / "none")]) == 3  # checked like --models
     assert "--selection" in capsys.readouterr().err
+
+
+def test_suite_and_select_resume_may_add_a_scenario_and_not_drop_one(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A scenario registered since: ``--resume --scenario`` (the stored ones and the new one)
+    starts its evaluation and keeps every stored episode; a stored scenario left out is refused."""
+    harsh = "rigid_env/RSSSearchHarsh-v0"
+    out = tmp_path / "s"
+    run_suite(
+        SuiteConfig(scenarios=(SCEN,), policies=("oracle", "random"), episodes=2),
+        out,
+        workers=1,
+        progress=False,
+    )
+    with gzip.open(out / SLUG / "records.csv.gz", "rt", newline="") as f:
+        before = [r for r in csv.DictReader(f)]
+    resume = ["suite", "--resume", "--out", str(out), *FAST]
+    assert main([*resume, "--scenario", harsh]) == 2  # the stored one left out
+    assert f"['{SCEN}']" in capsys.readouterr().err
+    assert main([*resume, "--scenario", SCEN, "--scenario", harsh]) == 0
+    assert json.loads((out / "suite.json").read_text())["scenarios"] == [SCEN, harsh]
+    with gzip.open(out / SLUG / "records.csv.gz", "rt", newline="") as f:
+        assert [r for r in csv.DictReader(f)] == before  # no stored episode ran again
+    board = json.loads((out / "leaderboard.json").read_text())["scenarios"]
+    assert list(board) == [SCEN, harsh] and board[harsh]["episodes"] == 2
+    assert main(resume) == 0  # a bare --resume: both, nothing to run
+    # select: the same rule
+    stand_ins = (PolicySpec.parse("ppo-rand-s0=random"), PolicySpec.parse("ppo-rand-s1=random"))
+    monkeypatch.setattr(selection_mod, "model_policies", lambda models, sid: stand_ins)
+    models, sel = tmp_path / "models", tmp_path / "sel"
+    models.mkdir()
+    base = ["select", "--models", str(models), "--out", str(sel), "--episodes", "2", *FAST]
+    assert main([*base, "--scenario", SCEN]) == 0
+    doc = json.loads((sel / SLUG / "selection.json").read_text())
+    again = ["select", "--out", str(sel), "--resume", *FAST]
+    assert main([*again, "--scenario", harsh]) == 2
+    assert "not drop them" in capsys.readouterr().err
+    assert main([*again, "--scenario", SCEN, "--scenario", harsh]) == 0
+    assert json.loads((sel / "select.json").read_text())["scenarios"] == [SCEN, harsh]
+    assert json.loads((sel / SLUG / "selection.json").read_text()) == doc
+    assert json.loads((sel / scenario_slug(harsh) / "selection.json").read_text())["picked"]
 
 
 # ------------------------------------------------------------------ handoff variants

@@ -6,20 +6,21 @@ registry passes to the env) and what it tests. Every id is registered on import 
 ``rigid_env``, with its horizon as the spec's ``max_episode_steps``; the horizon is the paper's
 200 epochs in every scenario, so search times compare across them.
 
-=====================================  ===================================================
-id                                     what it tests
-=====================================  ===================================================
-``rigid_env/RSSLocalization-v0``       the paper's scenario (target fixed at the origin)
-``rigid_env/RSSSearch-v0``             search: the target drawn uniformly in a 500 m square
-``rigid_env/RSSSearchHarsh-v0``        the search under 8 dB shadowing
-``rigid_env/RSSSearchTeam-v0``         four UAVs, the target anywhere in an 800 m square
-``rigid_env/RSSSearchTeam8-v0``        eight UAVs, the target anywhere in a 1,200 m square
-``rigid_env/RSSSearchSeparated-v0``    the search from two bases 250 m apart
-``rigid_env/RSSSearchMismatch-v0``     the search when the true channel is not the assumed one
-``rigid_env/RSSSearchMoving-v0``       the search for a target walking at 1.4 m/s
-``rigid_env/RSSSearchAltitude-v0``     the search with the UAVs flying 60 m above ground
-``rigid_env/RSSSearchUnknownPower-v0`` the search for a target of unknown transmit power
-=====================================  ===================================================
+=========================================  =======================================================
+id                                         what it tests
+=========================================  =======================================================
+``rigid_env/RSSLocalization-v0``           the paper's scenario (target fixed at the origin)
+``rigid_env/RSSSearch-v0``                 search: the target drawn uniformly in a 500 m square
+``rigid_env/RSSSearchHarsh-v0``            the search under 8 dB shadowing
+``rigid_env/RSSSearchTeam-v0``             four UAVs, the target anywhere in an 800 m square
+``rigid_env/RSSSearchTeam8-v0``            eight UAVs, the target anywhere in a 1,200 m square
+``rigid_env/RSSSearchSeparated-v0``        the search from two bases 250 m apart
+``rigid_env/RSSSearchMismatch-v0``         the search when the true channel is not the assumed one
+``rigid_env/RSSSearchMoving-v0``           the search for a target walking at 1.4 m/s
+``rigid_env/RSSSearchAltitude-v0``         the search with the UAVs flying 60 m above ground
+``rigid_env/RSSSearchUnknownPower-v0``     the search for a target of unknown transmit power
+``rigid_env/RSSSearchUnknownExponent-v0``  the mismatched channel with the exponent fitted
+=========================================  =======================================================
 
 >>> sorted(SCENARIOS)[:2]
 ['rigid_env/RSSLocalization-v0', 'rigid_env/RSSSearch-v0']
@@ -197,6 +198,23 @@ _SCENARIOS = (
         "measurements do: it tests which policies gather informative differences fastest.",
         kwargs={"target_sampling": "uniform", "tx_power_range_dbm": (-7.0, 13.0)},
         estimator={"transmit_power": "unknown"},
+    ),
+    Scenario(
+        id="rigid_env/RSSSearchUnknownExponent-v0",
+        title="unknown path-loss exponent",
+        tests="The mismatched channel's episodes (each episode's true path-loss exponent drawn "
+        "from 1.5-4.1, its shadowing std from 2.2-5.3 dB) with an estimator that fits the "
+        "exponent with the position (the ML estimate over position and exponent, clamped to "
+        "[1, 6]; the three-parameter Cramer-Rao bound at the fitted exponent), while the FIM "
+        "and rigidity planners keep the nominal exponent 2. The mismatched channel's remedy: "
+        "it tests which policies gather the spread of ranges that tells the exponent apart "
+        "from the range.",
+        kwargs={
+            "target_sampling": "uniform",
+            "path_loss_exponent_range": (1.5, 4.1),
+            "shadowing_std_range_db": (2.2, 5.3),
+        },
+        estimator={"exponent": "unknown"},
     ),
 )
 

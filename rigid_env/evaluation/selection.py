@@ -63,6 +63,7 @@ from rigid_env.evaluation.suite import (
     _evaluate_scenario,
     _open_folder,
     _scenario_plan,
+    appended_scenarios,
     capped_t80s,
     handoff_variant,
     method_of,
@@ -217,7 +218,8 @@ def resume_selection_config(out: str | Path, **given: Any) -> SelectionConfig:
 
     ``given`` holds only the options the user gave (``SelectionConfig`` fields). ``handoff``
     may add planners (their variants run; no stored episode changes), not drop one;
-    ``episodes`` may grow (the stored episodes are kept, the added ones run), not shrink.
+    ``episodes`` may grow (the stored episodes are kept, the added ones run), not shrink;
+    ``scenarios`` may add scenarios (:func:`~rigid_env.evaluation.suite.appended_scenarios`).
     """
     out = Path(out)
     _check_resumable(out)
@@ -226,6 +228,9 @@ def resume_selection_config(out: str | Path, **given: Any) -> SelectionConfig:
         stored = _with_handoff(stored, given.pop("handoff"), out)
     if "episodes" in given:
         stored = _with_episodes(stored, given.pop("episodes"), out)
+    if "scenarios" in given:
+        scenarios = appended_scenarios(stored.scenarios, given.pop("scenarios"), out, "selection")
+        stored = replace(stored, scenarios=scenarios)
     changed = [k for k, v in given.items() if getattr(stored, k) != v]
     if changed:
         flag = {"scenarios": "--scenario", "base_seed": "--seed"}
@@ -414,6 +419,10 @@ def run_selection(
         if stored is not None:  # handoff planners and episodes may be added, not dropped
             stored = _with_handoff(stored, config.handoff, out)
             stored = _with_episodes(stored, config.episodes, out)
+            stored = replace(
+                stored,
+                scenarios=appended_scenarios(stored.scenarios, config.scenarios, out, "selection"),
+            )
             config = replace(config, handoff=stored.handoff)
         if stored is not None and config != stored:
             diff = [

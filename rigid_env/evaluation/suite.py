@@ -338,12 +338,16 @@ def resume_config(out: str | Path, **given: Any) -> SuiteConfig:
     """``suite --resume``: the stored suite, refused when ``given`` changes one of its options.
 
     ``given`` holds only the options the user gave (``SuiteConfig`` fields). Stored dotted-path
-    factories run only when ``policies`` names them again. ``selection`` alone may change: it
-    changes which run the leaderboard compares, no episode (:data:`RESUMABLE_OPTIONS`).
+    factories run only when ``policies`` names them again. ``selection`` may change: it
+    changes which run the leaderboard compares, no episode (:data:`RESUMABLE_OPTIONS`);
+    ``scenarios`` may add scenarios (:func:`appended_scenarios`), not drop one.
     """
     out = Path(out)
     _check_resumable(out)
     stored = _read_suite(out)
+    if "scenarios" in given:
+        scenarios = appended_scenarios(stored.scenarios, given.pop("scenarios"), out, "suite")
+        stored = replace(stored, scenarios=scenarios)
     changed = [
         k for k, v in given.items() if k not in RESUMABLE_OPTIONS and getattr(stored, k) != v
     ]
@@ -358,6 +362,24 @@ def resume_config(out: str | Path, **given: Any) -> SuiteConfig:
     if "policies" not in given:
         _refuse_stored_factories(stored, out)
     return replace(stored, **{k: v for k, v in given.items() if k in RESUMABLE_OPTIONS})
+
+
+def appended_scenarios(
+    stored: Sequence[str], given: Sequence[str], out: Path, noun: str
+) -> tuple[str, ...]:
+    """``--resume --scenario``: the stored scenarios, then the given ones not stored (a scenario
+    registered since: its evaluation starts, the stored ones' continue).
+
+    Every stored scenario must be given again (dropping one is refused, naming it): a resumed
+    run may grow, never lose results. ``noun`` names the run in the message.
+    """
+    dropped = [sid for sid in stored if sid not in given]
+    if dropped:
+        raise ValueError(
+            f"--resume: the {noun} stored in {str(out)!r} holds {dropped} too; --scenario may "
+            f"add scenarios on --resume, not drop them (got {list(given)})"
+        )
+    return (*stored, *(sid for sid in given if sid not in stored))
 
 
 def _refuse_stored_factories(config: SuiteConfig, out: Path) -> None:
@@ -594,7 +616,11 @@ def run_suite(
             if config is None:
                 _refuse_stored_factories(stored, out)
                 config = stored
-            elif config != replace(stored, selection=config.selection):
+            elif config != replace(
+                stored,
+                selection=config.selection,
+                scenarios=appended_scenarios(stored.scenarios, config.scenarios, out, "suite"),
+            ):
                 diff = [
                     f.name
                     for f in fields(SuiteConfig)

@@ -137,6 +137,7 @@ ISSUE23 = [
     "rigid_env/RSSSearchMoving-v0",
     "rigid_env/RSSSearchAltitude-v0",
     "rigid_env/RSSSearchUnknownPower-v0",
+    "rigid_env/RSSSearchUnknownExponent-v0",
 ]
 
 
