@@ -116,6 +116,13 @@ RUNS=(
   # the team of 8's other seeds last: its seed 0 hardly learned at 5M (training return 136 to 140)
   "models/RSSSearchTeam8-v0/mappo-sparse-s1 rigid_env/RSSSearchTeam8-v0 mappo sparse 1 --steps 5000000"
   "models/RSSSearchTeam8-v0/mappo-sparse-s2 rigid_env/RSSSearchTeam8-v0 mappo sparse 2 --steps 5000000"
+  # the unknown path-loss exponent (the mismatched channel with the exponent fitted; issue 21's
+  # last session): MAPPO, three seeds
+  "models/RSSSearchUnknownExponent-v0/mappo-sparse-s0 rigid_env/RSSSearchUnknownExponent-v0 mappo sparse 0 --steps 3000000"
+  "models/RSSSearchUnknownExponent-v0/mappo-sparse-s1 rigid_env/RSSSearchUnknownExponent-v0 mappo sparse 1 --steps 3000000"
+  "models/RSSSearchUnknownExponent-v0/mappo-sparse-s2 rigid_env/RSSSearchUnknownExponent-v0 mappo sparse 2 --steps 3000000"
+  # IPPO on the team of 8 (seed 0; the other seeds not yet run)
+  "models/RSSSearchTeam8-v0/ippo-sparse-s0 rigid_env/RSSSearchTeam8-v0 ippo sparse 0 --steps 5000000"
   # accuracy after success (issue 21): the sparse reward plus the per-epoch accuracy term
   # (--reward-w-accuracy, docs/method.md section 6), on the search task, 1M env steps
   "models/RSSSearch-v0/central-sparse-acc-s0 $SEARCH central sparse 0 --reward-w-accuracy 0.2"
@@ -160,22 +167,34 @@ if [[ $stage == train || $stage == all ]]; then
   printf '%s\n' "${RUNS[@]}" | grep -E -- "^[^ ]*(${ONLY:-.})" |
     xargs -P "$JOBS" -L 1 bash -c 'train_one "$@"' _
 fi
+# every registered scenario, and every one with a trained run under $MODELS, as --scenario flags:
+# a resumed suite or selection appends a scenario registered (or trained) since
+all_scenarios() { python -c 'import rigid_env; print(" ".join("--scenario " + s for s in rigid_env.SCENARIOS))'; }
+trained_scenarios() {
+  python -c 'import sys; from rigid_env import SCENARIOS; from rigid_env.evaluation.suite import model_policies
+print(" ".join("--scenario " + s for s in SCENARIOS if model_policies(sys.argv[1], s)))' "$MODELS"
+}
 if [[ $stage == select || $stage == all ]]; then
-  # every run of each scenario on 100 validation episodes (base seed 2, none of the leaderboard's):
+  # every run of each scenario on 250 validation episodes (base seed 2, none of the leaderboard's;
+  # 100 until issue 21's last session, grown on --resume: the stored 100 kept, 150 added):
   # the run of the lowest validation T80 is picked, then also evaluated handing off to the FIM
   # planner once the estimate's Cramer-Rao radius is at most 50 m (<run>+fim; issue 21,
   # accuracy after success), and the lower validation T80 of the two is the scenario's learned
   # entry on the leaderboard (the suite evaluates the variant too)
   if [[ -f $SELECTION/select.json ]]; then sel=(--resume); else sel=(--models $MODELS); fi
-  rigid-env select --out $SELECTION --episodes 100 --handoff fim --workers 2 --no-progress "${sel[@]}"
+  # shellcheck disable=SC2046 # the flags split on purpose
+  rigid-env select --out $SELECTION --episodes 250 --handoff fim --workers 2 --no-progress \
+    $(trained_scenarios) "${sel[@]}"
 fi
 if [[ $stage == evaluate || $stage == all ]]; then
   # resumed: only what is missing runs (a model trained since is appended to its scenario's
-  # policies); FORCE=1 starts afresh (needed when a scenario was added to rigid_env.SCENARIOS)
+  # policies, a scenario registered since to the scenarios); FORCE=1 starts afresh
   if [[ -f $OUT/suite.json && -z ${FORCE:-} ]]; then resume=(--resume); else resume=(--force); fi
   # --selection may be added on --resume (it changes the comparison, no episode)
   if [[ -d $SELECTION ]]; then resume+=(--selection $SELECTION); fi
-  rigid-env suite --out $OUT --models $MODELS --episodes 250 --workers 2 --no-progress "${resume[@]}"
+  # shellcheck disable=SC2046 # the flags split on purpose
+  rigid-env suite --out $OUT --models $MODELS --episodes 250 --workers 2 --no-progress \
+    $(all_scenarios) "${resume[@]}"
 fi
 if [[ $stage == ablation || $stage == all ]]; then
   # the observation ablation on the search task: the likelihood-image models beside the vector
