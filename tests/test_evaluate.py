@@ -173,11 +173,17 @@ def test_resume_after_kill_gives_the_same_records(tmp_path: Path, helpers: str) 
 def test_resume_with_other_options_is_refused(
     serial_run: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
+    before = _records(serial_run)
+    # fewer episodes than stored (more may be added: tests/test_resume_added_policies.py)
     rc = main(
-        ["evaluate", *POLICIES, *SMALL[2:], "--episodes", "4", "--resume", "--out", str(serial_run)]
+        ["evaluate", *POLICIES, *SMALL[2:], "--episodes", "2", "--resume", "--out", str(serial_run)]
     )
     assert rc == 2
     assert "episodes" in capsys.readouterr().err
+    small = [a if a != "15" else "16" for a in SMALL]  # another horizon
+    assert main(["evaluate", *POLICIES, *small, "--resume", "--out", str(serial_run)]) == 2
+    assert "horizon_epochs" in capsys.readouterr().err
+    assert _records(serial_run) == before
 
 
 def test_existing_folder_needs_force(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
