@@ -169,10 +169,26 @@ def exponent_at(
     :func:`~rigid_env.core.channel.log_range_coefficient`) only sets where the residuals are
     measured from. Returns (B,).
     """
+    return _coefficient_at(x, positions, rss, mask, p0=p0, c=c, s0=s0, dz=dz) / K.C_PER_EXPONENT
+
+
+def _coefficient_at(
+    x: FloatArray,
+    positions: FloatArray,
+    rss: FloatArray,
+    mask: BoolArray | None,
+    *,
+    p0: float,
+    c: float,
+    s0: float,
+    dz: float,
+) -> FloatArray:
+    """The ML path-loss coefficient ``c' = 5 beta / ln 10`` at ``x`` (B, 2) (:func:`exponent_at`
+    in units of ``c``)."""
     pos, val, n = _counted(positions, rss, mask)
     assert val is not None
     x = np.ascontiguousarray(x, dtype=np.float64)
-    return np.asarray(K.exponent_batch(x, pos, val, n, p0, c, s0, dz * dz)) / K.C_PER_EXPONENT
+    return np.asarray(K.exponent_batch(x, pos, val, n, p0, c, s0, dz * dz))
 
 
 def refine_gauss_newton(
@@ -451,12 +467,7 @@ class GridEstimator:
                     "rss must be given with EstimatorConfig.exponent='unknown' (the bound is "
                     "evaluated at the exponent fitted to the measurements), got rss=None"
                 )
-            pos, val, n = _counted(positions, rss, mask)
-            assert val is not None
-            xc = np.ascontiguousarray(x, dtype=np.float64)
-            kw = self._kw
-            cs = K.exponent_batch(xc, pos, val, n, kw["p0"], self.c, kw["s0"], self.dz * self.dz)
-            q = cs / self.c
+            q = _coefficient_at(x, positions, rss, mask, **self._kw, dz=self.dz) / self.c
             b = self.b * (q * q)  # b scales as beta^2, as the epoch kernel computes it
         return covariance_crlb(
             x,

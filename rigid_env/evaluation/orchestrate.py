@@ -294,20 +294,20 @@ def _run_locked(
     err: TextIO,
 ) -> EvaluationResult:
     stored = _prepare_out(out, resume=resume, force=force)
+    grown = None  # a resumed run: (the policies it appends, the stored episodes)
     if stored is not None:
         old = EvaluationConfig.from_json(stored["experiment"])
-        if config is not None and growth(old, config) is None:
+        if config is None:
+            refuse_stored_factories(old, out)
+            config = old
+        grown = growth(old, config)
+        if grown is None:
             diff = _diff(old.to_json(), config.to_json())
             more = " (policies may only be appended, episodes only added)"
             raise ValueError(
                 f"--resume: the options differ from the run stored in {str(out)!r} in "
                 f"{', '.join(diff)}{more}; resume without them or use a new --out"
             )
-        if config is None:
-            refuse_stored_factories(old, out)
-            config = old
-        elif config == old:
-            config = old
         _remove_partial_writes(out)
     if config is None:
         config = EvaluationConfig()
@@ -322,12 +322,10 @@ def _run_locked(
         "backend": backend,
         "resumed": stored is not None,
     }
-    if stored is not None:
-        grown = growth(EvaluationConfig.from_json(stored["experiment"]), config)
-        if grown is not None and grown[0]:
-            run_info["added_policies"] = list(grown[0])
-        if grown is not None and grown[1] != config.episodes:
-            run_info["episodes_from"] = grown[1]  # the episodes before this run added some
+    if grown is not None and grown[0]:
+        run_info["added_policies"] = list(grown[0])
+    if grown is not None and grown[1] != config.episodes:
+        run_info["episodes_from"] = grown[1]  # the episodes before this run added some
     exact_mc = [p.label for p in config.policies if dict(p.options).get("solver") == "exact"]
     doc = {
         TOOL_KEY: store.TOOL,
