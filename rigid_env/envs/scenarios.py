@@ -89,6 +89,15 @@ def scenario_slug(scenario_id: str) -> str:
     return scenario_id.split("/")[-1]
 
 
+_MISMATCHED_CHANNEL: dict[str, Any] = {
+    "target_sampling": "uniform",
+    "path_loss_exponent_range": (1.5, 4.1),
+    "shadowing_std_range_db": (2.2, 5.3),
+}
+"""The mismatched channel's episodes (air-to-ground measurement campaigns' ranges of the
+exponent and the shadowing std), shared by the mismatched channel and the unknown exponent
+(each gets its own copy)."""
+
 _SCENARIOS = (
     Scenario(
         id="rigid_env/RSSLocalization-v0",
@@ -160,11 +169,7 @@ _SCENARIOS = (
         "planners keep the nominal exponent 2 and 5 dB. It tests which policies survive a "
         "biased range model: an exponent above 2 makes every range look longer, and the "
         "estimate's CRLB no longer bounds its error.",
-        kwargs={
-            "target_sampling": "uniform",
-            "path_loss_exponent_range": (1.5, 4.1),
-            "shadowing_std_range_db": (2.2, 5.3),
-        },
+        kwargs=dict(_MISMATCHED_CHANNEL),
     ),
     Scenario(
         id="rigid_env/RSSSearchMoving-v0",
@@ -209,11 +214,7 @@ _SCENARIOS = (
         "and rigidity planners keep the nominal exponent 2. The mismatched channel's remedy: "
         "it tests which policies gather the spread of ranges that tells the exponent apart "
         "from the range.",
-        kwargs={
-            "target_sampling": "uniform",
-            "path_loss_exponent_range": (1.5, 4.1),
-            "shadowing_std_range_db": (2.2, 5.3),
-        },
+        kwargs=dict(_MISMATCHED_CHANNEL),
         estimator={"exponent": "unknown"},
     ),
 )
