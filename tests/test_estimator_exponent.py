@@ -343,7 +343,7 @@ def test_exponent_known_is_the_old_kernels_bit_for_bit() -> None:
 def test_simulation_with_the_exponent_unknown_runs_the_estimator_kernels() -> None:
     """On the mismatched-channel scenario the epoch kernel's exponent path gives what the
     estimator class gives on the same measurements (grid, estimate and bound, bit for bit),
-    and the planners keep the nominal model (their ``power_unknown`` stays False)."""
+    and the planners' model takes the exponent as its nuisance (``exponent_unknown``)."""
     from rigid_env.core.fim import planner_model
     from rigid_env.core.simulation import Simulation
     from rigid_env.envs.scenarios import SCENARIOS
@@ -372,4 +372,19 @@ def test_simulation_with_the_exponent_unknown_runs_the_estimator_kernels() -> No
     np.testing.assert_array_equal(J, sim.information)
     assert np.isfinite(sim.covariance).all()
     model = planner_model(sim.planner_state(0))
-    assert not model.power_unknown and sim.planner_state(0).estimator is estc
+    assert model.exponent_unknown and not model.power_unknown
+    assert sim.planner_state(0).estimator is estc
+    # and the FIM planner decides on the exponent's Schur complement: as the numpy oracle
+    from rigid_env.baselines.fim import FIMPolicy, all_candidates
+    from rigid_env.core.fim import fim_det, fisher_information
+
+    for b in range(B):
+        st = sim.planner_state(b)
+        act = FIMPolicy().act(st)
+        placed = st.measurement_positions
+        for i, cands in enumerate(all_candidates(st)):
+            d = [fim_det(fisher_information(np.vstack((placed, c[None])), st.estimate, model.b,
+                                            dz=model.dz, exponent_unknown=True))
+                 for c in cands]  # fmt: skip
+            assert d[act[i]] == pytest.approx(max(d), rel=1e-9)
+            placed = np.vstack((placed, cands[act[i]][None]))

@@ -123,6 +123,14 @@ RUNS=(
   "models/RSSSearchUnknownExponent-v0/mappo-sparse-s2 rigid_env/RSSSearchUnknownExponent-v0 mappo sparse 2 --steps 3000000"
   # IPPO on the team of 8 (seed 0; the other seeds not yet run)
   "models/RSSSearchTeam8-v0/ippo-sparse-s0 rigid_env/RSSSearchTeam8-v0 ippo sparse 0 --steps 5000000"
+  # the team of 8 to 10M env steps (issue 21: its 5M curves still rose): each 5M run continued
+  # in a folder of its own (--from: the 5M run's folder copied, checkpoints included, then
+  # resumed; on a clone without the 5M checkpoints it trains 10M from the start), so the 5M runs
+  # stay on the leaderboard beside them. Seeds 1 and 2 only: seed 0's 5M checkpoints were not
+  # kept (an earlier session's machine), and 10M from the start (~2.5 h here) did not fit
+  # the session that ran these
+  "models/RSSSearchTeam8-v0/mappo-10m-sparse-s1 rigid_env/RSSSearchTeam8-v0 mappo sparse 1 --steps 10000000 --from models/RSSSearchTeam8-v0/mappo-sparse-s1"
+  "models/RSSSearchTeam8-v0/mappo-10m-sparse-s2 rigid_env/RSSSearchTeam8-v0 mappo sparse 2 --steps 10000000 --from models/RSSSearchTeam8-v0/mappo-sparse-s2"
   # accuracy after success (issue 21): the sparse reward plus the per-epoch accuracy term
   # (--reward-w-accuracy, docs/method.md section 6), on the search task, 1M env steps
   "models/RSSSearch-v0/central-sparse-acc-s0 $SEARCH central sparse 0 --reward-w-accuracy 0.2"
@@ -140,10 +148,18 @@ train_one() {
   shift 5
   if [[ -f $dir/model.zip || -f $dir/model.pt ]]; then echo "done: $name"; return; fi
   mkdir -p "$(dirname "$dir")"
-  local steps=$STEPS args=()
-  while [[ $# -gt 0 ]]; do # --steps N: this run's env steps (default STEPS)
-    if [[ $1 == --steps ]]; then steps=$2; shift 2; else args+=("$1"); shift; fi
+  local steps=$STEPS from="" args=()
+  while [[ $# -gt 0 ]]; do # --steps N: this run's env steps (default STEPS); --from RUN: see above
+    if [[ $1 == --steps ]]; then steps=$2; shift 2
+    elif [[ $1 == --from ]]; then from=$OUT/$2; shift 2
+    else args+=("$1"); shift; fi
   done
+  if [[ -n $from && ! -e $dir ]]; then
+    [[ -f $from/config.json ]] || { echo "failed: $name (--from $from: no run there)"; return 1; }
+    mkdir -p "$dir"
+    cp "$from/config.json" "$from/curves.csv" "$dir/"
+    if [[ -d $from/checkpoints ]]; then cp -r "$from/checkpoints" "$dir/"; fi
+  fi
   # --timesteps counts env steps in both modes (the shared run's SB3 counts 4 per env step;
   # its model here was trained, by the earlier CLI, with --timesteps 2000000 in SB3's count)
   if [[ -f $dir/config.json ]]; then

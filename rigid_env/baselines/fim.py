@@ -3,8 +3,9 @@
 Each UAV heads where ``det J(x_hat)`` is largest, ``J`` accumulated over every past measurement
 position plus the candidate new positions, evaluated at the current estimate ``x_hat``. ``J``
 is the estimator's model's (:func:`rigid_env.core.fim.planner_model`): the 3-D range with the
-UAVs' height above the target, and with the transmit power unknown the position information
-left once the power is estimated too (the Schur complement in the 3x3 information).
+UAVs' height above the target, and with the transmit power (or the path-loss exponent) unknown
+the position information left once it is estimated too (the Schur complement in the 3x3
+information).
 """
 
 from __future__ import annotations
@@ -70,8 +71,8 @@ class FIMPolicy(BasePolicy):
     Notes
     -----
     Ties go to the lowest candidate index (``numpy.argmax``). A noise-free channel uses
-    ``b = 1`` (ranking is unchanged by ``b``). The model (power known or not, height) is the
-    state's estimator's. Scoring is the numba kernel
+    ``b = 1`` (ranking is unchanged by ``b``). The model (power or exponent known or not,
+    height) is the state's estimator's. Scoring is the numba kernel
     :mod:`rigid_env.core.kernels.fim` (its oracle:
     :func:`rigid_env.core.fim.fim_det_with_candidates`).
     """
@@ -91,6 +92,8 @@ class FIMPolicy(BasePolicy):
     def _decide(self, state: PlannerState) -> IntArray:
         model = planner_model(state)
         b, s0, dz2 = model.b, model.s0, model.dz * model.dz
+        # the power or the path-loss exponent estimated too: the Schur complement's det
+        nuisance, expo = model.power_unknown or model.exponent_unknown, model.exponent_unknown
         x = np.ascontiguousarray(state.estimate, dtype=np.float64)
         meas = np.ascontiguousarray(state.measurement_positions, dtype=np.float64)
         self._last_framework = state.num_measurements
@@ -99,16 +102,16 @@ class FIMPolicy(BasePolicy):
         if self.search == "joint":
             combos = joint_combinations(I, l)
             pts = np.ascontiguousarray(cand[np.arange(I), combos])  # (l^I, I, 2)
-            if model.power_unknown:
+            if nuisance:
                 M = np.zeros(6)
-                kfim.moments_add(M, meas, x, b, s0, dz2)
-                det = kfim.moments_det_candidates(M, pts, x, b, s0, dz2)
+                kfim.moments_add(M, meas, x, b, s0, dz2, expo)
+                det = kfim.moments_det_candidates(M, pts, x, b, s0, dz2, expo)
             else:
                 J = np.zeros((2, 2))
                 kfim.fim_add(J, meas, x, b, s0, dz2)
                 det = kfim.fim_det_candidates(J, pts, x, b, s0, dz2)
             return combos[int(np.argmax(det))]
         # one numba call: J accumulated once, then O(1) per candidate, UAVs in order
-        if model.power_unknown:
-            return np.asarray(kfim.moments_decide_sequential(meas, cand, x, b, s0, dz2))
+        if nuisance:
+            return np.asarray(kfim.moments_decide_sequential(meas, cand, x, b, s0, dz2, expo))
         return np.asarray(kfim.fim_decide_sequential(meas, cand, x, b, s0, dz2))

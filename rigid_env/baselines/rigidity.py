@@ -244,8 +244,8 @@ class RigidityPolicy(BasePolicy):
         if cfg.prune_k is None or (cfg.prune_k >= n and cfg.priority == "fisher"):
             return np.arange(n, dtype=np.int64)
         if cfg.priority == "fisher":
-            # the estimator's model: 3-D range; with the power unknown, each measurement's
-            # share of the Schur complement's trace (rigid_env.core.fim.fisher_weights)
+            # the estimator's model: 3-D range; with the power or the exponent unknown, each
+            # measurement's share of the Schur complement's trace (core.fim.fisher_weights)
             model = planner_model(state)
             w = fisher_weights(
                 state.measurement_positions,
@@ -254,6 +254,7 @@ class RigidityPolicy(BasePolicy):
                 s0=model.s0,
                 dz=model.dz,
                 power_unknown=model.power_unknown,
+                exponent_unknown=model.exponent_unknown,
             )
             return top_k(w, cfg.prune_k)
         prio = state.measurement_rss_dbm if cfg.priority == "rss" else None

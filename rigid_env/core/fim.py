@@ -17,7 +17,12 @@ power unknown the information about ``x`` is what is left once ``P0`` is estimat
 Schur complement ``J - j j^T / J_PP`` of the 3x3 information of ``(x, y, P0)``
 (:func:`fisher_information_full`): ``b (sum_k v_k v_k^T - n v_bar v_bar^T)``, the scatter of
 ``v_k = d_k / s_k^2`` about its mean. A common change of every ``v_k`` is what a change of
-``P0`` could also explain, so only the spread of the ``v_k`` informs the position.
+``P0`` could also explain, so only the spread of the ``v_k`` informs the position. With the
+path-loss exponent unknown the nuisance's regressor is ``l_k = ln(max(s_k, s0)^2 / s0^2)``
+(proportional to the mean RSS's derivative in ``beta``) instead of 1: ``b (sum_k v_k v_k^T - m
+m^T / sum_k l_k^2)``, ``m = sum_k l_k v_k``, the scatter of the ``v_k`` about their fit by ``l_k``
+(a change of the ``v_k`` in proportion to the log ranges is what a change of ``beta`` could also
+explain). It does not depend on ``beta``, which only scales ``b``.
 """
 
 from __future__ import annotations
@@ -69,6 +74,7 @@ def fisher_weights(
     s0: float = 1.0,
     dz: float = 0.0,
     power_unknown: bool = False,
+    exponent_unknown: bool = False,
 ) -> FloatArray:
     """Per-measurement Fisher weight at ``x``: the trace of its term of ``J``, ``(..., N)``.
 
@@ -76,18 +82,47 @@ def fisher_weights(
     ``|d_k|^2 / s_k^2`` of it). With ``power_unknown`` the term of measurement ``k`` in the
     Schur complement is ``b (v_k - v_bar)(v_k - v_bar)^T`` (:func:`fisher_information`), whose
     trace ``b |v_k - v_bar|^2`` is the weight: a measurement counts by how far its ``v_k``
-    lies from the others', and the weights sum to ``tr J``.
+    lies from the others', and the weights sum to ``tr J``. With ``exponent_unknown`` the term
+    is ``b (v_k - l_k mu)(v_k - l_k mu)^T``, ``mu = sum_k l_k v_k / sum_k l_k^2`` (the
+    residual of ``v_k`` about its fit by the log range ``l_k``; the power's is ``l_k = 1``).
     """
+    _check_nuisance(power_unknown, exponent_unknown)
     d = np.asarray(x)[..., None, :] - positions
     h2 = np.einsum("...i,...i->...", d, d)
-    if power_unknown:
-        g = d * _root_weights(h2 + dz * dz, b, s0)[..., None]  # sqrt(b) v_k
-        g = g - g.mean(axis=-2, keepdims=True)
+    if power_unknown or exponent_unknown:
+        s2 = h2 + dz * dz
+        g = d * _root_weights(s2, b, s0)[..., None]  # sqrt(b) v_k
+        r = _regressor(s2, s0, exponent_unknown)
+        g = g - r[..., None] * _fit(g, r)[..., None, :]
         return np.asarray(np.einsum("...i,...i->...", g, g))
     if dz == 0.0:
         return np.asarray(b / np.maximum(h2, s0 * s0))
     s2 = h2 + dz * dz
     return np.asarray(b / np.maximum(s2, s0 * s0) * (h2 / s2))
+
+
+def _check_nuisance(power_unknown: bool, exponent_unknown: bool) -> None:
+    if power_unknown and exponent_unknown:
+        raise ValueError(
+            "power_unknown and exponent_unknown cannot both be True (one nuisance parameter: "
+            f"the estimator fits one of them), got power_unknown={power_unknown!r}, "
+            f"exponent_unknown={exponent_unknown!r}"
+        )
+
+
+def _regressor(s2: FloatArray, s0: float, exponent: bool) -> FloatArray:
+    """The nuisance's regressor per measurement: ``l_k = ln(max(s_k^2, s0^2) / s0^2)`` for the
+    exponent (0 inside the clamp), 1 for the power."""
+    if not exponent:
+        return np.ones_like(s2)
+    return np.asarray(np.log(np.maximum(s2, s0 * s0) / (s0 * s0)))
+
+
+def _fit(g: FloatArray, r: FloatArray) -> FloatArray:
+    """``sum_k r_k g_k / sum_k r_k^2`` ``(..., 2)`` (0 where every ``r_k`` is 0)."""
+    rr = np.sum(r * r, axis=-1)
+    m = np.sum(g * r[..., None], axis=-2)
+    return np.asarray(m / np.where(rr > 0.0, rr, 1.0)[..., None])
 
 
 def _weights(s2: FloatArray, b: float, s0: float) -> FloatArray:
@@ -109,6 +144,7 @@ def fisher_information(
     mask: BoolArray | None = None,
     dz: float = 0.0,
     power_unknown: bool = False,
+    exponent_unknown: bool = False,
 ) -> FloatArray:
     """The Fisher information matrix ``J(x)``.
 
@@ -130,6 +166,12 @@ def fisher_information(
         The position information with ``P0`` estimated too: the Schur complement of the power
         in :func:`fisher_information_full` (``b (sum_k v_k v_k^T - (sum_k v_k)(sum_k v_k)^T /
         n)``, ``n`` the measurements that count).
+    exponent_unknown : bool
+        The position information with the path-loss exponent estimated too: the Schur
+        complement of ``beta`` in the 3x3 information of ``(x, y, beta)`` (``b (sum_k v_k
+        v_k^T - m m^T / sum_k l_k^2)``, ``m = sum_k l_k v_k``, ``l_k = ln(max(s_k, s0)^2 /
+        s0^2)``; the known-exponent ``J`` where no measurement lies beyond ``s0``). ``b`` at the
+        exponent it is evaluated at. Not with ``power_unknown``.
 
     Returns
     -------
@@ -145,11 +187,15 @@ def fisher_information(
     if mask is not None:
         w = w * mask
     J = np.matmul(np.swapaxes(d * w[..., None], -1, -2), d)
-    if not power_unknown:
+    _check_nuisance(power_unknown, exponent_unknown)
+    if not (power_unknown or exponent_unknown):
         return np.asarray(J)
-    m = np.sum(d * np.sqrt(w)[..., None], axis=-2)  # sum_k sqrt(b) v_k, (..., 2)
-    n = np.asarray(d.shape[-2] if mask is None else np.sum(mask, axis=-1), dtype=np.float64)
-    n = np.maximum(n, 1.0)[..., None, None]
+    r = _regressor(s2, s0, exponent_unknown)
+    if mask is not None:
+        r = r * mask
+    m = np.sum(d * (np.sqrt(w) * r)[..., None], axis=-2)  # sum_k r_k sqrt(b) v_k, (..., 2)
+    n = np.sum(r * r, axis=-1)  # the power: the measurements that count
+    n = np.where(n > 0.0, n, 1.0)[..., None, None]  # n = 0: m = 0 too
     return np.asarray(J - m[..., :, None] * m[..., None, :] / n)
 
 
@@ -230,13 +276,17 @@ class PlannerModel:
 
     ``b`` (:func:`planner_fisher_coefficient`), ``s0`` [m], ``dz`` [m] (the UAVs' height above
     the target, :func:`~rigid_env.core.config.model_height_m`), and whether the transmit power
-    is estimated (the Schur complement of :func:`fisher_information`).
+    or the path-loss exponent is estimated (the Schur complements of
+    :func:`fisher_information`). ``b`` is the nominal exponent's: with the exponent unknown it
+    would be the fitted one's, which scales every candidate's ``det`` alike and so ranks them
+    the same.
     """
 
     b: float
     s0: float
     dz: float
     power_unknown: bool
+    exponent_unknown: bool = False
 
 
 def planner_model(state: PlannerState) -> PlannerModel:
@@ -247,4 +297,5 @@ def planner_model(state: PlannerState) -> PlannerModel:
         s0=sc.reference_distance_m,
         dz=model_height_m(sc, est),
         power_unknown=est is not None and est.power_unknown,
+        exponent_unknown=est is not None and est.exponent_unknown,
     )

@@ -10,7 +10,13 @@ With the transmit power unknown (``profiled``) the information about ``x`` is th
 complement ``S - m m^T / n`` of the power in the 3x3 information, which is not a sum over the
 measurements; it is kept as the moments ``M = (S00, S01, S11, m0, m1, n)``: ``S = sum_k g_k
 g_k^T`` (the known-power ``J``), ``m = sum_k g_k``, ``g_k = sqrt(w_k) d_k``, and ``n`` the
-count, each a sum, so a candidate still adds in ``O(1)``.
+count, each a sum, so a candidate still adds in ``O(1)``. With the path-loss exponent unknown
+(``exponent``) the same moments hold the Schur complement of ``beta`` in the 3x3 information of
+``(x, y, beta)``: the mean RSS's derivative in ``beta`` is ``-10 log10(max(s_k, s0) / s0)``,
+proportional to ``l_k = ln(max(s_k^2, s0^2) / s0^2)``, so ``m = sum_k l_k g_k`` and ``n = sum_k
+l_k^2`` (the factors cancel in ``S - m m^T / n``; the power's is the case ``l_k = 1``), as the
+estimator's bound (:func:`rigid_env.core.kernels.estimator._fisher_sums_exponent`). ``n = 0``
+(no measurement beyond ``s0``) leaves ``m = 0``: the known-exponent ``J``.
 """
 
 from __future__ import annotations
@@ -98,32 +104,49 @@ def fim_decide_sequential(
     return out
 
 
-# ------------------------------------------------------- the power unknown: Schur complements
+# -------------------------------------- the power or the exponent unknown: Schur complements
 
 
 @cached_njit(error_model="numpy")
 def moments_add(
-    M: np.ndarray, pos: np.ndarray, x: np.ndarray, b: float, s0: float, dz2: float
+    M: np.ndarray,
+    pos: np.ndarray,
+    x: np.ndarray,
+    b: float,
+    s0: float,
+    dz2: float,
+    exponent: bool,
 ) -> None:
-    """Add the measurement positions ``pos`` (N, 2) to the moments ``M`` (6,) at ``x``."""
+    """Add the measurement positions ``pos`` (N, 2) to the moments ``M`` (6,) at ``x``.
+
+    ``exponent``: the nuisance is the path-loss exponent (regressor ``l_k``), else the power
+    (regressor 1).
+    """
+    s02 = s0 * s0
     for k in range(pos.shape[0]):
         dx = x[0] - pos[k, 0]
         dy = x[1] - pos[k, 1]
         s2 = dx * dx + dy * dy + dz2
+        # every measurement informs the power, one without direction too; the exponent only
+        # one beyond s0 (inside the clamp the mean does not depend on it)
+        r = 1.0
+        if exponent:
+            r = math.log(s2 / s02) if s2 > s02 else 0.0
         if s2 > 1e-100:
-            w = b / (max(s2, s0 * s0) * s2)
+            w = b / (max(s2, s02) * s2)
             M[0] += w * dx * dx
             M[1] += w * dx * dy
             M[2] += w * dy * dy
-            sw = math.sqrt(w)
+            sw = math.sqrt(w) * r
             M[3] += sw * dx
             M[4] += sw * dy
-        M[5] += 1.0  # every measurement informs the power, one without direction too
+        M[5] += r * r
 
 
 @cached_njit(error_model="numpy")
 def moments_det(M: np.ndarray) -> float:
-    """``det`` of the Schur complement ``S - m m^T / n`` of the moments ``M`` (6,)."""
+    """``det`` of the Schur complement ``S - m m^T / n`` of the moments ``M`` (6,) (``n = 0``:
+    ``m = 0`` too, the known-nuisance ``det S``)."""
     n = M[5] if M[5] > 0.0 else 1.0
     j00 = M[0] - M[3] * M[3] / n
     j01 = M[1] - M[3] * M[4] / n
@@ -133,25 +156,39 @@ def moments_det(M: np.ndarray) -> float:
 
 @cached_njit(error_model="numpy")
 def moments_det_candidates(
-    M0: np.ndarray, cand: np.ndarray, x: np.ndarray, b: float, s0: float, dz2: float
+    M0: np.ndarray,
+    cand: np.ndarray,
+    x: np.ndarray,
+    b: float,
+    s0: float,
+    dz2: float,
+    exponent: bool,
 ) -> np.ndarray:
-    """:func:`fim_det_candidates` with the power unknown: from the moments ``M0`` (6,)."""
+    """:func:`fim_det_candidates` with the power (or, ``exponent``, the path-loss exponent)
+    unknown: from the moments ``M0`` (6,)."""
     out = np.empty(cand.shape[0])
     M = np.empty(6)
     for c in range(cand.shape[0]):
         M[:] = M0
-        moments_add(M, cand[c], x, b, s0, dz2)
+        moments_add(M, cand[c], x, b, s0, dz2, exponent)
         out[c] = moments_det(M)
     return out
 
 
 @cached_njit(error_model="numpy")
 def moments_decide_sequential(
-    measurements: np.ndarray, cand: np.ndarray, x: np.ndarray, b: float, s0: float, dz2: float
+    measurements: np.ndarray,
+    cand: np.ndarray,
+    x: np.ndarray,
+    b: float,
+    s0: float,
+    dz2: float,
+    exponent: bool,
 ) -> np.ndarray:
-    """:func:`fim_decide_sequential` with the power unknown (the Schur complement's ``det``)."""
+    """:func:`fim_decide_sequential` with the power (or, ``exponent``, the path-loss exponent)
+    unknown (the Schur complement's ``det``)."""
     M = np.zeros(6)
-    moments_add(M, measurements, x, b, s0, dz2)
+    moments_add(M, measurements, x, b, s0, dz2, exponent)
     n_uav = cand.shape[0]
     out = np.empty(n_uav, dtype=np.int64)
     Mc = np.empty(6)
@@ -160,11 +197,11 @@ def moments_decide_sequential(
         best_det = -np.inf
         for c in range(cand.shape[1]):
             Mc[:] = M
-            moments_add(Mc, cand[i, c : c + 1], x, b, s0, dz2)
+            moments_add(Mc, cand[i, c : c + 1], x, b, s0, dz2, exponent)
             det = moments_det(Mc)
             if det > best_det:  # strict: ties to the lowest index
                 best = c
                 best_det = det
         out[i] = best
-        moments_add(M, cand[i, best : best + 1], x, b, s0, dz2)
+        moments_add(M, cand[i, best : best + 1], x, b, s0, dz2, exponent)
     return out
