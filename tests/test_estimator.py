@@ -450,3 +450,19 @@ def test_a_narrower_basin_with_a_lower_minimum_wins_over_the_previous_estimate()
     one = refine_one(*near, sse_one(*near, pos, a, n, c, 1.0, 0.0, S, T, W), pos, a, n, c, 1.0,
                      0.0, False, 8, region, 1e-2, S)  # fmt: skip
     assert tuple(out) == one
+
+
+def test_add_refuses_wrong_shapes_and_non_finite_values_naming_the_parameter() -> None:
+    est = GridEstimator(ScenarioConfig(), EstimatorConfig(), batch=3)
+    pos, rss = np.zeros((3, 2, 2)) + 10.0, np.zeros((3, 2)) - 40.0
+    before = est.sse.copy()
+    with pytest.raises(ValueError, match=r"rss must have shape \(b, I\) = \(2, I\)"):
+        est.add(np.array([0, 2]), pos, rss)  # 3 episodes of data for the 2 of idx
+    with pytest.raises(ValueError, match=r"positions must have shape \(b, I, 2\) = \(3, 2, 2\)"):
+        est.add(slice(None), pos[:, :, :1], rss)
+    with pytest.raises(ValueError, match="rss must be finite"):
+        est.add(slice(None), pos, np.where(np.eye(3, 2) > 0, np.nan, rss))
+    np.testing.assert_array_equal(est.sse, before)  # nothing was added
+    assert (est.count == 0).all()
+    est.add(slice(None), pos, rss)  # the right shapes still add
+    assert (est.count == 2).all() and (est.sse > 0).all()

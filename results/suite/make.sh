@@ -131,6 +131,22 @@ RUNS=(
   # the session that ran these
   "models/RSSSearchTeam8-v0/mappo-10m-sparse-s1 rigid_env/RSSSearchTeam8-v0 mappo sparse 1 --steps 10000000 --from models/RSSSearchTeam8-v0/mappo-sparse-s1"
   "models/RSSSearchTeam8-v0/mappo-10m-sparse-s2 rigid_env/RSSSearchTeam8-v0 mappo sparse 2 --steps 10000000 --from models/RSSSearchTeam8-v0/mappo-sparse-s2"
+  # the search task's learned entry's method (SB3 central PPO, FIM-shaped reward, 1M env steps;
+  # picked there with its handoff) on the two-UAV scenarios where no learned entry was ahead
+  # with the interval above 0: the separated bases, the moving target, the unknown exponent
+  # (issue 21: the best method found, three seeds, on every two-UAV scenario)
+  "models/RSSSearchSeparated-v0/central-fim-s0 rigid_env/RSSSearchSeparated-v0 central fim 0"
+  "models/RSSSearchMoving-v0/central-fim-s0 rigid_env/RSSSearchMoving-v0 central fim 0"
+  "models/RSSSearchUnknownExponent-v0/central-fim-s0 rigid_env/RSSSearchUnknownExponent-v0 central fim 0"
+  "models/RSSSearchSeparated-v0/central-fim-s1 rigid_env/RSSSearchSeparated-v0 central fim 1"
+  "models/RSSSearchMoving-v0/central-fim-s1 rigid_env/RSSSearchMoving-v0 central fim 1"
+  "models/RSSSearchUnknownExponent-v0/central-fim-s1 rigid_env/RSSSearchUnknownExponent-v0 central fim 1"
+  "models/RSSSearchSeparated-v0/central-fim-s2 rigid_env/RSSSearchSeparated-v0 central fim 2"
+  "models/RSSSearchMoving-v0/central-fim-s2 rigid_env/RSSSearchMoving-v0 central fim 2"
+  "models/RSSSearchUnknownExponent-v0/central-fim-s2 rigid_env/RSSSearchUnknownExponent-v0 central fim 2"
+  # IPPO's other seeds on the team of 8 (issue 21: three seeds of each method on the teams)
+  "models/RSSSearchTeam8-v0/ippo-sparse-s1 rigid_env/RSSSearchTeam8-v0 ippo sparse 1 --steps 5000000"
+  "models/RSSSearchTeam8-v0/ippo-sparse-s2 rigid_env/RSSSearchTeam8-v0 ippo sparse 2 --steps 5000000"
   # accuracy after success (issue 21): the sparse reward plus the per-epoch accuracy term
   # (--reward-w-accuracy, docs/method.md section 6), on the search task, 1M env steps
   "models/RSSSearch-v0/central-sparse-acc-s0 $SEARCH central sparse 0 --reward-w-accuracy 0.2"
@@ -235,16 +251,28 @@ if [[ $stage == accuracy || $stage == all ]]; then
   # and without the handoff to the FIM planner once the estimate's Cramer-Rao radius is at most
   # 50 m (rigid_env/agents/handoff.py; the radius picked on validation episodes), beside FIM, on
   # the leaderboard's own 250 episodes (base seed 0), so their T80 and final RMSE compare with
-  # the board's
+  # the board's. On the search task also every seed of the two methods whose runs were the
+  # learned entry (MAPPO and SB3 central PPO with the FIM shaping) with the handoff, appended
+  # (--resume --policy): the mean over seeds of the method as picked (<run>+fim), where the
+  # board's methods table has the picked seed's variant only
   for slug in RSSSearch-v0 RSSSearchTeam-v0 RSSSearchTeam8-v0; do
     run=$MODELS/$slug/mappo-sparse-s0
     [[ -f $run/model.pt ]] || { echo "accuracy: no $run/model.pt yet, skipped"; continue; }
     dir=$OUT/accuracy/$slug
+    pol=(--policy "mappo=marl:path=$run" --policy "mappo+fim=marl:path=$run,handoff=fim"
+      --policy fim)
+    if [[ $slug == RSSSearch-v0 ]]; then
+      for s in 1 2; do
+        pol+=(--policy "mappo-s$s+fim=marl:path=$MODELS/$slug/mappo-sparse-s$s,handoff=fim")
+      done
+      for s in 0 1 2; do
+        pol+=(--policy "central-fim-s$s+fim=ppo:path=$MODELS/$slug/central-fim-s$s/model.zip,handoff=fim")
+      done
+    fi
     if [[ -d $dir/episodes ]]; then
-      rigid-env evaluate --resume --out "$dir" --no-progress
+      rigid-env evaluate --resume --out "$dir" "${pol[@]}" --no-progress
     else
-      rigid-env evaluate --scenario "rigid_env/$slug" --policy "mappo=marl:path=$run" \
-        --policy "mappo+fim=marl:path=$run,handoff=fim" --policy fim --episodes 250 \
+      rigid-env evaluate --scenario "rigid_env/$slug" "${pol[@]}" --episodes 250 \
         --timing-episodes 0 --workers 2 --no-progress --force --out "$dir"
     fi
   done

@@ -402,7 +402,8 @@ class EstimatorConfig:
     ``path_loss_exponent``; "unknown": ``beta`` is estimated with the position (the ML estimate
     over position and exponent, profiled per grid cell and clamped to [1, 6]; the Cramer-Rao
     bound of the three-parameter model at the fitted exponent; method.md section 2). Not with
-    ``transmit_power="unknown"``; the planners keep the nominal exponent"""
+    ``transmit_power="unknown"``. The planners' Fisher information then takes ``beta`` as a
+    nuisance (its Schur complement, :func:`rigid_env.core.fim.fisher_information`)"""
     height_difference_m: float | None = None
     """known height ``dz`` of the UAVs above the target that the model assumes [m], in
     [0, 2e6]: the range is ``sqrt(dx^2 + dy^2 + dz^2)``; None: the scenario's

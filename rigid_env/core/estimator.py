@@ -379,11 +379,27 @@ class GridEstimator:
         """Add the terms of new measurements to every cell.
 
         ``positions`` has shape (b, I, 2) and ``rss`` shape (b, I) for the ``b`` episodes
-        selected by ``idx``.
+        selected by ``idx``; other shapes, or a non-finite value, are refused (``ValueError``
+        naming the parameter: a wrong shape would reach the kernels as a typing error, a NaN
+        would silently spoil every cell's cost).
         """
         rows = _rows(idx, self.sse.shape[0])
         pos = np.ascontiguousarray(positions, dtype=np.float64)
         val = np.ascontiguousarray(rss, dtype=np.float64)
+        b = rows.shape[0]
+        if val.ndim != 2 or val.shape[0] != b:
+            raise ValueError(
+                f"rss must have shape (b, I) = ({b}, I) for the {b} episodes of idx, got "
+                f"shape {val.shape}"
+            )
+        if pos.shape != (*val.shape, 2):
+            raise ValueError(
+                f"positions must have shape (b, I, 2) = {(*val.shape, 2)} (rss's (b, I)), got "
+                f"shape {pos.shape}"
+            )
+        if not (np.isfinite(pos).all() and np.isfinite(val).all()):
+            bad = "positions" if not np.isfinite(pos).all() else "rss"
+            raise ValueError(f"{bad} must be finite, got a NaN or an infinity in {bad}")
         self.count[rows] += val.shape[1]
         p0, s0, dz2 = self._kw["p0"], self._kw["s0"], self.dz * self.dz
         if self.power_unknown:

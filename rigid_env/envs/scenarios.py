@@ -210,8 +210,9 @@ _SCENARIOS = (
         tests="The mismatched channel's episodes (each episode's true path-loss exponent drawn "
         "from 1.5-4.1, its shadowing std from 2.2-5.3 dB) with an estimator that fits the "
         "exponent with the position (the ML estimate over position and exponent, clamped to "
-        "[1, 6]; the three-parameter Cramer-Rao bound at the fitted exponent), while the FIM "
-        "and rigidity planners keep the nominal exponent 2. The mismatched channel's remedy: "
+        "[1, 6]; the three-parameter Cramer-Rao bound at the fitted exponent); the FIM and "
+        "rigidity planners take the exponent as a nuisance (the Schur complement of the "
+        "exponent in their Fisher information). The mismatched channel's remedy: "
         "it tests which policies gather the spread of ranges that tells the exponent apart "
         "from the range.",
         kwargs=dict(_MISMATCHED_CHANNEL),
