@@ -144,7 +144,20 @@ RUNS=(
   "models/RSSSearchSeparated-v0/central-fim-s2 rigid_env/RSSSearchSeparated-v0 central fim 2"
   "models/RSSSearchMoving-v0/central-fim-s2 rigid_env/RSSSearchMoving-v0 central fim 2"
   "models/RSSSearchUnknownExponent-v0/central-fim-s2 rigid_env/RSSSearchUnknownExponent-v0 central fim 2"
-  # IPPO's other seeds on the team of 8 (issue 21: three seeds of each method on the teams)
+  # the same method on the other two-UAV scenarios beyond the paper's, where MAPPO is the entry
+  # (queued by issue 21's session of 2026-12-24 night, not yet run: on the moving target it was
+  # ~9 s ahead of MAPPO over seeds)
+  "models/RSSSearchHarsh-v0/central-fim-s0 rigid_env/RSSSearchHarsh-v0 central fim 0"
+  "models/RSSSearchAltitude-v0/central-fim-s0 rigid_env/RSSSearchAltitude-v0 central fim 0"
+  "models/RSSSearchUnknownPower-v0/central-fim-s0 rigid_env/RSSSearchUnknownPower-v0 central fim 0"
+  "models/RSSSearchHarsh-v0/central-fim-s1 rigid_env/RSSSearchHarsh-v0 central fim 1"
+  "models/RSSSearchAltitude-v0/central-fim-s1 rigid_env/RSSSearchAltitude-v0 central fim 1"
+  "models/RSSSearchUnknownPower-v0/central-fim-s1 rigid_env/RSSSearchUnknownPower-v0 central fim 1"
+  "models/RSSSearchHarsh-v0/central-fim-s2 rigid_env/RSSSearchHarsh-v0 central fim 2"
+  "models/RSSSearchAltitude-v0/central-fim-s2 rigid_env/RSSSearchAltitude-v0 central fim 2"
+  "models/RSSSearchUnknownPower-v0/central-fim-s2 rigid_env/RSSSearchUnknownPower-v0 central fim 2"
+  # IPPO's other seeds on the team of 8 (issue 21: three seeds of each method on the teams;
+  # queued, not yet run)
   "models/RSSSearchTeam8-v0/ippo-sparse-s1 rigid_env/RSSSearchTeam8-v0 ippo sparse 1 --steps 5000000"
   "models/RSSSearchTeam8-v0/ippo-sparse-s2 rigid_env/RSSSearchTeam8-v0 ippo sparse 2 --steps 5000000"
   # accuracy after success (issue 21): the sparse reward plus the per-epoch accuracy term
@@ -206,6 +219,8 @@ trained_scenarios() {
   python -c 'import sys; from rigid_env import SCENARIOS; from rigid_env.evaluation.suite import model_policies
 print(" ".join("--scenario " + s for s in SCENARIOS if model_policies(sys.argv[1], s)))' "$MODELS"
 }
+# select after the last training has ended: a run that finishes between select and evaluate
+# makes the suite refuse the selection (its runs differ from the models folder's), rightly
 if [[ $stage == select || $stage == all ]]; then
   # every run of each scenario on 250 validation episodes (base seed 2, none of the leaderboard's;
   # 100 until issue 21's last session, grown on --resume: the stored 100 kept, 150 added):
