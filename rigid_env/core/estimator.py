@@ -397,9 +397,9 @@ class GridEstimator:
                 f"positions must have shape (b, I, 2) = {(*val.shape, 2)} (rss's (b, I)), got "
                 f"shape {pos.shape}"
             )
-        if not (np.isfinite(pos).all() and np.isfinite(val).all()):
-            bad = "positions" if not np.isfinite(pos).all() else "rss"
-            raise ValueError(f"{bad} must be finite, got a NaN or an infinity in {bad}")
+        for name, arr in (("positions", pos), ("rss", val)):
+            if not np.isfinite(arr).all():
+                raise ValueError(f"{name} must be finite, got a NaN or an infinity in {name}")
         self.count[rows] += val.shape[1]
         p0, s0, dz2 = self._kw["p0"], self._kw["s0"], self.dz * self.dz
         if self.power_unknown:

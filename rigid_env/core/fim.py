@@ -177,6 +177,7 @@ def fisher_information(
     -------
     J : ndarray of shape (..., 2, 2)
     """
+    _check_nuisance(power_unknown, exponent_unknown)
     d = np.asarray(x)[..., None, :] - positions  # (..., N, 2): x - p_k
     s2 = d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1]
     if dz != 0.0:
@@ -187,7 +188,6 @@ def fisher_information(
     if mask is not None:
         w = w * mask
     J = np.matmul(np.swapaxes(d * w[..., None], -1, -2), d)
-    _check_nuisance(power_unknown, exponent_unknown)
     if not (power_unknown or exponent_unknown):
         return np.asarray(J)
     r = _regressor(s2, s0, exponent_unknown)
