@@ -890,7 +890,10 @@ def build_parser() -> argparse.ArgumentParser:
         "validation episodes, not the best on the leaderboard's own",
     )
     su.add_argument(
-        "--episodes", type=int, help="episodes per policy (default 250; at most 1,000,000)"
+        "--episodes",
+        type=int,
+        help="episodes per policy (default 250; at most 1,000,000); --resume may add episodes "
+        "(only they run), not drop them",
     )
     su.add_argument("--seed", type=int, help="base seed of the episodes (default 0)")
     su.add_argument(
@@ -903,7 +906,8 @@ def build_parser() -> argparse.ArgumentParser:
     su.add_argument(
         "--resume",
         action="store_true",
-        help="continue the suite in --out with its stored options (a different one is refused)",
+        help="continue the suite in --out with its stored options (a different one is refused, "
+        "but --scenario may add scenarios, --episodes add episodes, --selection change)",
     )
     su.add_argument(
         "--force",

@@ -16,7 +16,14 @@ POLICIES = ("oracle", "random", "straight", "fim")
 
 
 def _config(**kw: object) -> SuiteConfig:
-    return SuiteConfig(scenarios=SCEN, policies=POLICIES, episodes=4, bootstrap_samples=50, **kw)  # type: ignore[arg-type]
+    opts: dict[str, object] = {
+        "scenarios": SCEN,
+        "policies": POLICIES,
+        "episodes": 4,
+        "bootstrap_samples": 50,
+        **kw,
+    }
+    return SuiteConfig(**opts)  # type: ignore[arg-type]
 
 
 def _stable(board: dict) -> dict:
@@ -47,6 +54,17 @@ def test_suite_writes_a_leaderboard_with_the_score_anchors(tmp_path: Path) -> No
     # no learned policy here: no best-learned-against-planner comparison
     assert all(sc["best_learned_vs_planner"] is None for sc in board["scenarios"].values())
     assert "Best learned run" not in text
+    # the headroom needs no learned policy: the best planner against the oracle
+    for sc in board["scenarios"].values():
+        room = sc["oracle_vs_planner"]
+        t = {p: row["t80_s"] for p, row in sc["policies"].items() if p != "oracle"}
+        assert room["planner"] in t and room["t80_oracle_s"] == sc["t80_oracle_s"]
+        lo, hi = room["difference_ci_s"]
+        assert lo <= room["difference_s"] <= hi
+    assert "Headroom: `" in text
+    overview = (tmp_path / "overview.md").read_text().splitlines()
+    assert overview[0].endswith("| planner minus oracle [s] |")
+    assert all(row.count("|") == overview[0].count("|") for row in overview)
 
 
 def test_suite_resumes_without_loss_or_duplicates(
@@ -75,6 +93,39 @@ def test_suite_resumes_without_loss_or_duplicates(
         slug = sid.split("/")[-1]
         rows = (part / slug / "episodes.csv").read_text().splitlines()
         assert len(rows) == 1 + len(POLICIES) * 4  # no episode lost or run twice
+
+
+def test_suite_resume_adds_episodes_and_runs_only_them(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``--resume --episodes`` more: the stored episodes are kept (episode e's seed does not
+    depend on the number), only the added ones run, and the board is a fresh run's."""
+    from rigid_env.evaluation.suite import resume_config
+
+    one = (SCEN[0],)
+    fresh = run_suite(
+        _config(scenarios=one, episodes=6), tmp_path / "fresh", workers=1, progress=False
+    )
+    out = tmp_path / "grown"
+    run_suite(_config(scenarios=one), out, workers=1, progress=False)  # 4 episodes
+    slug = SCEN[0].split("/")[-1]
+    stored = out / slug / "episodes"
+    before = {f.relative_to(stored): f.read_bytes() for f in stored.rglob("*") if f.is_file()}
+    assert len(before) >= len(POLICIES) * 4
+    cfg = resume_config(out, episodes=6)
+    assert cfg.episodes == 6
+    grown = run_suite(cfg, out, workers=1, progress=False, resume=True)
+    assert _stable(grown) == _stable(fresh)
+    rows = (out / slug / "episodes.csv").read_text().splitlines()
+    assert len(rows) == 1 + len(POLICIES) * 6  # the 4 kept, 2 added, none twice
+    after = {f.relative_to(stored): f.read_bytes() for f in stored.rglob("*") if f.is_file()}
+    assert len(after) == len(POLICIES) * 6
+    assert all(after[name] == data for name, data in before.items())
+    # fewer episodes would orphan the stored ones beyond: refused, naming both numbers
+    with pytest.raises(ValueError, match=r"--episodes may add episodes.*got 3"):
+        resume_config(out, episodes=3)
+    with pytest.raises(ValueError, match="episodes"):
+        run_suite(_config(scenarios=one, episodes=3), out, workers=1, progress=False, resume=True)
 
 
 def test_suite_refuses_bad_configs() -> None:
@@ -125,6 +176,35 @@ def test_best_learned_against_the_best_planner_is_a_paired_difference() -> None:
     # the oracle is never the planner, and without a learned policy there is no comparison
     assert best_learned_vs_planner({"oracle": 1.0, "fim": 2.0}, boot, set(), {}) is None
     assert best_learned_vs_planner({"oracle": 1.0, "ppo-a": 2.0}, boot, {"ppo-a"}, {}) is None
+
+
+def test_the_headroom_is_the_best_planner_against_the_oracle_paired() -> None:
+    import numpy as np
+
+    from rigid_env.evaluation.suite import _PairedBootstrap, oracle_vs_planner
+
+    rng = np.random.default_rng(1)
+    n, epochs = 200, 20
+    # success traces per episode: the step at which each policy's estimate gets within 50 m,
+    # the oracle 2 epochs ahead of fim on every episode plus a shared episode difficulty
+    start = rng.integers(3, 12, size=n)
+    steps = {"oracle": start, "fim": start + 2, "random": start + 6, "ppo-a": start}
+    traces = {
+        p: {(e, 100 + e): (np.arange(epochs) >= s[e]).astype(np.float64) for e in range(n)}
+        for p, s in steps.items()
+    }
+    boot = _PairedBootstrap(traces, 5.0, 105.0, 300, np.random.default_rng(0))
+    t = {p: boot.point(p, tuple(traces[p])) for p in steps}
+    have = {p: list(traces[p]) for p in steps}
+    room = oracle_vs_planner(t, {"ppo-a"}, {}, boot, have)
+    assert room is not None
+    # the learned run (as fast as the oracle) is not a planner, random is slower than fim
+    assert room["planner"] == "fim"
+    assert room["difference_s"] == pytest.approx(10.0)  # 2 epochs of 5 s
+    assert room["difference_ci_s"] == pytest.approx([10.0, 10.0])  # paired: no spread
+    # without the oracle or without a planner there is no headroom
+    assert oracle_vs_planner({"fim": 1.0}, set(), {}, boot, have) is None
+    assert oracle_vs_planner({"oracle": 1.0, "ppo-a": 1.0}, {"ppo-a"}, {}, boot, have) is None
 
 
 def test_the_readme_shows_the_committed_leaderboards_overview() -> None:

@@ -9,7 +9,8 @@ and figures; resumable and parallel like ``rigid-env evaluate``), then writes th
   ``(T80_random - T80) / (T80_random - T80_oracle)`` (1 = the oracle, 0 = random flight);
 * ``README.md``: the same as tables, with the commands;
 * ``overview.md``: one row per scenario (:func:`overview_table`: the oracle, the learned entry,
-  the best planner, random, the final RMSE beside FIM's and the paired difference), the table
+  the best planner, random, the final RMSE beside FIM's, the paired difference and the
+  headroom, the best planner's T80 minus the oracle's: :func:`oracle_vs_planner`), the table
   that the project README shows;
 * ``scores.png``: the normalised scores, one group of bars per scenario.
 
@@ -44,8 +45,10 @@ print such a T80 as ``> horizon``. The score and its interval are given together
 The folder: ``suite.json`` (the options, ``"tool": "rigid-env suite"``) marks it; the suite
 writes only into an empty folder or its own (:func:`rigid_env.fileio.check_owner`), checks
 every option, policy and model before it writes a file, and ``--resume`` continues with the
-stored options (:func:`resume_config`; ``--selection`` alone may change, as it changes the
-leaderboard and no stored episode: its handoff variants are appended and only they run).
+stored options (:func:`resume_config`; ``--selection`` may change, as it changes the
+leaderboard and no stored episode: its handoff variants are appended and only they run; and
+``--episodes`` may grow, never shrink: episode ``e`` has the seed ``episode_seed(base_seed, e)``
+whatever their number, so only the added episodes run and the stored ones are kept).
 """
 
 from __future__ import annotations
@@ -86,10 +89,12 @@ __all__ = [
     "best_learned_vs_planner",
     "build_leaderboard",
     "capped_t80s",
+    "grown_episodes",
     "handoff_variant",
     "method_of",
     "method_stats",
     "model_policies",
+    "oracle_vs_planner",
     "overview_table",
     "read_selection",
     "resume_config",
@@ -340,7 +345,8 @@ def resume_config(out: str | Path, **given: Any) -> SuiteConfig:
     ``given`` holds only the options the user gave (``SuiteConfig`` fields). Stored dotted-path
     factories run only when ``policies`` names them again. ``selection`` may change: it
     changes which run the leaderboard compares, no episode (:data:`RESUMABLE_OPTIONS`);
-    ``scenarios`` may add scenarios (:func:`appended_scenarios`), not drop one.
+    ``scenarios`` may add scenarios (:func:`appended_scenarios`), not drop one; ``episodes``
+    may add episodes (:func:`grown_episodes`), not drop one.
     """
     out = Path(out)
     _check_resumable(out)
@@ -348,6 +354,10 @@ def resume_config(out: str | Path, **given: Any) -> SuiteConfig:
     if "scenarios" in given:
         scenarios = appended_scenarios(stored.scenarios, given.pop("scenarios"), out, "suite")
         stored = replace(stored, scenarios=scenarios)
+    if "episodes" in given:
+        stored = replace(
+            stored, episodes=grown_episodes(stored.episodes, given.pop("episodes"), out)
+        )
     changed = [
         k for k, v in given.items() if k not in RESUMABLE_OPTIONS and getattr(stored, k) != v
     ]
@@ -362,6 +372,21 @@ def resume_config(out: str | Path, **given: Any) -> SuiteConfig:
     if "policies" not in given:
         _refuse_stored_factories(stored, out)
     return replace(stored, **{k: v for k, v in given.items() if k in RESUMABLE_OPTIONS})
+
+
+def grown_episodes(stored: int, given: Any, out: Path) -> int:
+    """``--resume --episodes``: ``given`` when it is no fewer than the ``stored`` episodes per
+    policy and scenario (only the added episodes run; the evaluations' ``orchestrate.growth``),
+    else ``ValueError`` naming the option and both values (the stored episodes beyond would be
+    left over)."""
+    if isinstance(given, bool) or not isinstance(given, int):
+        raise TypeError(f"--episodes must be an integer, got {given!r}")
+    if given < stored:
+        raise ValueError(
+            f"--resume: the suite stored in {str(out)!r} has {stored} episodes per policy and "
+            f"scenario; --episodes may add episodes on --resume, not drop them (got {given})"
+        )
+    return given
 
 
 def appended_scenarios(
@@ -620,6 +645,7 @@ def run_suite(
                 stored,
                 selection=config.selection,
                 scenarios=appended_scenarios(stored.scenarios, config.scenarios, out, "suite"),
+                episodes=grown_episodes(stored.episodes, config.episodes, out),
             ):
                 diff = [
                     f.name
@@ -909,6 +935,8 @@ def _scenario_board(
         versus = best_learned_vs_planner(
             t, boot.resamples(common), learned, at60, validation=picked
         )
+    # after the comparison: a set of episodes not drawn yet would move the draws it uses
+    headroom = oracle_vs_planner(t, learned, at60, boot, have)
     methods = method_stats({p: t[p] for p in learned if p in t})
     for name, m in methods.items():
         val = None if picked is None else picked["methods"].get(name)
@@ -922,6 +950,7 @@ def _scenario_board(
         "policies": board,
         "failed_episodes": failed,
         "best_learned_vs_planner": versus,
+        "oracle_vs_planner": headroom,
         "methods": methods,
     }
 
@@ -940,6 +969,37 @@ def _best_by_t80(
     """The best of ``labels``: the lowest T80, ties broken by the higher success rate at 60 s,
     then the label (the rule of the leaderboard's comparison and of ``rigid-env select``)."""
     return min(labels, key=lambda p: (t80[p], -success_60s.get(p, 0.0), p))
+
+
+def oracle_vs_planner(
+    t80: Mapping[str, float],
+    learned: set[str],
+    success_60s: Mapping[str, float],
+    boot: _PairedBootstrap,
+    have: Mapping[str, Sequence[_Episode]],
+) -> dict[str, Any] | None:
+    """The headroom: the best planner's T80 minus the cheating oracle's, on their common
+    episodes, with the 95 % paired-bootstrap interval (the resamples of ``boot``).
+
+    The oracle flies straight at the true target, so a policy ahead of the best planner by more
+    than this is ahead of flying straight in; where the interval reaches 0 or below, "ahead of
+    the best planner with the interval above 0" asks a policy to beat the oracle. None without
+    the oracle or a planner (the planners of :func:`best_learned_vs_planner`).
+    """
+    planners = [p for p in t80 if p not in learned and p != "oracle"]
+    if "oracle" not in t80 or not planners:
+        return None
+    pp = _best_by_t80(planners, t80, success_60s)
+    common = tuple(k for k in have["oracle"] if k in set(have[pp]))
+    b = boot.resamples(common)
+    diff = np.asarray(b[pp], dtype=np.float64) - np.asarray(b["oracle"], dtype=np.float64)
+    return {
+        "planner": pp,
+        "t80_oracle_s": t80["oracle"],
+        "t80_planner_s": t80[pp],
+        "difference_s": float(t80[pp] - t80["oracle"]),
+        "difference_ci_s": [float(np.quantile(diff, 0.025)), float(np.quantile(diff, 0.975))],
+    }
 
 
 def _pick_best(
@@ -1064,8 +1124,11 @@ def _learned_entry(sc: Mapping[str, Any]) -> str | None:
 
 def overview_table(board: Mapping[str, Any]) -> str:
     """One row per scenario: T80 [s] (normalised score) of the oracle, the learned entry, the
-    best planner and random, the learned entry's run and final RMSE beside FIM's, and the
-    paired T80 difference against the best planner with its 95 % interval (> 0: learned faster).
+    best planner and random, the learned entry's run and final RMSE beside FIM's, the paired
+    T80 difference against the best planner with its 95 % interval (> 0: learned faster), and
+    the headroom: the best planner's T80 minus the oracle's, paired the same way
+    (:func:`oracle_vs_planner`; an interval reaching 0 says that no policy short of beating the
+    oracle is ahead of that planner with the interval above 0).
 
     >>> sc = {"title": "t", "horizon_s": 200.0, "best_learned_vs_planner": None, "policies": {
     ...     "oracle": {"t80_s": 40.0, "score": 1.0, "final_rmse_m": 0.7, "learned": False},
@@ -1073,12 +1136,12 @@ def overview_table(board: Mapping[str, Any]) -> str:
     ...     "fim": {"t80_s": 50.0, "score": 0.5, "final_rmse_m": 2.0, "learned": False},
     ...     "ppo-a-s0": {"t80_s": None, "score": -0.1, "final_rmse_m": 12.0, "learned": True}}}
     >>> print(overview_table({"scenarios": {"x": sc}}).splitlines()[-1])
-    | t | 40 | > 200 (-0.10) `ppo-a-s0` | 50 (0.50) `fim` | 60 | 12.0 / 2.0 | - |
+    | t | 40 | > 200 (-0.10) `ppo-a-s0` | 50 (0.50) `fim` | 60 | 12.0 / 2.0 | - | - |
     """
     lines = [
         "| scenario | oracle (cheating) | learned entry | best planner | random "
-        "| final RMSE [m] learned / FIM | planner minus learned [s] |",
-        "|---|---|---|---|---|---|---|",
+        "| final RMSE [m] learned / FIM | planner minus learned [s] | planner minus oracle [s] |",
+        "|---|---|---|---|---|---|---|---|",
     ]
 
     def t80(p: Mapping[str, Any] | None, h: float, score: bool = True) -> str:
@@ -1116,6 +1179,12 @@ def overview_table(board: Mapping[str, Any]) -> str:
             diff = f"{cmp['difference_s']:.0f} [{lo:.0f}, {hi:.0f}]"
             if cmp.get("picked_on") == "validation":
                 diff += " (picked on validation)"
+        room = sc.get("oracle_vs_planner")
+        if room is None:
+            headroom = "-"
+        else:
+            lo, hi = room["difference_ci_s"]
+            headroom = f"{room['difference_s']:.0f} [{lo:.0f}, {hi:.0f}]"
         cells = [
             sc["title"],
             t80(pols.get("oracle"), h, score=False),
@@ -1124,6 +1193,7 @@ def overview_table(board: Mapping[str, Any]) -> str:
             t80(pols.get("random"), h, score=False),
             rmse,
             diff,
+            headroom,
         ]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
@@ -1220,6 +1290,21 @@ def leaderboard_tables(board: dict[str, Any]) -> str:
                 f"`{cmp['planner']}` {_fmt(cmp['t80_planner_s'], horizon=h)} s; the planner's "
                 f"T80 minus the learned one's {cmp['difference_s']:.0f} s [{lo:.0f}, {hi:.0f}] "
                 "(paired bootstrap over the episodes; > 0: the learned policy is faster)." + picked,
+            ]
+        room = sc.get("oracle_vs_planner")
+        if room is not None:
+            lo, hi = room["difference_ci_s"]
+            lines += [
+                "",
+                f"Headroom: `{room['planner']}`'s T80 minus the oracle's (it flies straight at "
+                f"the true target) {room['difference_s']:.0f} s [{lo:.0f}, {hi:.0f}], paired the "
+                "same way"
+                + (
+                    "; the interval reaches 0, so only a policy faster than the oracle is ahead "
+                    "of this planner with the interval above 0."
+                    if lo <= 0
+                    else "."
+                ),
             ]
         lines += _methods_table(sc.get("methods") or {}, h)
         lines.append("")
