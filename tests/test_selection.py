@@ -321,8 +321,9 @@ def test_suite_resume_may_add_a_selection_and_nothing_else(
     run_suite(cfg, out, workers=1, progress=False)
     assert json.loads((out / "suite.json").read_text())["selection"] is None
     resume = ["suite", "--resume", "--out", str(out), *FAST]
-    assert main([*resume, "--selection", str(sel), "--episodes", "3"]) == 2  # not the episodes
-    assert "--episodes" in capsys.readouterr().err
+    # fewer episodes (more may be added: tests/test_suite.py)
+    assert main([*resume, "--selection", str(sel), "--episodes", "1"]) == 2
+    assert "--episodes may add episodes" in capsys.readouterr().err
     assert main([*resume, "--selection", str(sel)]) == 0
     doc = json.loads((out / "suite.json").read_text())
     assert doc["selection"] == str(sel) and doc["episodes"] == 2

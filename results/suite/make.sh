@@ -144,9 +144,10 @@ RUNS=(
   "models/RSSSearchSeparated-v0/central-fim-s2 rigid_env/RSSSearchSeparated-v0 central fim 2"
   "models/RSSSearchMoving-v0/central-fim-s2 rigid_env/RSSSearchMoving-v0 central fim 2"
   "models/RSSSearchUnknownExponent-v0/central-fim-s2 rigid_env/RSSSearchUnknownExponent-v0 central fim 2"
-  # the same method on the other two-UAV scenarios beyond the paper's, where MAPPO is the entry
-  # (queued by issue 21's session of 2026-12-24 night, not yet run: on the moving target it was
-  # ~9 s ahead of MAPPO over seeds)
+  # the same method on the other two-UAV scenarios beyond the paper's, where MAPPO was the entry
+  # (queued by issue 21's session of 2026-12-24 night, on the moving target it was ~9 s ahead of
+  # MAPPO over seeds; trained in the session of 2026-12-25, the interrupted ones resumed from
+  # their checkpoints)
   "models/RSSSearchHarsh-v0/central-fim-s0 rigid_env/RSSSearchHarsh-v0 central fim 0"
   "models/RSSSearchAltitude-v0/central-fim-s0 rigid_env/RSSSearchAltitude-v0 central fim 0"
   "models/RSSSearchUnknownPower-v0/central-fim-s0 rigid_env/RSSSearchUnknownPower-v0 central fim 0"
@@ -156,10 +157,17 @@ RUNS=(
   "models/RSSSearchHarsh-v0/central-fim-s2 rigid_env/RSSSearchHarsh-v0 central fim 2"
   "models/RSSSearchAltitude-v0/central-fim-s2 rigid_env/RSSSearchAltitude-v0 central fim 2"
   "models/RSSSearchUnknownPower-v0/central-fim-s2 rigid_env/RSSSearchUnknownPower-v0 central fim 2"
-  # IPPO's other seeds on the team of 8 (issue 21: three seeds of each method on the teams;
-  # queued, not yet run)
+  # IPPO's other seeds on the team of 8 (issue 21: three seeds of each method on the teams)
   "models/RSSSearchTeam8-v0/ippo-sparse-s1 rigid_env/RSSSearchTeam8-v0 ippo sparse 1 --steps 5000000"
   "models/RSSSearchTeam8-v0/ippo-sparse-s2 rigid_env/RSSSearchTeam8-v0 ippo sparse 2 --steps 5000000"
+  # SB3 shared PPO's other seeds on the team of 4, at seed 0's budget (500k env steps; issue 21:
+  # three seeds of each method on the teams; queued, started in the session of 2026-12-25 and
+  # stopped at ~290k env steps beside the suite's evaluation, which slowed them to ~150 env
+  # steps/s: not yet on the leaderboard). Not on the team of 8: its seed 0 on the team of 4
+  # ran ~1,300 env steps/s here, so with twice the agents a budget like MAPPO's 5M would take
+  # ~2 h per seed, and on the team of 4 the method was ~35 s behind MAPPO
+  "models/RSSSearchTeam-v0/shared-sparse-s1 rigid_env/RSSSearchTeam-v0 shared sparse 1 --steps 500000"
+  "models/RSSSearchTeam-v0/shared-sparse-s2 rigid_env/RSSSearchTeam-v0 shared sparse 2 --steps 500000"
   # accuracy after success (issue 21): the sparse reward plus the per-epoch accuracy term
   # (--reward-w-accuracy, docs/method.md section 6), on the search task, 1M env steps
   "models/RSSSearch-v0/central-sparse-acc-s0 $SEARCH central sparse 0 --reward-w-accuracy 0.2"
