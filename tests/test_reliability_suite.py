@@ -299,9 +299,10 @@ def test_suite_refused_start_leaves_nothing_and_resume_keeps_the_stored_options(
     assert doc["scenarios"] == [SCEN] and doc["episodes"] == 2
     assert doc["policies"] == json.loads(stored)["policies"]
     assert not (out / "RSSSearchHarsh-v0").exists()
-    # changed options: refused, naming them; nothing rewritten
+    # changed options: refused, naming them; nothing rewritten (more episodes may be added,
+    # fewer not: tests/test_suite.py)
     for flags, name in (
-        (["--episodes", "3"], "--episodes"),
+        (["--episodes", "1"], "--episodes"),
         (["--scenario", "rigid_env/RSSSearchHarsh-v0"], "--scenario"),
         (["--seed", "1"], "--seed"),
         (["--policy", "fim2=fim"], "--policy"),
