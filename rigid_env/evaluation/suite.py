@@ -990,15 +990,14 @@ def oracle_vs_planner(
     if "oracle" not in t80 or not planners:
         return None
     pp = _best_by_t80(planners, t80, success_60s)
-    common = tuple(k for k in have["oracle"] if k in set(have[pp]))
-    b = boot.resamples(common)
-    diff = np.asarray(b[pp], dtype=np.float64) - np.asarray(b["oracle"], dtype=np.float64)
+    ran = set(have[pp])
+    b = boot.resamples(tuple(k for k in have["oracle"] if k in ran))
     return {
         "planner": pp,
         "t80_oracle_s": t80["oracle"],
         "t80_planner_s": t80[pp],
         "difference_s": float(t80[pp] - t80["oracle"]),
-        "difference_ci_s": [float(np.quantile(diff, 0.025)), float(np.quantile(diff, 0.975))],
+        "difference_ci_s": _paired_interval(b[pp], b["oracle"]),
     }
 
 
@@ -1052,7 +1051,6 @@ def best_learned_vs_planner(
         return None
     lp, pp = pick
     runs = [p for p in t80 if p in learned]
-    diff = np.asarray(boot_t80[pp], dtype=np.float64) - np.asarray(boot_t80[lp], dtype=np.float64)
     return {
         "learned": lp,
         "planner": pp,
@@ -1063,8 +1061,15 @@ def best_learned_vs_planner(
         "t80_learned_s": t80[lp],
         "t80_planner_s": t80[pp],
         "difference_s": float(t80[pp] - t80[lp]),
-        "difference_ci_s": [float(np.quantile(diff, 0.025)), float(np.quantile(diff, 0.975))],
+        "difference_ci_s": _paired_interval(boot_t80[pp], boot_t80[lp]),
     }
+
+
+def _paired_interval(slow: Any, fast: Any) -> list[float]:
+    """The 95 % percentile interval of ``slow - fast`` over paired bootstrap resamples (each
+    resample's T80s of the two policies on the same episodes)."""
+    diff = np.asarray(slow, dtype=np.float64) - np.asarray(fast, dtype=np.float64)
+    return [float(np.quantile(diff, 0.025)), float(np.quantile(diff, 0.975))]
 
 
 def _finite(v: float) -> float | None:
