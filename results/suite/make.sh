@@ -36,6 +36,7 @@ LONG=(--net-arch [128,128] --steps 3000000)
 # 10 x 10 likelihood image of the estimator's grid (--observation likelihood).
 ABLATION=$OUT/ablation
 LIKELIHOOD=(--observation likelihood)
+CNN=(--observation likelihood --features cnn)
 JOBS=${JOBS:-2} # runs training at a time
 # folder (under results/suite)/name scenario mode reward seed [options], the leaderboard's runs
 # first:
@@ -168,6 +169,19 @@ RUNS=(
   # ~2 h per seed, and on the team of 4 the method was ~35 s behind MAPPO
   "models/RSSSearchTeam-v0/shared-sparse-s1 rigid_env/RSSSearchTeam-v0 shared sparse 1 --steps 500000"
   "models/RSSSearchTeam-v0/shared-sparse-s2 rigid_env/RSSSearchTeam-v0 shared sparse 2 --steps 500000"
+  # ... (finished in the next session, alone on the machine) and on the team of 8 at the same
+  # 500k env steps, the same options (no agent identity, as on the team of 4): the third method
+  # of the teams, three seeds, at a budget its curves on the team of 4 show flat (returns 150-154
+  # from 300k to 500k env steps); ~10 min per seed here
+  "models/RSSSearchTeam8-v0/shared-sparse-s0 rigid_env/RSSSearchTeam8-v0 shared sparse 0 --steps 500000"
+  "models/RSSSearchTeam8-v0/shared-sparse-s1 rigid_env/RSSSearchTeam8-v0 shared sparse 1 --steps 500000"
+  "models/RSSSearchTeam8-v0/shared-sparse-s2 rigid_env/RSSSearchTeam8-v0 shared sparse 2 --steps 500000"
+  # the likelihood image through a CNN (issue 21; --features cnn, rigid_env/agents/extractors.py):
+  # the observation ablation's likelihood runs with the image read by two convolutions instead of
+  # the MLP (ablation/models, beside central-fim-likelihood-s*)
+  "ablation/models/central-fim-cnn-s0 $SEARCH central fim 0 ${CNN[*]}"
+  "ablation/models/central-fim-cnn-s1 $SEARCH central fim 1 ${CNN[*]}"
+  "ablation/models/central-fim-cnn-s2 $SEARCH central fim 2 ${CNN[*]}"
   # accuracy after success (issue 21): the sparse reward plus the per-epoch accuracy term
   # (--reward-w-accuracy, docs/method.md section 6), on the search task, 1M env steps
   "models/RSSSearch-v0/central-sparse-acc-s0 $SEARCH central sparse 0 --reward-w-accuracy 0.2"
@@ -254,17 +268,21 @@ fi
 if [[ $stage == ablation || $stage == all ]]; then
   # the observation ablation on the search task: the likelihood-image models beside the vector
   # ones of the same shaping and budget, on the suite's episode seeds (the same episodes)
+  # (the CNN runs, trained later, appended on --resume: only their episodes run)
+  pol=()
+  for s in 0 1 2; do
+    pol+=(--policy "fim-s$s=ppo:$MODELS/RSSSearch-v0/central-fim-s$s/model.zip")
+    pol+=(--policy "fim-likelihood-s$s=ppo:$ABLATION/models/central-fim-likelihood-s$s/model.zip")
+  done
+  for run in central-fim-g995-s0 central-fim-ent0-s0 central-error-w5-s0 central-fim-3m-s0; do
+    pol+=(--policy "${run#central-}=ppo:$ABLATION/models/$run/model.zip")
+  done
+  for s in 0 1 2; do
+    pol+=(--policy "fim-cnn-s$s=ppo:$ABLATION/models/central-fim-cnn-s$s/model.zip")
+  done
   if [[ -d $ABLATION/episodes ]]; then
-    rigid-env evaluate --resume --out "$ABLATION" --no-progress
+    rigid-env evaluate --resume --out "$ABLATION" "${pol[@]}" --no-progress
   else
-    pol=()
-    for s in 0 1 2; do
-      pol+=(--policy "fim-s$s=ppo:$MODELS/RSSSearch-v0/central-fim-s$s/model.zip")
-      pol+=(--policy "fim-likelihood-s$s=ppo:$ABLATION/models/central-fim-likelihood-s$s/model.zip")
-    done
-    for run in central-fim-g995-s0 central-fim-ent0-s0 central-error-w5-s0 central-fim-3m-s0; do
-      pol+=(--policy "${run#central-}=ppo:$ABLATION/models/$run/model.zip")
-    done
     rigid-env evaluate "${pol[@]}" --scenario $SEARCH --episodes 250 --timing-episodes 0 \
       --workers 2 --no-progress --force --out "$ABLATION"
   fi

@@ -30,7 +30,7 @@ import zipfile
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from rigid_env.agents.train_bounds import expected_state_shapes, param_count
+from rigid_env.agents.train_bounds import expected_state_shapes, param_count, parameter_shapes
 from rigid_env.core.config import ScenarioConfig
 
 if TYPE_CHECKING:
@@ -101,7 +101,7 @@ def _check_policy(path: Path, state: Any, shapes: dict[str, tuple[int, ...]]) ->
 def _check_optimizer(path: Path, state: Any, shapes: dict[str, tuple[int, ...]]) -> None:
     import torch
 
-    order = list(shapes.values())  # the policy's parameters, in state-dict order
+    order = parameter_shapes(shapes)  # the policy's parameters, in state-dict order
     groups = state.get("param_groups") if isinstance(state, dict) else None
     per_param = state.get("state") if isinstance(state, dict) else None
     if not isinstance(groups, list) or not isinstance(per_param, dict) or len(groups) != 1:

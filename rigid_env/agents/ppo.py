@@ -76,6 +76,7 @@ __all__ = [
     "load_ppo",
     "load_run_config",
     "make_vec_env",
+    "policy_kwargs",
     "save_model",
     "train",
 ]
@@ -145,6 +146,11 @@ class TrainConfig:
     """shared mode: the agent identity appended to each UAV's observation ("none", "onehot",
     "index"; rigid_env.core.config.ObservationConfig); UAVs that start together at one base
     look alike to a shared policy without it (docs/method.md)"""
+    features: Literal["flat", "cnn"] = "flat"
+    """how the network reads the observation: "flat" (SB3's MlpPolicy: all of it into the MLPs)
+    or "cnn" (observation "likelihood" only: the image through two convolutions,
+    rigid_env.agents.extractors.LikelihoodCNN, its features beside the vector; docs/method.md;
+    a config.json without it: "flat")"""
     learning_rate: float = 3e-4
     """Adam step size"""
     n_steps: int = 256
@@ -252,6 +258,10 @@ class TrainConfig:
             agent_id=self.agent_id,
         )
         integer("likelihood_cells", 1)
+        if self.features not in ("flat", "cnn"):
+            fail("features", "must be one of ('flat', 'cnn')")
+        if self.features == "cnn" and self.observation != "likelihood":
+            fail("features", "'cnn' reads the likelihood image: it needs observation='likelihood'")
 
     @property
     def observation_config(self) -> ObservationConfig:
@@ -471,6 +481,21 @@ def save_model(model: Any, path: str | Path) -> Path:
     return Path(path)
 
 
+def policy_kwargs(cfg: TrainConfig, scenario: ScenarioConfig) -> dict[str, Any]:
+    """SB3's ``policy_kwargs`` of a run: ``net_arch`` and, with ``features="cnn"``, the
+    :class:`~rigid_env.agents.extractors.LikelihoodCNN` extractor of the team's image."""
+    kw: dict[str, Any] = {"net_arch": list(cfg.net_arch)}
+    if cfg.features == "cnn":
+        from rigid_env.agents.extractors import LikelihoodCNN
+
+        kw["features_extractor_class"] = LikelihoodCNN
+        kw["features_extractor_kwargs"] = {
+            "num_uavs": scenario.num_uavs,
+            "cells": cfg.likelihood_cells,
+        }
+    return kw
+
+
 def _safe_objects(cfg: TrainConfig, scenario: ScenarioConfig) -> dict[str, Any]:
     """``custom_objects`` for ``PPO.load``: every entry SB3 stores cloudpickled, rebuilt from
     the run's config (spaces, schedules, the policy class) or None (the last observation and
@@ -489,6 +514,7 @@ def _safe_objects(cfg: TrainConfig, scenario: ScenarioConfig) -> dict[str, Any]:
     lo, hi = bounds(scenario.num_uavs, cfg.observation_config)
     return {
         "policy_class": ActorCriticPolicy,  # what PPO("MlpPolicy") uses
+        "policy_kwargs": policy_kwargs(cfg, scenario),
         "observation_space": spaces.Box(lo, hi, dtype=np.float32),
         "action_space": (
             spaces.MultiDiscrete([scenario.num_headings] * scenario.num_uavs)
@@ -862,7 +888,7 @@ def _learn(
             ent_coef=cfg.ent_coef,
             vf_coef=cfg.vf_coef,
             max_grad_norm=cfg.max_grad_norm,
-            policy_kwargs={"net_arch": list(cfg.net_arch)},
+            policy_kwargs=policy_kwargs(cfg, scenario),
             tensorboard_log=str(tb_dir),
             seed=cfg.seed,
             device=cfg.device,

@@ -35,9 +35,17 @@ __all__ = [
     "expected_state_shapes",
     "memory_estimate",
     "param_count",
+    "parameter_shapes",
     "physical_memory",
 ]
 
+SHARED_EXTRACTOR_PREFIXES = (
+    "features_extractor.",
+    "pi_features_extractor.",
+    "vf_features_extractor.",
+)
+"""The names under which SB3's ``state_dict`` lists one features extractor shared by the policy
+and value networks (the first owns the parameters; the others are aliases)."""
 MAX_TORCH_THREADS = 1024
 """Largest ``torch_threads`` of a run config anywhere (``TrainConfig``, ``MarlConfig``); a run is
 also refused above the CPUs it may use (:func:`check_resources`, :func:`check_torch_threads`):
@@ -105,8 +113,18 @@ def expected_state_shapes(cfg: TrainConfig, scenario: ScenarioConfig) -> dict[st
     """
     obs_dim, _, logits, _ = _sizes(cfg, scenario)
     shapes: dict[str, tuple[int, ...]] = {}
+    width0 = obs_dim
+    if cfg.features == "cnn":
+        from rigid_env.agents.extractors import cnn_features_dim, cnn_shapes
+
+        cells = cfg.likelihood_cells
+        # one extractor shared by both networks; SB3's state_dict lists it under three names
+        for prefix in SHARED_EXTRACTOR_PREFIXES:
+            for k, v in cnn_shapes(obs_dim, scenario.num_uavs, cells).items():
+                shapes[prefix + k] = v
+        width0 = cnn_features_dim(obs_dim, scenario.num_uavs, cells)
     for net in ("policy_net", "value_net"):
-        width = obs_dim
+        width = width0
         for j, h in enumerate(cfg.net_arch):
             shapes[f"mlp_extractor.{net}.{2 * j}.weight"] = (h, width)
             shapes[f"mlp_extractor.{net}.{2 * j}.bias"] = (h,)
@@ -120,8 +138,15 @@ def expected_state_shapes(cfg: TrainConfig, scenario: ScenarioConfig) -> dict[st
 
 
 def param_count(cfg: TrainConfig, scenario: ScenarioConfig) -> int:
-    """Weights of the run's policy and value networks."""
-    return sum(int(np.prod(s)) for s in expected_state_shapes(cfg, scenario).values())
+    """Weights of the run's policy and value networks (a shared extractor counted once)."""
+    return sum(int(np.prod(s)) for s in parameter_shapes(expected_state_shapes(cfg, scenario)))
+
+
+def parameter_shapes(state_shapes: dict[str, tuple[int, ...]]) -> list[tuple[int, ...]]:
+    """The shapes of ``policy.parameters()``, in order, from :func:`expected_state_shapes`: the
+    state dict without the aliases of the shared extractor (the optimizer's parameter list)."""
+    aliases = SHARED_EXTRACTOR_PREFIXES[1:]
+    return [v for k, v in state_shapes.items() if not k.startswith(aliases)]
 
 
 def checkpoint_bytes(cfg: TrainConfig, scenario: ScenarioConfig) -> int:
