@@ -561,7 +561,7 @@ def _curves(ns: argparse.Namespace) -> int:
             raise ValueError(f"--run must be LABEL=FOLDER, got {item!r}")
         runs.setdefault(label, []).append(path)
     try:
-        png = plot_curves(ns.out, runs)
+        png = plot_curves(ns.out, runs, title=ns.title)
         summary = summarize_curves(runs)
     except FileNotFoundError as exc:
         print(f"rigid-env: error: {exc}", file=sys.stderr)
@@ -1177,6 +1177,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     c.add_argument("--out", default="out/curves.png", help="the PNG (default: out/curves.png)")
     c.add_argument("--json", help="also write the final values and throughput per label here")
+    c.add_argument(
+        "--title",
+        help="the figure's title (default: 'PPO training: mean over seeds, band = min to max')",
+    )
     c.set_defaults(func=_curves)
     _add_export_parser(sub)
     return p

@@ -97,3 +97,25 @@ def test_summary_and_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> 
     assert main(["curves", "--run", str(r0), "--out", str(png)]) == 2
     assert "LABEL=FOLDER" in capsys.readouterr().err
     assert main(["curves", "--run", f"x={tmp_path / 'none'}", "--out", str(png)]) == 2
+
+
+def test_a_label_refuses_another_task_but_not_an_older_file_of_the_same(tmp_path: Path) -> None:
+    from rigid_env.agents.curves import check_same_configuration
+
+    def run(name: str, reward: dict[str, object]) -> Path:
+        folder = _run(tmp_path / name, [100, 200], [30.0, 20.0])
+        doc = json.loads((folder / "config.json").read_text())
+        doc["reward"] = reward
+        (folder / "config.json").write_text(json.dumps(doc))
+        return folder
+
+    new = run("new", {"kind": "sparse", "w_accuracy": 0.0, "accuracy_scale_m": 5.0})
+    # written before the accuracy fields existed: their defaults, the same task
+    old = run("old", {"kind": "sparse"})
+    check_same_configuration({"sparse": [new, old]})
+    other = run("other", {"kind": "sparse", "w_accuracy": 0.5})
+    with pytest.raises(ValueError, match=r"label 'sparse' differ in reward\.w_accuracy \("):
+        check_same_configuration({"sparse": [old, other]})
+    fim = run("fim", {"kind": "fim"})
+    with pytest.raises(ValueError, match=r"differ in reward\.kind"):
+        check_same_configuration({"sparse": [new, fim]})

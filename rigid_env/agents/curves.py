@@ -109,6 +109,36 @@ CONFIG_SECTIONS = ("scenario", "estimator", "reward")
 ``train`` section may differ (the seed; the timesteps of a resumed run)."""
 
 
+def _with_defaults(section: str, values: Any) -> Any:
+    """A section of ``config.json`` with the keys an older file lacks set to its config's
+    defaults: loading the run fills them the same way (``load_run_config``), so a run written
+    before a field existed trained with its default, not another configuration."""
+    import dataclasses
+
+    from rigid_env.core.config import EstimatorConfig, RewardConfig, ScenarioConfig
+
+    if not isinstance(values, dict):
+        return values
+    classes = {"scenario": ScenarioConfig, "estimator": EstimatorConfig, "reward": RewardConfig}
+    cls = classes[section]
+    defaults = {
+        f.name: f.default
+        for f in dataclasses.fields(cls)
+        if f.default is not dataclasses.MISSING and f.name not in values
+    }
+    filled = dict(values)
+    for k, v in defaults.items():  # tuples as the JSON lists they are written as
+        filled[k] = _json_like(v)
+    return filled
+
+
+def _json_like(v: Any) -> Any:
+    """``v`` as ``json.loads(json.dumps(v))`` gives it back (tuples become lists)."""
+    if isinstance(v, (tuple, list)):
+        return [_json_like(x) for x in v]
+    return v
+
+
 def check_same_configuration(runs: Mapping[str, Sequence[str | Path]]) -> None:
     """Raise ``ValueError`` when the runs of one label differ in the task they trained on.
 
@@ -123,7 +153,7 @@ def check_same_configuration(runs: Mapping[str, Sequence[str | Path]]) -> None:
             doc = _run_config(folder)
             if doc is None:
                 continue
-            task = {k: doc.get(k) for k in CONFIG_SECTIONS}
+            task = {k: _with_defaults(k, doc.get(k)) for k in CONFIG_SECTIONS}
             task["train.mode"] = (doc.get("train") or {}).get("mode")
             if first is None:
                 first = (Path(p), task)
