@@ -2,7 +2,7 @@
 # Reproduce results/suite: train the suite's PPO models, pick each scenario's learned entry on
 # validation episodes (rigid-env select), then evaluate every reference policy and the models on
 # every scenario and write the leaderboard (rigid-env suite).
-# Usage: bash results/suite/make.sh [train|select|evaluate|accuracy|ablation|heldout|readme|all] (default: all)
+# Usage: bash results/suite/make.sh [train|select|evaluate|accuracy|ablation|heldout|curves|readme|all] (default: all)
 # Episode sets (base seeds, rigid_env/evaluation/config.py): the leaderboard's 0
 # (LEADERBOARD_BASE_SEED), the held-out check's 1 (HELDOUT_BASE_SEED), the selection's
 # validation episodes 2 (VALIDATION_BASE_SEED); their episode seeds are disjoint
@@ -162,17 +162,14 @@ RUNS=(
   "models/RSSSearchTeam8-v0/ippo-sparse-s1 rigid_env/RSSSearchTeam8-v0 ippo sparse 1 --steps 5000000"
   "models/RSSSearchTeam8-v0/ippo-sparse-s2 rigid_env/RSSSearchTeam8-v0 ippo sparse 2 --steps 5000000"
   # SB3 shared PPO's other seeds on the team of 4, at seed 0's budget (500k env steps; issue 21:
-  # three seeds of each method on the teams; queued, started in the session of 2026-12-25 and
-  # stopped at ~290k env steps beside the suite's evaluation, which slowed them to ~150 env
-  # steps/s: not yet on the leaderboard). Not on the team of 8: its seed 0 on the team of 4
-  # ran ~1,300 env steps/s here, so with twice the agents a budget like MAPPO's 5M would take
-  # ~2 h per seed, and on the team of 4 the method was ~35 s behind MAPPO
+  # three seeds of each method on the teams; started in the first session of 2026-12-25 beside
+  # the suite's evaluation, which slowed them to ~150 env steps/s, resumed from their checkpoints
+  # in the next), and three seeds on the team of 8 at the same 500k env steps and options (no
+  # agent identity, as on the team of 4). Not MAPPO's 5M: at ~500 env steps/s here (eight slots
+  # per env step) that is ~3 h per seed, for a method 30-60 s behind MAPPO on validation; the
+  # returns on the team of 4 are flat from 300k to 500k env steps (150-154)
   "models/RSSSearchTeam-v0/shared-sparse-s1 rigid_env/RSSSearchTeam-v0 shared sparse 1 --steps 500000"
   "models/RSSSearchTeam-v0/shared-sparse-s2 rigid_env/RSSSearchTeam-v0 shared sparse 2 --steps 500000"
-  # ... (finished in the next session, alone on the machine) and on the team of 8 at the same
-  # 500k env steps, the same options (no agent identity, as on the team of 4): the third method
-  # of the teams, three seeds, at a budget its curves on the team of 4 show flat (returns 150-154
-  # from 300k to 500k env steps); ~10 min per seed here
   "models/RSSSearchTeam8-v0/shared-sparse-s0 rigid_env/RSSSearchTeam8-v0 shared sparse 0 --steps 500000"
   "models/RSSSearchTeam8-v0/shared-sparse-s1 rigid_env/RSSSearchTeam8-v0 shared sparse 1 --steps 500000"
   "models/RSSSearchTeam8-v0/shared-sparse-s2 rigid_env/RSSSearchTeam8-v0 shared sparse 2 --steps 500000"
@@ -334,6 +331,24 @@ if [[ $stage == heldout || $stage == all ]]; then
     rigid-env evaluate "${pol[@]}" --scenario $SEARCH --seed 1 --episodes 250 --timing-episodes 0 \
       --workers 2 --no-progress --force --out "$HELDOUT"
   fi
+fi
+if [[ $stage == curves || $stage == all ]]; then
+  # the training curves of every run (issue 21), one figure per scenario and one of the
+  # ablation's models: a label per configuration (the run's name without its seed, -s<N>), its
+  # seeds averaged, the band from min to max; against env steps, so the central, shared and
+  # multi-agent runs share the axis (rigid-env curves; the final values in the .json beside)
+  for dir in "$MODELS"/*/ "$ABLATION/models/"; do
+    runs=()
+    for run in "$dir"*/; do
+      [[ -f $run/curves.csv ]] || continue
+      name=$(basename "$run")
+      runs+=("${name%-s[0-9]*}=${run%/}")
+    done
+    [[ ${#runs[@]} -gt 0 ]] || continue
+    if [[ $dir == "$ABLATION/models/" ]]; then slug=ablation; else slug=$(basename "$dir"); fi
+    rigid-env curves --run "${runs[@]}" --out "$OUT/curves/$slug.png" --json "$OUT/curves/$slug.json" \
+      --title "$slug: training curves, mean over seeds, band = min to max"
+  done
 fi
 if [[ $stage == readme || $stage == all ]]; then
   # the project README's suite table is overview.md (written by rigid-env suite), spliced
