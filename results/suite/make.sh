@@ -173,6 +173,12 @@ RUNS=(
   "models/RSSSearchTeam8-v0/shared-sparse-s0 rigid_env/RSSSearchTeam8-v0 shared sparse 0 --steps 500000"
   "models/RSSSearchTeam8-v0/shared-sparse-s1 rigid_env/RSSSearchTeam8-v0 shared sparse 1 --steps 500000"
   "models/RSSSearchTeam8-v0/shared-sparse-s2 rigid_env/RSSSearchTeam8-v0 shared sparse 2 --steps 500000"
+  # SB3 central PPO on the team of 4 (issue 21: "central where its action space allows";
+  # MultiDiscrete([41] * 4)), FIM-shaped as on the two-UAV scenarios, 1M env steps, three seeds
+  # (an earlier 1.5M-step sparse run, not kept, reached 76 s against random's 74)
+  "models/RSSSearchTeam-v0/central-fim-s0 rigid_env/RSSSearchTeam-v0 central fim 0"
+  "models/RSSSearchTeam-v0/central-fim-s1 rigid_env/RSSSearchTeam-v0 central fim 1"
+  "models/RSSSearchTeam-v0/central-fim-s2 rigid_env/RSSSearchTeam-v0 central fim 2"
   # the likelihood image through a CNN (issue 21; --features cnn, rigid_env/agents/extractors.py):
   # the observation ablation's likelihood runs with the image read by two convolutions instead of
   # the MLP (ablation/models, beside central-fim-likelihood-s*)
