@@ -114,29 +114,16 @@ def _with_defaults(section: str, values: Any) -> Any:
     defaults: loading the run fills them the same way (``load_run_config``), so a run written
     before a field existed trained with its default, not another configuration."""
     import dataclasses
+    import json
 
     from rigid_env.core.config import EstimatorConfig, RewardConfig, ScenarioConfig
 
     if not isinstance(values, dict):
         return values
     classes = {"scenario": ScenarioConfig, "estimator": EstimatorConfig, "reward": RewardConfig}
-    cls = classes[section]
-    defaults = {
-        f.name: f.default
-        for f in dataclasses.fields(cls)
-        if f.default is not dataclasses.MISSING and f.name not in values
-    }
-    filled = dict(values)
-    for k, v in defaults.items():  # tuples as the JSON lists they are written as
-        filled[k] = _json_like(v)
-    return filled
-
-
-def _json_like(v: Any) -> Any:
-    """``v`` as ``json.loads(json.dumps(v))`` gives it back (tuples become lists)."""
-    if isinstance(v, (tuple, list)):
-        return [_json_like(x) for x in v]
-    return v
+    # the defaults as config.json writes them (tuples as lists)
+    defaults = json.loads(json.dumps(dataclasses.asdict(classes[section]())))
+    return {**defaults, **values}
 
 
 def check_same_configuration(runs: Mapping[str, Sequence[str | Path]]) -> None:

@@ -32,7 +32,7 @@ import numpy as np
 import torch
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 
-from rigid_env.core.observation import OBS_GLOBAL, OBS_PER_UAV
+from rigid_env.core.observation import obs_size
 
 __all__ = [
     "CNN_CHANNELS",
@@ -53,7 +53,7 @@ CNN_FEATURES = 64
 def image_slice(num_uavs: int, cells: int) -> slice:
     """Where the ``cells x cells`` image lies in a likelihood observation (central or per
     agent): after the ``6 I + 7`` vector, before any agent identity."""
-    start = OBS_PER_UAV * num_uavs + OBS_GLOBAL
+    start = obs_size(num_uavs)
     return slice(start, start + cells * cells)
 
 

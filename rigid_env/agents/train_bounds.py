@@ -118,10 +118,10 @@ def expected_state_shapes(cfg: TrainConfig, scenario: ScenarioConfig) -> dict[st
         from rigid_env.agents.extractors import cnn_features_dim, cnn_shapes
 
         cells = cfg.likelihood_cells
+        cnn = cnn_shapes(obs_dim, scenario.num_uavs, cells)
         # one extractor shared by both networks; SB3's state_dict lists it under three names
         for prefix in SHARED_EXTRACTOR_PREFIXES:
-            for k, v in cnn_shapes(obs_dim, scenario.num_uavs, cells).items():
-                shapes[prefix + k] = v
+            shapes.update({prefix + k: v for k, v in cnn.items()})
         width0 = cnn_features_dim(obs_dim, scenario.num_uavs, cells)
     for net in ("policy_net", "value_net"):
         width = width0
