@@ -179,6 +179,17 @@ RUNS=(
   "models/RSSSearchTeam-v0/central-fim-s0 rigid_env/RSSSearchTeam-v0 central fim 0"
   "models/RSSSearchTeam-v0/central-fim-s1 rigid_env/RSSSearchTeam-v0 central fim 1"
   "models/RSSSearchTeam-v0/central-fim-s2 rigid_env/RSSSearchTeam-v0 central fim 2"
+  # SB3 central PPO on the team of 8 (MultiDiscrete([41] * 8)), as on the team of 4: FIM-shaped,
+  # 1M env steps, three seeds
+  "models/RSSSearchTeam8-v0/central-fim-s0 rigid_env/RSSSearchTeam8-v0 central fim 0"
+  "models/RSSSearchTeam8-v0/central-fim-s1 rigid_env/RSSSearchTeam8-v0 central fim 1"
+  "models/RSSSearchTeam8-v0/central-fim-s2 rigid_env/RSSSearchTeam8-v0 central fim 2"
+  # the team of 4's SB3 central runs were still improving at 1M (task return per 200k window
+  # 150-153 at 200-400k, 156-157 at 800k-1M): continued to 3M env steps in folders of their own
+  # (--from, as the team of 8's MAPPO 10M runs), the 1M runs kept
+  "models/RSSSearchTeam-v0/central-fim-3m-s0 rigid_env/RSSSearchTeam-v0 central fim 0 --steps 3000000 --from models/RSSSearchTeam-v0/central-fim-s0"
+  "models/RSSSearchTeam-v0/central-fim-3m-s1 rigid_env/RSSSearchTeam-v0 central fim 1 --steps 3000000 --from models/RSSSearchTeam-v0/central-fim-s1"
+  "models/RSSSearchTeam-v0/central-fim-3m-s2 rigid_env/RSSSearchTeam-v0 central fim 2 --steps 3000000 --from models/RSSSearchTeam-v0/central-fim-s2"
   # the likelihood image through a CNN (issue 21; --features cnn, rigid_env/agents/extractors.py):
   # the observation ablation's likelihood runs with the image read by two convolutions instead of
   # the MLP (ablation/models, beside central-fim-likelihood-s*)
