@@ -2,7 +2,7 @@
 # Reproduce results/suite: train the suite's PPO models, pick each scenario's learned entry on
 # validation episodes (rigid-env select), then evaluate every reference policy and the models on
 # every scenario and write the leaderboard (rigid-env suite).
-# Usage: bash results/suite/make.sh [train|select|evaluate|accuracy|ablation|heldout|curves|readme|all] (default: all)
+# Usage: bash results/suite/make.sh [train|select|evaluate|accuracy|ablation|heldout|design|curves|readme|all] (default: all)
 # Episode sets (base seeds, rigid_env/evaluation/config.py): the leaderboard's 0
 # (LEADERBOARD_BASE_SEED), the held-out check's 1 (HELDOUT_BASE_SEED), the selection's
 # validation episodes 2 (VALIDATION_BASE_SEED); their episode seeds are disjoint
@@ -127,11 +127,13 @@ RUNS=(
   # the team of 8 to 10M env steps (issue 21: its 5M curves still rose): each 5M run continued
   # in a folder of its own (--from: the 5M run's folder copied, checkpoints included, then
   # resumed; on a clone without the 5M checkpoints it trains 10M from the start), so the 5M runs
-  # stay on the leaderboard beside them. Seeds 1 and 2 only: seed 0's 5M checkpoints were not
-  # kept (an earlier session's machine), and 10M from the start (~2.5 h here) did not fit
-  # the session that ran these
+  # stay on the leaderboard beside them. Seed 0's 5M checkpoints were not kept (an earlier
+  # session's machine), so its 10M run trains from the start (~1 h alone on a core here):
+  # queued, not yet on the board (started and stopped at 0.5M in the session of 2026-12-25 for
+  # the team of 8 under 8 dB; it resumes from its checkpoint)
   "models/RSSSearchTeam8-v0/mappo-10m-sparse-s1 rigid_env/RSSSearchTeam8-v0 mappo sparse 1 --steps 10000000 --from models/RSSSearchTeam8-v0/mappo-sparse-s1"
   "models/RSSSearchTeam8-v0/mappo-10m-sparse-s2 rigid_env/RSSSearchTeam8-v0 mappo sparse 2 --steps 10000000 --from models/RSSSearchTeam8-v0/mappo-sparse-s2"
+  "models/RSSSearchTeam8-v0/mappo-10m-sparse-s0 rigid_env/RSSSearchTeam8-v0 mappo sparse 0 --steps 10000000 --from models/RSSSearchTeam8-v0/mappo-sparse-s0"
   # the search task's learned entry's method (SB3 central PPO, FIM-shaped reward, 1M env steps;
   # picked there with its handoff) on the two-UAV scenarios where no learned entry was ahead
   # with the interval above 0: the separated bases, the moving target, the unknown exponent
@@ -190,6 +192,13 @@ RUNS=(
   "models/RSSSearchTeam-v0/central-fim-3m-s0 rigid_env/RSSSearchTeam-v0 central fim 0 --steps 3000000 --from models/RSSSearchTeam-v0/central-fim-s0"
   "models/RSSSearchTeam-v0/central-fim-3m-s1 rigid_env/RSSSearchTeam-v0 central fim 1 --steps 3000000 --from models/RSSSearchTeam-v0/central-fim-s1"
   "models/RSSSearchTeam-v0/central-fim-3m-s2 rigid_env/RSSSearchTeam-v0 central fim 2 --steps 3000000 --from models/RSSSearchTeam-v0/central-fim-s2"
+  # the team of 8 under the harsh channel's 8 dB shadowing (issue 21: the team of 8 at 5 dB
+  # separates methods little, the oracle 5 s [-5, 11] ahead of FIM; a planner-only probe on 100
+  # episodes put the oracle 22 s ahead of FIM under 8 dB): MAPPO, the method that learned the
+  # team of 8, three seeds at 3M env steps first
+  "models/RSSSearchTeam8Harsh-v0/mappo-sparse-s0 rigid_env/RSSSearchTeam8Harsh-v0 mappo sparse 0 --steps 3000000"
+  "models/RSSSearchTeam8Harsh-v0/mappo-sparse-s1 rigid_env/RSSSearchTeam8Harsh-v0 mappo sparse 1 --steps 3000000"
+  "models/RSSSearchTeam8Harsh-v0/mappo-sparse-s2 rigid_env/RSSSearchTeam8Harsh-v0 mappo sparse 2 --steps 3000000"
   # the likelihood image through a CNN (issue 21; --features cnn, rigid_env/agents/extractors.py):
   # the observation ablation's likelihood runs with the image read by two convolutions instead of
   # the MLP (ablation/models, beside central-fim-likelihood-s*)
@@ -348,6 +357,28 @@ if [[ $stage == heldout || $stage == all ]]; then
     rigid-env evaluate "${pol[@]}" --scenario $SEARCH --seed 1 --episodes 250 --timing-episodes 0 \
       --workers 2 --no-progress --force --out "$HELDOUT"
   fi
+fi
+if [[ $stage == design || $stage == all ]]; then
+  # why rigid_env/RSSSearchTeam8Harsh-v0 (issue 21): the team of 8 under variants of its design,
+  # the reference policies only (no training), 250 episodes on the selection's validation base
+  # seed 2 (none of the leaderboard's). At 5 dB the oracle, FIM and random end close together
+  # (the team of 8's eight UAVs collect enough measurements wherever they fly); the variant in
+  # which the oracle leads the planners most became the registered scenario
+  DESIGN=$OUT/design/team8
+  pol=(--policy oracle --policy fim --policy rsv --policy random)
+  design_one() { # <name> <evaluate options...>: resumed where it has its per-episode files
+    local dir=$DESIGN/$1; shift
+    if [[ -d $dir/episodes ]]; then rigid-env evaluate --resume --out "$dir" --no-progress
+    else rigid-env evaluate "${pol[@]}" --episodes 250 --seed 2 --timing-episodes 0 --workers 2 \
+      --no-progress --out "$dir" "$@"; fi
+  }
+  T8=(--scenario rigid_env/RSSSearchTeam8-v0)
+  design_one team8 "${T8[@]}"
+  design_one team8-800m-square "${T8[@]}" --target-region-m '[-400, 400, -400, 400]'
+  design_one team8-1600m-square "${T8[@]}" --target-region-m '[-800, 800, -800, 800]' --horizon-epochs 300
+  design_one team8-two-bases "${T8[@]}" --start-positions-m \
+    '[[-300, -300], [-300, -300], [-300, -300], [-300, -300], [300, 300], [300, 300], [300, 300], [300, 300]]'
+  design_one team8-8db "${T8[@]}" --shadowing-std-db 8
 fi
 if [[ $stage == curves || $stage == all ]]; then
   # the training curves of every run (issue 21), one figure per scenario and one of the

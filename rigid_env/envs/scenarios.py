@@ -20,6 +20,7 @@ id                                         what it tests
 ``rigid_env/RSSSearchAltitude-v0``         the search with the UAVs flying 60 m above ground
 ``rigid_env/RSSSearchUnknownPower-v0``     the search for a target of unknown transmit power
 ``rigid_env/RSSSearchUnknownExponent-v0``  the mismatched channel with the exponent fitted
+``rigid_env/RSSSearchTeam8Harsh-v0``       the team of 8 under 8 dB shadowing
 =========================================  =======================================================
 
 >>> sorted(SCENARIOS)[:2]
@@ -217,6 +218,21 @@ _SCENARIOS = (
         "from the range.",
         kwargs=dict(_MISMATCHED_CHANNEL),
         estimator={"exponent": "unknown"},
+    ),
+    Scenario(
+        id="rigid_env/RSSSearchTeam8Harsh-v0",
+        title="team of 8, harsh channel",
+        tests="The team of 8 under 8 dB log-normal shadowing (the harsh channel's): eight UAVs "
+        "collect so many measurements under 5 dB that the oracle, random flight and the "
+        "planners end close together there; with the noisier channel how the team places its "
+        "measurements decides how soon the estimate settles, so the team scenario separates "
+        "methods again.",
+        kwargs={
+            "num_uavs": 8,
+            "target_sampling": "uniform",
+            "target_region_m": (-600.0, 600.0, -600.0, 600.0),
+            "shadowing_std_db": 8.0,
+        },
     ),
 )
 
