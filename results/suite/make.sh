@@ -388,7 +388,9 @@ if [[ $stage == curves || $stage == all ]]; then
   for dir in "$MODELS"/*/ "$ABLATION/models/"; do
     runs=()
     for run in "$dir"*/; do
-      [[ -f $run/curves.csv ]] || continue
+      # finished runs only (the board's): a run in progress or interrupted has a curves.csv
+      # that stops part-way (rigid-env curves draws it if asked; the committed figures do not)
+      [[ -f $run/curves.csv && ( -f $run/model.zip || -f $run/model.pt ) ]] || continue
       name=$(basename "$run")
       runs+=("${name%-s[0-9]*}=${run%/}")
     done
