@@ -199,6 +199,10 @@ RUNS=(
   "models/RSSSearchTeam8Harsh-v0/mappo-sparse-s0 rigid_env/RSSSearchTeam8Harsh-v0 mappo sparse 0 --steps 3000000"
   "models/RSSSearchTeam8Harsh-v0/mappo-sparse-s1 rigid_env/RSSSearchTeam8Harsh-v0 mappo sparse 1 --steps 3000000"
   "models/RSSSearchTeam8Harsh-v0/mappo-sparse-s2 rigid_env/RSSSearchTeam8Harsh-v0 mappo sparse 2 --steps 3000000"
+  # queued (started at the end of the session of 2026-12-25, not yet on the board): IPPO, and
+  # MAPPO reading the likelihood image (the posterior may matter more under 8 dB), seed 0 each
+  "models/RSSSearchTeam8Harsh-v0/ippo-sparse-s0 rigid_env/RSSSearchTeam8Harsh-v0 ippo sparse 0 --steps 3000000"
+  "models/RSSSearchTeam8Harsh-v0/mappo-likelihood-sparse-s0 rigid_env/RSSSearchTeam8Harsh-v0 mappo sparse 0 --steps 3000000 --observation likelihood"
   # the likelihood image through a CNN (issue 21; --features cnn, rigid_env/agents/extractors.py):
   # the observation ablation's likelihood runs with the image read by two convolutions instead of
   # the MLP (ablation/models, beside central-fim-likelihood-s*)
