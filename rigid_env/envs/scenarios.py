@@ -99,6 +99,14 @@ _MISMATCHED_CHANNEL: dict[str, Any] = {
 exponent and the shadowing std), shared by the mismatched channel and the unknown exponent
 (each gets its own copy)."""
 
+_TEAM_OF_8: dict[str, Any] = {
+    "num_uavs": 8,
+    "target_sampling": "uniform",
+    "target_region_m": (-600.0, 600.0, -600.0, 600.0),
+}
+"""The team of 8's start and target region, shared by the team of 8 and its harsh-channel
+variant (each gets its own copy)."""
+
 _SCENARIOS = (
     Scenario(
         id="rigid_env/RSSLocalization-v0",
@@ -142,11 +150,7 @@ _SCENARIOS = (
         "team of 4's area for twice the UAVs): a team large enough to cover the area in "
         "spread-out directions before it has a bearing, where sequential planners weigh 8 x 41 "
         "candidates per decision and a shared policy must tell eight identical starts apart.",
-        kwargs={
-            "num_uavs": 8,
-            "target_sampling": "uniform",
-            "target_region_m": (-600.0, 600.0, -600.0, 600.0),
-        },
+        kwargs=dict(_TEAM_OF_8),
     ),
     Scenario(
         id="rigid_env/RSSSearchSeparated-v0",
@@ -227,12 +231,7 @@ _SCENARIOS = (
         "planners end close together there; with the noisier channel how the team places its "
         "measurements decides how soon the estimate settles, so the team scenario separates "
         "methods again.",
-        kwargs={
-            "num_uavs": 8,
-            "target_sampling": "uniform",
-            "target_region_m": (-600.0, 600.0, -600.0, 600.0),
-            "shadowing_std_db": 8.0,
-        },
+        kwargs={**_TEAM_OF_8, "shadowing_std_db": 8.0},
     ),
 )
 
