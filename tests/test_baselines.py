@@ -39,7 +39,17 @@ def sample_states(episodes: list[list], step: int = 4) -> list:
 
 
 def test_available_and_unknown_name() -> None:
-    assert set(ALL) == {"fim", "full_svd", "r", "random", "rigidity", "rs", "rsv", "straight"}
+    assert set(ALL) == {
+        "fim",
+        "full_svd",
+        "homing",
+        "r",
+        "random",
+        "rigidity",
+        "rs",
+        "rsv",
+        "straight",
+    }
     with pytest.raises(ValueError, match=r"unknown policy 'svd'.*full_svd.*rsv"):
         make_policy("svd")
 
@@ -102,6 +112,39 @@ def test_valid_actions_deterministic_records(name: str, episodes) -> None:
     np.testing.assert_array_equal(runs[0], runs[1])
     par = p.act_parallel(states[-1])
     assert list(par) == ["uav_0", "uav_1"] and all(isinstance(v, int) for v in par.values())
+
+
+def test_homing_flies_at_the_estimate_as_the_oracle_at_the_target(episodes) -> None:
+    from rigid_env.evaluation.oracle import OraclePolicy
+
+    for s in sample_states(episodes):
+        a = make_policy("homing").act(s)
+        want = OraclePolicy.actions(s.positions, s.headings, s.estimate, s.turn_offsets())
+        np.testing.assert_array_equal(a, want)
+    # by hand: a UAV at the origin heading east, the estimate due north -> the full left turn;
+    # due east -> straight on; 10 deg to the right -> the candidate 10 deg right
+    s = episodes[0][5]
+    for est, idx in (([0.0, 500.0], 40), ([500.0, 0.0], 20), ([500.0, -88.16], 10)):
+        t = dataclasses.replace(
+            s,
+            positions=np.zeros((2, 2)),
+            headings=np.zeros(2),
+            estimate=np.array(est),
+        )
+        assert make_policy("homing").act(t).tolist() == [idx, idx], est
+    # a team of 4 splits up: spread_m moves the aim points, 0 sends all four at the estimate
+    t = dataclasses.replace(
+        s,
+        positions=np.zeros((4, 2)),
+        headings=np.zeros(4),
+        estimate=np.array([150.0, 0.0]),
+    )
+    spread = make_policy("homing").act(t).tolist()
+    bunched = make_policy("homing", spread_m=0.0).act(t).tolist()
+    assert bunched == [20, 20, 20, 20]  # the estimate straight ahead
+    assert spread == [38, 40, 0, 2]  # aims at 45, 135, 225, 315 deg, 100 m from it
+    with pytest.raises(ValueError, match=r"spread_m.*-1"):
+        make_policy("homing", spread_m=-1)
 
 
 def test_random_and_straight(episodes) -> None:

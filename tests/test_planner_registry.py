@@ -39,6 +39,7 @@ def test_names_and_options_keep_their_old_behaviour() -> None:
     assert available_policies() == (
         "fim",
         "full_svd",
+        "homing",
         "r",
         "random",
         "rigidity",

@@ -194,8 +194,8 @@ RUNS=(
   "models/RSSSearchTeam-v0/central-fim-3m-s2 rigid_env/RSSSearchTeam-v0 central fim 2 --steps 3000000 --from models/RSSSearchTeam-v0/central-fim-s2"
   # the team of 8 under the harsh channel's 8 dB shadowing (issue 21: the team of 8 at 5 dB
   # separates methods little, the oracle 5 s [-5, 11] ahead of FIM; a planner-only probe on 100
-  # episodes put the oracle 22 s ahead of FIM under 8 dB): MAPPO, the method that learned the
-  # team of 8, three seeds at 3M env steps first
+  # episodes put the oracle 22 s ahead of FIM under 8 dB; the design stage's 250, 23 s): MAPPO,
+  # the method that learned the team of 8, three seeds at 3M env steps first
   "models/RSSSearchTeam8Harsh-v0/mappo-sparse-s0 rigid_env/RSSSearchTeam8Harsh-v0 mappo sparse 0 --steps 3000000"
   "models/RSSSearchTeam8Harsh-v0/mappo-sparse-s1 rigid_env/RSSSearchTeam8Harsh-v0 mappo sparse 1 --steps 3000000"
   "models/RSSSearchTeam8Harsh-v0/mappo-sparse-s2 rigid_env/RSSSearchTeam8Harsh-v0 mappo sparse 2 --steps 3000000"
@@ -203,6 +203,11 @@ RUNS=(
   # MAPPO reading the likelihood image (the posterior may matter more under 8 dB), seed 0 each
   "models/RSSSearchTeam8Harsh-v0/ippo-sparse-s0 rigid_env/RSSSearchTeam8Harsh-v0 ippo sparse 0 --steps 3000000"
   "models/RSSSearchTeam8Harsh-v0/mappo-likelihood-sparse-s0 rigid_env/RSSSearchTeam8Harsh-v0 mappo sparse 0 --steps 3000000 --observation likelihood"
+  # the discount (MAPPO's is the reward's gamma, 0.99: a horizon of ~100 epochs, shorter than
+  # the team's T80 under 8 dB, ~105 s) at 0.995, and the FIM-shaped reward (the team of 4's
+  # best method's), seed 0 each (queued in the session of 2026-12-25, second)
+  "models/RSSSearchTeam8Harsh-v0/mappo-g995-sparse-s0 rigid_env/RSSSearchTeam8Harsh-v0 mappo sparse 0 --steps 3000000 --reward-gamma 0.995"
+  "models/RSSSearchTeam8Harsh-v0/mappo-fim-s0 rigid_env/RSSSearchTeam8Harsh-v0 mappo fim 0 --steps 3000000"
   # the likelihood image through a CNN (issue 21; --features cnn, rigid_env/agents/extractors.py):
   # the observation ablation's likelihood runs with the image read by two convolutions instead of
   # the MLP (ablation/models, beside central-fim-likelihood-s*)

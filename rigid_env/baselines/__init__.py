@@ -1,8 +1,9 @@
-"""Heuristic planners: FIM determinant, rigidity (Full SVD, R, R+S, R+S+V), random, straight.
+"""Heuristic planners: FIM determinant, rigidity (Full SVD, R, R+S, R+S+V), homing, random,
+straight.
 
 >>> from rigid_env.baselines import make_policy, available_policies
 >>> available_policies()
-('fim', 'full_svd', 'r', 'random', 'rigidity', 'rs', 'rsv', 'straight')
+('fim', 'full_svd', 'homing', 'r', 'random', 'rigidity', 'rs', 'rsv', 'straight')
 >>> policy = make_policy("rsv", prune_k=20)
 >>> policy.reset(seed=0)
 """
@@ -16,13 +17,14 @@ from rigid_env.baselines.base import BasePolicy, DecisionRecord, Policy, agent_n
 from rigid_env.baselines.fim import FIMPolicy
 from rigid_env.baselines.registry import PLANNERS, Planner, available_policies, planners_markdown
 from rigid_env.baselines.rigidity import RigidityConfig, RigidityPolicy
-from rigid_env.baselines.simple import RandomPolicy, StraightPolicy
+from rigid_env.baselines.simple import HomingPolicy, RandomPolicy, StraightPolicy
 
 __all__ = [
     "PLANNERS",
     "BasePolicy",
     "DecisionRecord",
     "FIMPolicy",
+    "HomingPolicy",
     "Planner",
     "Policy",
     "RandomPolicy",
@@ -44,7 +46,7 @@ def make_policy(name: str, **options: Any) -> BasePolicy:
     name : str
         One of :func:`available_policies`: "full_svd", "r", "rs", "rsv" (the paper's cases,
         presets of :class:`RigidityPolicy`), "rigidity" (bare :class:`RigidityConfig`
-        defaults), "fim", "random", "straight".
+        defaults), "fim", "homing", "random", "straight".
     **options
         Overrides: any :class:`RigidityConfig` field for the rigidity planners (e.g.
         ``solver="exact"``, ``prune_k=40``, ``priority="fisher"``), ``search`` for "fim".

@@ -25,7 +25,7 @@ from typing import Any
 from rigid_env.baselines.base import BasePolicy
 from rigid_env.baselines.fim import FIMPolicy
 from rigid_env.baselines.rigidity import PRESETS, RigidityConfig, RigidityPolicy
-from rigid_env.baselines.simple import RandomPolicy, StraightPolicy
+from rigid_env.baselines.simple import HomingPolicy, RandomPolicy, StraightPolicy
 
 __all__ = ["PLANNERS", "Planner", "available_policies", "make_policy", "planners_markdown"]
 
@@ -71,6 +71,13 @@ _TABLE: tuple[Planner, ...] = (
         "greedy maximiser of the Fisher-information determinant (search=sequential|joint)",
     ),
     *(Planner(n, _rigidity(n), _RIGIDITY_OPTIONS, _RIGIDITY_HELP[n]) for n in _RIGIDITY_HELP),
+    Planner(
+        "homing",
+        HomingPolicy,
+        ("spread_m",),
+        "every UAV flies to the current estimate, a team of 3+ to points spread_m (100 m) "
+        "around it (the oracle's rule on the estimate)",
+    ),
     Planner("random", RandomPolicy, (), "every UAV picks a candidate heading at random"),
     Planner("straight", StraightPolicy, (), "every UAV keeps its heading"),
 )

@@ -1,14 +1,19 @@
-"""Reference planners without an objective: uniform random headings, and flying straight."""
+"""Reference planners without an information objective: uniform random headings, flying
+straight, and homing on the current estimate."""
 
 from __future__ import annotations
+
+import math
+import numbers
 
 import numpy as np
 
 from rigid_env._types import IntArray
 from rigid_env.baselines.base import BasePolicy
+from rigid_env.core.kinematics import aim_points, headings_toward
 from rigid_env.core.state import PlannerState
 
-__all__ = ["RandomPolicy", "StraightPolicy"]
+__all__ = ["HomingPolicy", "RandomPolicy", "StraightPolicy"]
 
 
 class RandomPolicy(BasePolicy):
@@ -27,3 +32,41 @@ class StraightPolicy(BasePolicy):
 
     def _decide(self, state: PlannerState) -> IntArray:
         return np.full(state.num_uavs, state.config.num_headings // 2, dtype=np.int64)
+
+
+class HomingPolicy(BasePolicy):
+    """Every UAV flies to the current estimate: the oracle's rule on ``x_hat`` (certainty
+    equivalence).
+
+    The cheating oracle (:mod:`rigid_env.evaluation.oracle`) flies to the true target; this
+    planner applies the same rule to what a policy may see, the estimate of
+    :class:`~rigid_env.core.state.PlannerState`, re-aimed every epoch: each UAV takes the
+    candidate heading closest to the bearing of its aim point, which for a team of one or two
+    is the estimate itself, and for a larger team a point ``spread_m`` from it
+    (:func:`rigid_env.core.kinematics.aim_points`: evenly spread directions, 100 m by default).
+    A baseline of RSS source seeking (fly to where the target is believed to be: closer
+    measurements have the same dB error over a shorter range), and a handoff planner
+    (``handoff=homing``, :mod:`rigid_env.agents.handoff`).
+
+    Parameters
+    ----------
+    spread_m : float or None
+        Distance of the aim points from the estimate [m], finite and >= 0 (None: 0 for a team
+        of one or two, else 100).
+    """
+
+    name = "homing"
+
+    def __init__(self, spread_m: float | None = None) -> None:
+        super().__init__()
+        if spread_m is not None and (
+            isinstance(spread_m, bool)
+            or not isinstance(spread_m, numbers.Real)
+            or not 0 <= spread_m < math.inf
+        ):
+            raise ValueError(f"spread_m must be None or a finite number >= 0, got {spread_m!r}")
+        self.spread_m = None if spread_m is None else float(spread_m)
+
+    def _decide(self, state: PlannerState) -> IntArray:
+        aim = aim_points(state.estimate, state.num_uavs, self.spread_m)
+        return headings_toward(state.positions, state.headings, aim, state.turn_offsets())

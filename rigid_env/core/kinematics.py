@@ -14,7 +14,14 @@ import numpy as np
 
 from rigid_env._types import FloatArray
 
-__all__ = ["advance", "candidate_positions", "turn_offsets", "wrap_angle"]
+__all__ = [
+    "advance",
+    "aim_points",
+    "candidate_positions",
+    "headings_toward",
+    "turn_offsets",
+    "wrap_angle",
+]
 
 
 def turn_offsets(turn_limit_deg: float, num_headings: int) -> FloatArray:
@@ -66,3 +73,46 @@ def candidate_positions(
     """
     h = np.asarray(heading, dtype=np.float64)[..., None] + offsets
     return advance(np.asarray(position, dtype=np.float64)[..., None, :], h, step_m)
+
+
+TEAM_SPREAD_M = 100.0
+"""The default distance of a team's aim points from the point it flies to [m] (teams of 3+)."""
+
+
+def aim_points(point: FloatArray, num_uavs: int, spread_m: float | None = None) -> FloatArray:
+    """Where each UAV of a team aims when the team flies to ``point``, ``(num_uavs, 2)`` [m].
+
+    A team of one or two aims at the point itself; a larger one splits up and approaches from
+    evenly spread directions, UAV ``i`` at ``spread_m`` (:data:`TEAM_SPREAD_M` when None) from
+    the point at the angle ``45 deg + 360 deg i / I``, so that their bearings to it cross at
+    wide angles (the oracle's rule, :mod:`rigid_env.evaluation.oracle`; the homing planner's).
+
+    >>> aim_points(np.array([10.0, 0.0]), 2).tolist()
+    [[10.0, 0.0], [10.0, 0.0]]
+    >>> aim_points(np.array([0.0, 0.0]), 4, spread_m=1.0).round(3).tolist()
+    [[0.707, 0.707], [-0.707, 0.707], [-0.707, -0.707], [0.707, -0.707]]
+    """
+    spread = (0.0 if num_uavs <= 2 else TEAM_SPREAD_M) if spread_m is None else float(spread_m)
+    angle = np.radians(45.0) + 2.0 * np.pi * np.arange(num_uavs) / num_uavs
+    ring = np.stack((np.cos(angle), np.sin(angle)), axis=1)
+    return np.asarray(np.asarray(point, dtype=np.float64)[None, :] + spread * ring)
+
+
+def headings_toward(
+    positions: FloatArray, headings: FloatArray, aims: FloatArray, offsets: FloatArray
+) -> np.ndarray:
+    """The candidate of each UAV whose new heading is closest to the bearing of its aim point.
+
+    ``positions`` and ``aims`` ``(I, 2)`` [m], ``headings`` ``(I,)`` [rad], ``offsets`` ``(l,)``
+    the candidates' turn offsets (:func:`turn_offsets`); returns ``(I,)`` int64 indices, ties
+    to the lower index. A UAV whose aim is behind it turns at the turn limit (it circles near
+    its aim point).
+
+    >>> off = turn_offsets(20.0, 41)
+    >>> headings_toward(np.zeros((1, 2)), np.zeros(1), np.array([[0.0, 100.0]]), off).tolist()
+    [40]
+    """
+    d = np.asarray(aims, dtype=np.float64) - np.asarray(positions, dtype=np.float64)
+    bearing = np.arctan2(d[:, 1], d[:, 0])
+    turn = wrap_angle(bearing - np.asarray(headings, dtype=np.float64))  # (I,) the turn wanted
+    return np.asarray(np.argmin(np.abs(offsets[None, :] - turn[:, None]), axis=1), dtype=np.int64)

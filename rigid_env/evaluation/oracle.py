@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from rigid_env._types import IntArray
-from rigid_env.core.kinematics import wrap_angle
+from rigid_env.core.kinematics import aim_points, headings_toward
 
 __all__ = ["OraclePolicy"]
 
@@ -81,14 +81,8 @@ class OraclePolicy:
         offsets of the candidates [rad]; ``spread_m`` as :class:`OraclePolicy`.
         """
         pos = np.asarray(positions)
-        I = pos.shape[0]
-        spread = (0.0 if I <= 2 else 100.0) if spread_m is None else float(spread_m)
-        angle = np.radians(45.0) + 2.0 * np.pi * np.arange(I) / I
-        aim = np.asarray(target)[None, :] + spread * np.stack((np.cos(angle), np.sin(angle)), 1)
-        d = aim - pos
-        bearing = np.arctan2(d[:, 1], d[:, 0])
-        turn = wrap_angle(bearing - np.asarray(headings))  # (I,) the turn wanted
-        return np.asarray(np.argmin(np.abs(offsets[None, :] - turn[:, None]), axis=1))
+        aim = aim_points(np.asarray(target), pos.shape[0], spread_m)
+        return headings_toward(pos, np.asarray(headings), aim, np.asarray(offsets))
 
     def pop_records(self) -> list[Any]:
         """No decision records (its decisions cost nothing worth timing)."""
