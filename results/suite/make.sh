@@ -129,8 +129,7 @@ RUNS=(
   # resumed; on a clone without the 5M checkpoints it trains 10M from the start), so the 5M runs
   # stay on the leaderboard beside them. Seed 0's 5M checkpoints were not kept (an earlier
   # session's machine), so its 10M run trains from the start (~1 h alone on a core here):
-  # queued, not yet on the board (started and stopped at 0.5M in the session of 2026-12-25 for
-  # the team of 8 under 8 dB; it resumes from its checkpoint)
+  # on the board since the second session of 2026-12-25 (77 s)
   "models/RSSSearchTeam8-v0/mappo-10m-sparse-s1 rigid_env/RSSSearchTeam8-v0 mappo sparse 1 --steps 10000000 --from models/RSSSearchTeam8-v0/mappo-sparse-s1"
   "models/RSSSearchTeam8-v0/mappo-10m-sparse-s2 rigid_env/RSSSearchTeam8-v0 mappo sparse 2 --steps 10000000 --from models/RSSSearchTeam8-v0/mappo-sparse-s2"
   "models/RSSSearchTeam8-v0/mappo-10m-sparse-s0 rigid_env/RSSSearchTeam8-v0 mappo sparse 0 --steps 10000000 --from models/RSSSearchTeam8-v0/mappo-sparse-s0"
@@ -199,15 +198,22 @@ RUNS=(
   "models/RSSSearchTeam8Harsh-v0/mappo-sparse-s0 rigid_env/RSSSearchTeam8Harsh-v0 mappo sparse 0 --steps 3000000"
   "models/RSSSearchTeam8Harsh-v0/mappo-sparse-s1 rigid_env/RSSSearchTeam8Harsh-v0 mappo sparse 1 --steps 3000000"
   "models/RSSSearchTeam8Harsh-v0/mappo-sparse-s2 rigid_env/RSSSearchTeam8Harsh-v0 mappo sparse 2 --steps 3000000"
-  # queued (started at the end of the session of 2026-12-25, not yet on the board): IPPO, and
-  # MAPPO reading the likelihood image (the posterior may matter more under 8 dB), seed 0 each
+  # IPPO, and MAPPO reading the likelihood image (the posterior may matter more under 8 dB),
+  # seed 0 each (114 and 123 s on the board: behind MAPPO's vector observation)
   "models/RSSSearchTeam8Harsh-v0/ippo-sparse-s0 rigid_env/RSSSearchTeam8Harsh-v0 ippo sparse 0 --steps 3000000"
   "models/RSSSearchTeam8Harsh-v0/mappo-likelihood-sparse-s0 rigid_env/RSSSearchTeam8Harsh-v0 mappo sparse 0 --steps 3000000 --observation likelihood"
   # the discount (MAPPO's is the reward's gamma, 0.99: a horizon of ~100 epochs, shorter than
-  # the team's T80 under 8 dB, ~105 s) at 0.995, and the FIM-shaped reward (the team of 4's
-  # best method's), seed 0 each (queued in the session of 2026-12-25, second)
+  # the team's T80 under 8 dB, ~105 s) at 0.995, seed 0 (queued in the session of 2026-12-25,
+  # second); on 100 validation episodes it was 98 s against seed 0's 106 at 0.99, so seeds 1
+  # and 2 followed (the board: 97, 96, 102 s against 107, 107, 109; docs/method.md 8b)
   "models/RSSSearchTeam8Harsh-v0/mappo-g995-sparse-s0 rigid_env/RSSSearchTeam8Harsh-v0 mappo sparse 0 --steps 3000000 --reward-gamma 0.995"
+  "models/RSSSearchTeam8Harsh-v0/mappo-g995-sparse-s1 rigid_env/RSSSearchTeam8Harsh-v0 mappo sparse 1 --steps 3000000 --reward-gamma 0.995"
+  "models/RSSSearchTeam8Harsh-v0/mappo-g995-sparse-s2 rigid_env/RSSSearchTeam8Harsh-v0 mappo sparse 2 --steps 3000000 --reward-gamma 0.995"
+  # the FIM-shaped reward (the team of 4's best method's; 94 s) and the privileged error
+  # potential (kind "error", docs/method.md section 6: a signal at every epoch where the sparse
+  # reward pays only inside 50 m; 113 s), seed 0 each at 0.99
   "models/RSSSearchTeam8Harsh-v0/mappo-fim-s0 rigid_env/RSSSearchTeam8Harsh-v0 mappo fim 0 --steps 3000000"
+  "models/RSSSearchTeam8Harsh-v0/mappo-error-s0 rigid_env/RSSSearchTeam8Harsh-v0 mappo error 0 --steps 3000000"
   # the likelihood image through a CNN (issue 21; --features cnn, rigid_env/agents/extractors.py):
   # the observation ablation's likelihood runs with the image read by two convolutions instead of
   # the MLP (ablation/models, beside central-fim-likelihood-s*)
