@@ -214,6 +214,11 @@ RUNS=(
   # reward pays only inside 50 m; 113 s), seed 0 each at 0.99
   "models/RSSSearchTeam8Harsh-v0/mappo-fim-s0 rigid_env/RSSSearchTeam8Harsh-v0 mappo fim 0 --steps 3000000"
   "models/RSSSearchTeam8Harsh-v0/mappo-error-s0 rigid_env/RSSSearchTeam8Harsh-v0 mappo error 0 --steps 3000000"
+  # queued (started at the end of the second session of 2026-12-25, not yet on the board): the
+  # FIM shaping at discount 0.995, the two that helped here combined, seeds 0-2
+  "models/RSSSearchTeam8Harsh-v0/mappo-g995-fim-s0 rigid_env/RSSSearchTeam8Harsh-v0 mappo fim 0 --steps 3000000 --reward-gamma 0.995"
+  "models/RSSSearchTeam8Harsh-v0/mappo-g995-fim-s1 rigid_env/RSSSearchTeam8Harsh-v0 mappo fim 1 --steps 3000000 --reward-gamma 0.995"
+  "models/RSSSearchTeam8Harsh-v0/mappo-g995-fim-s2 rigid_env/RSSSearchTeam8Harsh-v0 mappo fim 2 --steps 3000000 --reward-gamma 0.995"
   # the likelihood image through a CNN (issue 21; --features cnn, rigid_env/agents/extractors.py):
   # the observation ablation's likelihood runs with the image read by two convolutions instead of
   # the MLP (ablation/models, beside central-fim-likelihood-s*)
