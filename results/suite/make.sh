@@ -214,8 +214,8 @@ RUNS=(
   # reward pays only inside 50 m; 113 s), seed 0 each at 0.99
   "models/RSSSearchTeam8Harsh-v0/mappo-fim-s0 rigid_env/RSSSearchTeam8Harsh-v0 mappo fim 0 --steps 3000000"
   "models/RSSSearchTeam8Harsh-v0/mappo-error-s0 rigid_env/RSSSearchTeam8Harsh-v0 mappo error 0 --steps 3000000"
-  # queued (started at the end of the second session of 2026-12-25, not yet on the board): the
-  # FIM shaping at discount 0.995, the two that helped here combined, seeds 0-2
+  # the FIM shaping at discount 0.995, the two that helped here combined, seeds 0-2 (seed 0 on
+  # the board since the second session of 2026-12-25: 92 s, validation 103; seeds 1-2 queued)
   "models/RSSSearchTeam8Harsh-v0/mappo-g995-fim-s0 rigid_env/RSSSearchTeam8Harsh-v0 mappo fim 0 --steps 3000000 --reward-gamma 0.995"
   "models/RSSSearchTeam8Harsh-v0/mappo-g995-fim-s1 rigid_env/RSSSearchTeam8Harsh-v0 mappo fim 1 --steps 3000000 --reward-gamma 0.995"
   "models/RSSSearchTeam8Harsh-v0/mappo-g995-fim-s2 rigid_env/RSSSearchTeam8Harsh-v0 mappo fim 2 --steps 3000000 --reward-gamma 0.995"
