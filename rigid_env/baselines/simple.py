@@ -3,14 +3,11 @@ straight, and homing on the current estimate."""
 
 from __future__ import annotations
 
-import math
-import numbers
-
 import numpy as np
 
 from rigid_env._types import IntArray
 from rigid_env.baselines.base import BasePolicy
-from rigid_env.core.kinematics import aim_points, headings_toward
+from rigid_env.core.kinematics import aim_points, checked_spread_m, headings_toward
 from rigid_env.core.state import PlannerState
 
 __all__ = ["HomingPolicy", "RandomPolicy", "StraightPolicy"]
@@ -59,13 +56,7 @@ class HomingPolicy(BasePolicy):
 
     def __init__(self, spread_m: float | None = None) -> None:
         super().__init__()
-        if spread_m is not None and (
-            isinstance(spread_m, bool)
-            or not isinstance(spread_m, numbers.Real)
-            or not 0 <= spread_m < math.inf
-        ):
-            raise ValueError(f"spread_m must be None or a finite number >= 0, got {spread_m!r}")
-        self.spread_m = None if spread_m is None else float(spread_m)
+        self.spread_m = checked_spread_m(spread_m)
 
     def _decide(self, state: PlannerState) -> IntArray:
         aim = aim_points(state.estimate, state.num_uavs, self.spread_m)

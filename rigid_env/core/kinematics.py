@@ -9,6 +9,8 @@ candidate headings evenly spaced over ``[h - turn_limit, h + turn_limit]`` (``l 
 from __future__ import annotations
 
 import functools
+import math
+import numbers
 
 import numpy as np
 
@@ -18,6 +20,7 @@ __all__ = [
     "advance",
     "aim_points",
     "candidate_positions",
+    "checked_spread_m",
     "headings_toward",
     "turn_offsets",
     "wrap_angle",
@@ -77,6 +80,19 @@ def candidate_positions(
 
 TEAM_SPREAD_M = 100.0
 """The default distance of a team's aim points from the point it flies to [m] (teams of 3+)."""
+
+
+def checked_spread_m(spread_m: float | None) -> float | None:
+    """``spread_m`` of :func:`aim_points` as a float (None kept), or ``ValueError`` naming it."""
+    if spread_m is None:
+        return None
+    if (
+        isinstance(spread_m, bool)
+        or not isinstance(spread_m, numbers.Real)
+        or not 0 <= spread_m < math.inf
+    ):
+        raise ValueError(f"spread_m must be None or a finite number >= 0, got {spread_m!r}")
+    return float(spread_m)
 
 
 def aim_points(point: FloatArray, num_uavs: int, spread_m: float | None = None) -> FloatArray:

@@ -20,14 +20,12 @@ afar with well-spread bearings can be faster than flying there.
 
 from __future__ import annotations
 
-import math
-import numbers
 from typing import Any
 
 import numpy as np
 
 from rigid_env._types import IntArray
-from rigid_env.core.kinematics import aim_points, headings_toward
+from rigid_env.core.kinematics import aim_points, checked_spread_m, headings_toward
 
 __all__ = ["OraclePolicy"]
 
@@ -40,13 +38,7 @@ class OraclePolicy:
     """the harness calls :meth:`act_privileged` with the env, not ``act`` with a state"""
 
     def __init__(self, *, spread_m: float | None = None) -> None:
-        if spread_m is not None and (
-            isinstance(spread_m, bool)
-            or not isinstance(spread_m, numbers.Real)
-            or not 0 <= spread_m < math.inf
-        ):
-            raise ValueError(f"spread_m must be None or a finite number >= 0, got {spread_m!r}")
-        self.spread_m = None if spread_m is None else float(spread_m)
+        self.spread_m = checked_spread_m(spread_m)
         """distance of the aim points from the target [m] (None: 0 for I <= 2, else 100)"""
         self.decision_records: list[Any] = []
 
