@@ -38,18 +38,8 @@ def sample_states(episodes: list[list], step: int = 4) -> list:
 # ------------------------------------------------------------------------------- registry
 
 
-def test_available_and_unknown_name() -> None:
-    assert set(ALL) == {
-        "fim",
-        "full_svd",
-        "homing",
-        "r",
-        "random",
-        "rigidity",
-        "rs",
-        "rsv",
-        "straight",
-    }
+def test_unknown_name_lists_the_known_ones() -> None:
+    # the full list of names is asserted, in order, in tests/test_planner_registry.py
     with pytest.raises(ValueError, match=r"unknown policy 'svd'.*full_svd.*rsv"):
         make_policy("svd")
 

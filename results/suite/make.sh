@@ -219,6 +219,18 @@ RUNS=(
   "models/RSSSearchTeam8Harsh-v0/mappo-g995-fim-s0 rigid_env/RSSSearchTeam8Harsh-v0 mappo fim 0 --steps 3000000 --reward-gamma 0.995"
   "models/RSSSearchTeam8Harsh-v0/mappo-g995-fim-s1 rigid_env/RSSSearchTeam8Harsh-v0 mappo fim 1 --steps 3000000 --reward-gamma 0.995"
   "models/RSSSearchTeam8Harsh-v0/mappo-g995-fim-s2 rigid_env/RSSSearchTeam8Harsh-v0 mappo fim 2 --steps 3000000 --reward-gamma 0.995"
+  # the issue's three seeds of each method on the teams, here as on the team of 8 (queued in the
+  # first session of 2026-12-25 evening): IPPO's seeds 1-2 at seed 0's options (3M env steps,
+  # 0.99), SB3 central PPO (FIM-shaped, 1M env steps) and SB3 shared PPO (sparse, 500k env steps)
+  # at the team of 8's options, seeds 0-2 each
+  "models/RSSSearchTeam8Harsh-v0/ippo-sparse-s1 rigid_env/RSSSearchTeam8Harsh-v0 ippo sparse 1 --steps 3000000"
+  "models/RSSSearchTeam8Harsh-v0/ippo-sparse-s2 rigid_env/RSSSearchTeam8Harsh-v0 ippo sparse 2 --steps 3000000"
+  "models/RSSSearchTeam8Harsh-v0/central-fim-s0 rigid_env/RSSSearchTeam8Harsh-v0 central fim 0"
+  "models/RSSSearchTeam8Harsh-v0/central-fim-s1 rigid_env/RSSSearchTeam8Harsh-v0 central fim 1"
+  "models/RSSSearchTeam8Harsh-v0/central-fim-s2 rigid_env/RSSSearchTeam8Harsh-v0 central fim 2"
+  "models/RSSSearchTeam8Harsh-v0/shared-sparse-s0 rigid_env/RSSSearchTeam8Harsh-v0 shared sparse 0 --steps 500000"
+  "models/RSSSearchTeam8Harsh-v0/shared-sparse-s1 rigid_env/RSSSearchTeam8Harsh-v0 shared sparse 1 --steps 500000"
+  "models/RSSSearchTeam8Harsh-v0/shared-sparse-s2 rigid_env/RSSSearchTeam8Harsh-v0 shared sparse 2 --steps 500000"
   # the likelihood image through a CNN (issue 21; --features cnn, rigid_env/agents/extractors.py):
   # the observation ablation's likelihood runs with the image read by two convolutions instead of
   # the MLP (ablation/models, beside central-fim-likelihood-s*)
