@@ -231,6 +231,10 @@ RUNS=(
   "models/RSSSearchTeam8Harsh-v0/shared-sparse-s0 rigid_env/RSSSearchTeam8Harsh-v0 shared sparse 0 --steps 500000"
   "models/RSSSearchTeam8Harsh-v0/shared-sparse-s1 rigid_env/RSSSearchTeam8Harsh-v0 shared sparse 1 --steps 500000"
   "models/RSSSearchTeam8Harsh-v0/shared-sparse-s2 rigid_env/RSSSearchTeam8Harsh-v0 shared sparse 2 --steps 500000"
+  # the discount once more (queued in the first session of 2026-12-25 evening, not yet on the
+  # board): 0.995 moved MAPPO 107.7 -> 98.3 s over three seeds here; 0.998 (a horizon of ~500
+  # epochs, past the 200-epoch episode) probes whether the rest of the T80 tail is the discount's
+  "models/RSSSearchTeam8Harsh-v0/mappo-g998-sparse-s0 rigid_env/RSSSearchTeam8Harsh-v0 mappo sparse 0 --steps 3000000 --reward-gamma 0.998"
   # the likelihood image through a CNN (issue 21; --features cnn, rigid_env/agents/extractors.py):
   # the observation ablation's likelihood runs with the image read by two convolutions instead of
   # the MLP (ablation/models, beside central-fim-likelihood-s*)
