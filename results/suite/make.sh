@@ -214,15 +214,16 @@ RUNS=(
   # reward pays only inside 50 m; 113 s), seed 0 each at 0.99
   "models/RSSSearchTeam8Harsh-v0/mappo-fim-s0 rigid_env/RSSSearchTeam8Harsh-v0 mappo fim 0 --steps 3000000"
   "models/RSSSearchTeam8Harsh-v0/mappo-error-s0 rigid_env/RSSSearchTeam8Harsh-v0 mappo error 0 --steps 3000000"
-  # the FIM shaping at discount 0.995, the two that helped here combined, seeds 0-2 (seed 0 on
-  # the board since the second session of 2026-12-25: 92 s, validation 103; seeds 1-2 queued)
+  # the FIM shaping at discount 0.995, the two that helped here combined, seeds 0-2 (92, 103,
+  # 103 s; validation 103, 106, 102: no faster than the sparse reward at 0.995)
   "models/RSSSearchTeam8Harsh-v0/mappo-g995-fim-s0 rigid_env/RSSSearchTeam8Harsh-v0 mappo fim 0 --steps 3000000 --reward-gamma 0.995"
   "models/RSSSearchTeam8Harsh-v0/mappo-g995-fim-s1 rigid_env/RSSSearchTeam8Harsh-v0 mappo fim 1 --steps 3000000 --reward-gamma 0.995"
   "models/RSSSearchTeam8Harsh-v0/mappo-g995-fim-s2 rigid_env/RSSSearchTeam8Harsh-v0 mappo fim 2 --steps 3000000 --reward-gamma 0.995"
   # the issue's three seeds of each method on the teams, here as on the team of 8 (queued in the
   # first session of 2026-12-25 evening): IPPO's seeds 1-2 at seed 0's options (3M env steps,
   # 0.99), SB3 central PPO (FIM-shaped, 1M env steps) and SB3 shared PPO (sparse, 500k env steps)
-  # at the team of 8's options, seeds 0-2 each
+  # at the team of 8's options, seeds 0-2 each (IPPO 114, 113, 122 s; central 128, 136, 132;
+  # shared 133, 175, 156: both SB3 methods behind random's 123)
   "models/RSSSearchTeam8Harsh-v0/ippo-sparse-s1 rigid_env/RSSSearchTeam8Harsh-v0 ippo sparse 1 --steps 3000000"
   "models/RSSSearchTeam8Harsh-v0/ippo-sparse-s2 rigid_env/RSSSearchTeam8Harsh-v0 ippo sparse 2 --steps 3000000"
   "models/RSSSearchTeam8Harsh-v0/central-fim-s0 rigid_env/RSSSearchTeam8Harsh-v0 central fim 0"
@@ -231,9 +232,9 @@ RUNS=(
   "models/RSSSearchTeam8Harsh-v0/shared-sparse-s0 rigid_env/RSSSearchTeam8Harsh-v0 shared sparse 0 --steps 500000"
   "models/RSSSearchTeam8Harsh-v0/shared-sparse-s1 rigid_env/RSSSearchTeam8Harsh-v0 shared sparse 1 --steps 500000"
   "models/RSSSearchTeam8Harsh-v0/shared-sparse-s2 rigid_env/RSSSearchTeam8Harsh-v0 shared sparse 2 --steps 500000"
-  # the discount once more (queued in the first session of 2026-12-25 evening, not yet on the
-  # board): 0.995 moved MAPPO 107.7 -> 98.3 s over three seeds here; 0.998 (a horizon of ~500
-  # epochs, past the 200-epoch episode) probes whether the rest of the T80 tail is the discount's
+  # the discount once more (the first session of 2026-12-25 evening): 0.995 moved MAPPO 107.7 ->
+  # 98.3 s over three seeds here; 0.998 (a horizon of ~500 epochs, past the 200-epoch episode),
+  # seed 0: 95 s, validation 105 (seed 0 at 0.995: 97 / 105), so no second seed yet
   "models/RSSSearchTeam8Harsh-v0/mappo-g998-sparse-s0 rigid_env/RSSSearchTeam8Harsh-v0 mappo sparse 0 --steps 3000000 --reward-gamma 0.998"
   # the likelihood image through a CNN (issue 21; --features cnn, rigid_env/agents/extractors.py):
   # the observation ablation's likelihood runs with the image read by two convolutions instead of
